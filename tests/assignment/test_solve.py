@@ -12,7 +12,7 @@ from tsotan_dist.graphs import RobotGraph
 from .brute import optimum
 from .strategies import arbitrary_problem, metric_problem
 
-ORACLES = ("minmax", "bisection")
+ORACLES = ("set-partitioning", "minmax", "bisection")
 
 
 def _valid(problem, result):

@@ -4,10 +4,16 @@ Order of work, each step only when the previous ones leave the gap open:
 1. bounds: reach, ω and the caller's ``lower``; an upper bound from greedy plus
    min-max local search (and the caller's ``hint``);
 2. stop if makespan <= μ · bound already;
-3. the pruned arc-flow LP bound with connectivity cuts (bounds.lp_bound),
-   before routing for μ > 1 (a loose μ is often settled by it), after for μ = 1;
-4. OR-Tools routing (M > 15; a better cap prunes more, and may close the gap);
-5. the exact oracle on the CP-SAT circuit model pruned at the best makespan.
+3. (oracle ``set-partitioning``, the default) enumerate every robot's short
+   routes, raise the bound with the set-partitioning LP and run Algorithm 1
+   on the set-partitioning model (set_partitioning.py); this settles most
+   solves up to M ≈ 30. What it leaves open (too many routes, time) goes on
+   with its bound and routes:
+4. the pruned arc-flow LP bound with connectivity cuts (bounds.lp_bound),
+   unless the set-partitioning LP, which implies it, ran to the end; before
+   routing for μ > 1 (a loose μ is often settled by it), after for μ = 1;
+5. OR-Tools routing (M > 15; a better cap prunes more, and may close the gap);
+6. the exact oracle on the CP-SAT circuit model pruned at the best makespan.
 The best feasible assignment is kept throughout, so a timeout still returns
 it with the bound proven so far.
 """
@@ -28,11 +34,19 @@ from .minmax import minmax
 from .oracle_cpsat import scale_costs
 from .problem import AssignmentProblem, AssignmentResult, Routes, evaluate, is_proven, make_result
 from .routing import routing_routes
+from .set_partitioning import set_partitioning
 
 ORACLES = {"minmax": minmax, "bisection": bisection}
-# Picked by scripts/bench_assignment.py (docs/assignment.md): the bisection was faster at M = 20
-# (the size where the exact oracles decide the outcome), with the same guarantee; even elsewhere.
-AUTO_ORACLE = "bisection"
+SET_PARTITIONING = "set-partitioning"
+# Picked by scripts/bench_assignment.py (docs/assignment.md): set partitioning proved every M = 20 and
+# M = 30 instance there; where it cannot settle a solve it hands over to the circuit-model bisection,
+# which was faster than minmax at M = 20, with the same guarantee.
+AUTO_ORACLE = SET_PARTITIONING
+CIRCUIT_FALLBACK = "bisection"
+# Share of the budget the set-partitioning stage may use before the circuit model takes over, and of
+# it, the LP search's.
+SET_PARTITIONING_SHARE = 0.7
+SET_PARTITIONING_LP_SHARE = 0.3
 # Up to this many tasks CP-SAT is done in milliseconds and routing would only cost time.
 ROUTING_MIN_TASKS = 15
 LP_FULL_TASKS = 25
@@ -88,8 +102,9 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     if not (time_limit_s >= 0):
         raise ValueError(f"time limit must be >= 0, got {time_limit_s!r}")
     name = AUTO_ORACLE if oracle == "auto" else oracle
-    if name not in ORACLES:
-        raise ValueError(f"unknown oracle {oracle!r}: choose auto, {', '.join(ORACLES)}")
+    if name not in (SET_PARTITIONING, *ORACLES):
+        raise ValueError(f"unknown oracle {oracle!r}: choose auto, {SET_PARTITIONING}, {', '.join(ORACLES)}")
+    circuit = CIRCUIT_FALLBACK if name == SET_PARTITIONING else name
     require_reachable(problem)
     deadline = began + time_limit_s
     stats: dict = {}
@@ -100,7 +115,7 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
         return make_result(problem, routes, evaluate(problem, routes)[0], time.perf_counter() - began, name, **stats)
     routes = upper_bound_routes(problem, min(0.2, 0.05 * time_limit_s), hint, rng)
     if routes is None:
-        return _without_incumbent(problem, bound, mu, deadline, name, began, stats)
+        return _without_incumbent(problem, bound, mu, deadline, circuit, began, stats)
     makespan = evaluate(problem, routes)[0]
     stats["local_search_makespan"] = makespan
 
@@ -122,7 +137,21 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
 
     if within():
         return finish(routes, bound)
-    if mu > 1.0:
+    cap = makespan if upper is None else min(makespan, float(upper))
+    strong_lp = False
+    if name == SET_PARTITIONING:
+        outcome = set_partitioning(problem, scale_costs(problem), bound, routes, cap, mu,
+                                   began + SET_PARTITIONING_SHARE * time_limit_s,
+                                   lp_deadline=began + SET_PARTITIONING_LP_SHARE * time_limit_s)
+        if outcome is not None:
+            stats.update(outcome.stats)
+            routes, bound = outcome.routes, max(bound, outcome.lower_bound)
+            makespan = evaluate(problem, routes)[0]
+            if outcome.stats["settled"]:
+                return finish(routes, bound, outcome.min_sum)
+            # The set-partitioning LP implies the arc-flow LP (a mix of routes is an arc flow).
+            strong_lp = outcome.stats["sp_lp_complete"]
+    if mu > 1.0 and not strong_lp:
         # A loose μ is often settled by the LP alone, before paying for routing.
         bound = stats["lp_bound"] = raise_lp_bound()
         if within():
@@ -141,12 +170,12 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
         stats["routing_makespan"] = makespan
         if within():
             return finish(routes, bound)
-    if mu == 1.0 and not is_proven(makespan, bound) and time.perf_counter() < deadline:
+    if mu == 1.0 and not strong_lp and not is_proven(makespan, bound) and time.perf_counter() < deadline:
         bound = stats["lp_bound"] = raise_lp_bound()
     if time.perf_counter() >= deadline:
         return finish(routes, bound, min_sum=False)
-    cap = makespan if upper is None else min(makespan, float(upper))
-    outcome = ORACLES[name](problem, scale_costs(problem), bound, routes, cap, mu, deadline)
+    cap = min(cap, makespan)
+    outcome = ORACLES[circuit](problem, scale_costs(problem), bound, routes, cap, mu, deadline)
     stats.update(outcome.stats)
     return finish(outcome.routes, max(bound, outcome.lower_bound), outcome.min_sum)
 
