@@ -147,3 +147,11 @@ def test_out_of_time_keeps_a_valid_bound():
                                   time.perf_counter() + 0.01)
     assert reach_bound(problem) <= outcome.lower_bound <= evaluate(problem, outcome.routes)[0]
     assert evaluate(problem, outcome.routes) <= evaluate(problem, incumbent)
+
+
+def test_same_input_same_output_on_a_paper_sized_instance():
+    problem = _grid_problem(6, 20, seed=3, size=50)
+    first, second = solve(problem, time_limit_s=30), solve(problem, time_limit_s=30)
+    assert first.optimal and first.stats["settled"]
+    assert (first.routes, first.makespan, first.sum_of_costs, first.lower_bound) == \
+        (second.routes, second.makespan, second.sum_of_costs, second.lower_bound)

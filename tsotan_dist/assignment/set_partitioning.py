@@ -46,8 +46,8 @@ from .problem import AssignmentProblem, Routes, evaluate
 
 # Bit masks are int64: tasks 1..62.
 MAX_TASKS = 62
-# Prefixes enumerated for all robots together, and columns handed to CP-SAT: beyond these, model building
-# and solving cost more than the circuit model (measured on M = 30..40, docs/assignment.md).
+# DP states for all robots together, and columns in one probe: beyond these, listing and solving cost
+# more than the circuit model gains (measured on M = 30..40, docs/assignment.md).
 MAX_PREFIXES = 300_000
 MAX_COLUMNS = 100_000
 _CERTIFICATE_MARGIN = 1e-6
@@ -230,6 +230,11 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
     return None
 
 
+def _robot_rows(owner: np.ndarray, n: int) -> csc_matrix:
+    """Robots × columns 0/1 matrix: which robot each column belongs to."""
+    return csc_matrix((np.ones(len(owner)), (owner, np.arange(len(owner)))), shape=(n, len(owner)))
+
+
 def _restricted_lp(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.ndarray, deadline: float):
     """Phase-1 LP over some columns: True if feasible, else (task duals, robot duals); None on time.
 
@@ -238,7 +243,7 @@ def _restricted_lp(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.nd
     duals are at most 1 (at most 0 for idle-able robots).
     """
     m, k = tasks.shape
-    robots = csc_matrix((np.ones(k), (owner, np.arange(k))), shape=(n, k))
+    robots = _robot_rows(owner, n)
     a_eq = hstack([vstack([tasks, robots]), identity(m + n, format="csc")], format="csc")
     objective = np.concatenate([np.zeros(k), np.ones(m), np.where(may_idle, 0.0, 1.0)])
     remaining = deadline - time.perf_counter()
@@ -251,14 +256,17 @@ def _restricted_lp(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.nd
     return np.minimum(lp.eqlin.marginals[:m], 1.0), lp.eqlin.marginals[m:]
 
 
-def probe(pool: RoutePool, cap: int, deadline: float) -> tuple[str, Routes | None]:
+def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> tuple[str, Routes | None]:
     """The least-sum assignment with every route <= cap, as (status, routes or None).
 
-    Status: OPTIMAL (least sum proven), FEASIBLE (time ran out), INFEASIBLE
+    ``sum_gap``: stop once the sum is proven within this relative gap of the least.
+
+    Status: OPTIMAL (least sum proven, within ``sum_gap``), FEASIBLE (time ran out), INFEASIBLE
     (J* > cap), UNKNOWN (time ran out with nothing), TOO_MANY_ROUTES. Solved by
-    HiGHS's branch and bound: the LP relaxation is tight, and measured at
-    M = 30 HiGHS proves these probes in 0.1–1.7 s where CP-SAT took 1.4 s to
-    over 20 s (docs/assignment.md).
+    HiGHS's branch and bound: the LP relaxation is tight, and on four M = 30
+    instances HiGHS (presolve off) proved these probes in 0.04–0.3 s where
+    CP-SAT on the same model took 1.4 s to more than 20 s (linearization
+    level 2; at its default level it settled one of five M = 30 solves in 10 s).
     """
     counts = pool.columns(cap)
     if counts is None or sum(counts) > MAX_COLUMNS:
@@ -266,7 +274,7 @@ def probe(pool: RoutePool, cap: int, deadline: float) -> tuple[str, Routes | Non
     tasks, owner, counts = pool.incidence(cap)
     n, m, k = len(counts), pool.n_tasks, tasks.shape[1]
     may_idle = np.array([v <= cap for v in pool.idle])
-    robots = csc_matrix((np.ones(k), (owner, np.arange(k))), shape=(n, k))
+    robots = _robot_rows(owner, n)
     costs = np.concatenate([s.costs[:c] for s, c in zip(pool.sets, counts)])
     # A robot with an idle cost <= cap may choose no column: its row is then "at most one".
     rows = vstack([tasks, robots], format="csc")
@@ -276,7 +284,11 @@ def probe(pool: RoutePool, cap: int, deadline: float) -> tuple[str, Routes | Non
     remaining = deadline - time.perf_counter()
     if remaining <= 0:
         return "UNKNOWN", None
-    options = {"mip_rel_gap": 0.0} | ({"time_limit": remaining} if math.isfinite(remaining) else {})
+    # HiGHS's presolve finds nothing to remove here, took 2-3x as long as the solve without it (M = 30), and
+    # ran 42 s past a 3 s limit on 80,000 columns (M = 40).
+    options = {"mip_rel_gap": sum_gap, "presolve": False}
+    if math.isfinite(remaining):
+        options["time_limit"] = remaining
     found = milp(costs, constraints=LinearConstraint(rows, lower, np.ones(m + n)), integrality=np.ones(k),
                  bounds=Bounds(0, 1), options=options)
     if found.status == 2:
@@ -312,10 +324,10 @@ def set_partitioning(problem: AssignmentProblem, scaled: ScaledCosts, lower: flo
     low = int(math.ceil(lower * scaled.scale - 1e-9))
     # The smallest cap whose LP is not refuted, by bisection (refuted at p means refuted below p too).
     # A cap with too many routes to list is skipped by searching below it. For μ > 1 the first LP is
-    # the largest cap whose refutation already meets the guarantee.
+    # the largest cap whose refutation already meets the guarantee, and the search ends once it is met.
     search_high, complete = min(high, scaled.cap(cap)), True
     first = int(math.ceil(high / mu - 1e-9)) - 1 if mu > 1.0 else None
-    while low < search_high:
+    while low < search_high and not (mu > 1.0 and high <= mu * low):
         middle = first if first is not None and low <= first < search_high else (low + search_high) // 2
         first = None
         refuted = lp_refutes(pool, middle, lp_deadline)
@@ -345,7 +357,8 @@ def set_partitioning(problem: AssignmentProblem, scaled: ScaledCosts, lower: flo
     min_sum, probes = False, []
     while time.perf_counter() < deadline and not (done() and (mu > 1.0 or min_sum)):
         probe_cap = next_cap()
-        status, found = probe(pool, probe_cap, deadline)
+        # μ > 1 promises nothing about the sum: the probe's sum need only be within μ of its least.
+        status, found = probe(pool, probe_cap, deadline, sum_gap=0.0 if mu == 1.0 else mu - 1.0)
         probes.append((scaled.to_cost(probe_cap), status))
         if found is not None:
             if evaluate(problem, found) < evaluate(problem, best):

@@ -133,6 +133,7 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
         # For μ > 1 the LP need only reach makespan / μ. Measured: below ~25 tasks CP-SAT's own bound
         # closes the gap, so the LP gets only a glance there.
         lp_s = min(1.5, 0.15 * time_limit_s) if problem.n_tasks >= LP_FULL_TASKS else min(0.3, 0.05 * time_limit_s)
+        lp_s = min(lp_s, max(0.0, deadline - time.perf_counter()))
         return lp_bound(problem, bound, makespan, time_limit_s=lp_s, enough=makespan / mu if mu > 1.0 else None)
 
     if within():
@@ -161,7 +162,7 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
         # CP-SAT rarely improves routes from M ≈ 30 on, so routing gets more time as M grows.
         # Below LP_FULL_TASKS the bisection probes find good routes themselves (measured), so routing gets less.
         per_task = 0.05 if problem.n_tasks >= LP_FULL_TASKS else 0.015
-        routing_s = min(0.3 * time_limit_s, per_task * problem.n_tasks)
+        routing_s = min(0.3 * time_limit_s, per_task * problem.n_tasks, deadline - time.perf_counter())
         for start, share in ((routes, routing_s / 3), (None, 2 * routing_s / 3)):
             improved = routing_routes(problem, share, start=start)
             if improved is not None and evaluate(problem, improved) < evaluate(problem, routes):
