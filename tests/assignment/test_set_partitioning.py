@@ -76,6 +76,22 @@ def test_probe_is_the_least_sum_under_the_cap_and_infeasible_below_the_optimum(p
 
 
 @settings(max_examples=40, deadline=None)
+@given(st.one_of(metric_problem(max_robots=3, max_tasks=6, min_tasks=1),
+                 arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True)), st.integers(1, 4))
+def test_price_and_branch_claims_the_least_sum_only_when_proven(problem, kept):
+    best, total = optimum(problem.costs, problem.idle_cost)
+    if math.isinf(best):
+        return
+    pool = _pool(problem)
+    with pytest.MonkeyPatch.context() as patch:
+        # Every probe goes through the restricted guess, on very few columns (often a poor one).
+        patch.setattr(sp, "RESTRICT_ABOVE", 0)
+        patch.setattr(sp, "RESTRICTED_COLUMNS", kept)
+        status, routes = sp.probe(pool, int(best), math.inf)
+    assert status == "OPTIMAL" and evaluate(problem, routes) == (best, total)
+
+
+@settings(max_examples=40, deadline=None)
 @given(arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True), st.sampled_from([1.0, 1.05, 1.5]))
 def test_oracle_settles_tiny_instances_within_mu(problem, mu):
     best, total = optimum(problem.costs, problem.idle_cost)

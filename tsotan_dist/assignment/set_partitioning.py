@@ -50,6 +50,9 @@ MAX_TASKS = 62
 # more than the circuit model gains (measured on M = 30..40, docs/assignment.md).
 MAX_PREFIXES = 300_000
 MAX_COLUMNS = 100_000
+# Probes with more columns first try price and branch on the columns of least reduced cost.
+RESTRICT_ABOVE = 10_000
+RESTRICTED_COLUMNS = 3_000
 _CERTIFICATE_MARGIN = 1e-6
 _CHUNK = 50_000
 _CANDIDATE_FACTOR = 4
@@ -281,26 +284,74 @@ def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> t
     lower = np.concatenate([np.ones(m), np.where(may_idle, 0.0, 1.0)])
     if np.any(np.asarray(tasks.sum(axis=1)).ravel() == 0) or np.any(~may_idle & (np.array(counts) == 0)):
         return "INFEASIBLE", None
-    remaining = deadline - time.perf_counter()
-    if remaining <= 0:
+    constraints = LinearConstraint(rows, lower, np.ones(m + n))
+    if time.perf_counter() >= deadline:
         return "UNKNOWN", None
+    guess = None
+    if k > RESTRICT_ABOVE:
+        guess, least = _restricted_guess(costs, tasks, robots, may_idle, constraints, deadline)
+        if guess is not None and costs @ guess <= (1.0 + sum_gap) * least + 1e-9:
+            return "OPTIMAL", _routes_of(pool, owner, guess)
+    found = _milp(costs, constraints, deadline, sum_gap)
+    if found.status == 2:
+        return "INFEASIBLE", None
+    if found.status == 0:
+        return "OPTIMAL", _routes_of(pool, owner, found.x)
+    candidates = [x for x in (found.x, guess) if x is not None]
+    if not candidates:
+        return "UNKNOWN", None
+    return "FEASIBLE", _routes_of(pool, owner, min(candidates, key=lambda x: costs @ x))
+
+
+def _milp(costs: np.ndarray, constraints: LinearConstraint, deadline: float, sum_gap: float = 0.0):
     # HiGHS's presolve finds nothing to remove here, took 2-3x as long as the solve without it (M = 30), and
     # ran 42 s past a 3 s limit on 80,000 columns (M = 40).
     options = {"mip_rel_gap": sum_gap, "presolve": False}
+    remaining = deadline - time.perf_counter()
     if math.isfinite(remaining):
-        options["time_limit"] = remaining
-    found = milp(costs, constraints=LinearConstraint(rows, lower, np.ones(m + n)), integrality=np.ones(k),
-                 bounds=Bounds(0, 1), options=options)
-    if found.status == 2:
-        return "INFEASIBLE", None
+        options["time_limit"] = max(0.01, remaining)
+    return milp(costs, constraints=constraints, integrality=np.ones(len(costs)), bounds=Bounds(0, 1),
+                options=options)
+
+
+def _restricted_guess(costs, tasks, robots, may_idle, constraints, deadline):
+    """(a 0/1 solution or None, a lower bound on the least sum): price and branch for probes with many columns.
+
+    The least-sum LP over every column gives the bound and reduced costs; the
+    branch and bound then runs on only the columns of smallest reduced cost.
+    Measured at M = 40 (80,000 columns): a solution in 0.15 s where the full
+    branch and bound found none in 7 s.
+    """
+    busy = ~may_idle
+    a_ub = vstack([robots, -robots[np.flatnonzero(busy)]], format="csc")
+    b_ub = np.concatenate([np.ones(robots.shape[0]), -np.ones(int(busy.sum()))])
+    remaining = deadline - time.perf_counter()
+    options = {"time_limit": max(0.01, remaining / 4)} if math.isfinite(remaining) else {}
+    lp = linprog(costs, A_ub=a_ub, b_ub=b_ub, A_eq=tasks, b_eq=np.ones(tasks.shape[0]), bounds=(0, None),
+                 method="highs", options=options)
+    if lp.status != 0:
+        return None, -math.inf
+    reduced = costs - tasks.T @ lp.eqlin.marginals - a_ub.T @ lp.ineqlin.marginals
+    keep = np.sort(np.argsort(reduced, kind="stable")[:RESTRICTED_COLUMNS])
+    restricted = LinearConstraint(constraints.A[:, keep], constraints.lb, constraints.ub)
+    remaining = deadline - time.perf_counter()
+    found = _milp(costs[keep], restricted, time.perf_counter() + remaining / 3 if math.isfinite(remaining)
+                  else math.inf)
+    # Column costs are integers (exact scalings only), so the least sum is at least the LP's, rounded up.
+    least = math.ceil(lp.fun - 1e-6 * max(1.0, abs(lp.fun)))
     if found.x is None:
-        return "UNKNOWN", None
-    picked = np.flatnonzero(found.x > 0.5)
-    routes = [()] * n
-    for j in picked:
+        return None, least
+    guess = np.zeros(len(costs))
+    guess[keep] = np.round(found.x)
+    return guess, least
+
+
+def _routes_of(pool: RoutePool, owner: np.ndarray, x: np.ndarray) -> Routes:
+    routes = [()] * len(pool.sets)
+    for j in np.flatnonzero(x > 0.5):
         robot = int(owner[j])
         routes[robot] = pool.sets[robot].route(int(j - np.searchsorted(owner, robot)))
-    return ("OPTIMAL" if found.status == 0 else "FEASIBLE"), tuple(routes)
+    return tuple(routes)
 
 
 def set_partitioning(problem: AssignmentProblem, scaled: ScaledCosts, lower: float, incumbent: Routes, cap: float,
