@@ -166,6 +166,10 @@ class RoutePool:
         self.sets = sets
         return sets
 
+    def may_idle(self, cap: int) -> np.ndarray:
+        """Which robots may take no task under cap: their idle cost (earlier work) fits."""
+        return np.array([v <= cap for v in self.idle])
+
     def columns(self, cap: int) -> list[int] | None:
         """Per robot, how many of its sets fit under cap; None when they cannot all be listed."""
         sets = self.at(cap)
@@ -194,7 +198,7 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
     counts = pool.columns(cap)
     if counts is None:
         return None
-    may_idle = np.array([v <= cap for v in pool.idle])
+    may_idle = pool.may_idle(cap)
     if any(c == 0 and not idle for c, idle in zip(counts, may_idle)):
         return True
     tasks, owner, counts = pool.incidence(cap)
@@ -276,7 +280,7 @@ def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> t
         return "TOO_MANY_ROUTES", None
     tasks, owner, counts = pool.incidence(cap)
     n, m, k = len(counts), pool.n_tasks, tasks.shape[1]
-    may_idle = np.array([v <= cap for v in pool.idle])
+    may_idle = pool.may_idle(cap)
     robots = _robot_rows(owner, n)
     costs = np.concatenate([s.costs[:c] for s, c in zip(pool.sets, counts)])
     # A robot with an idle cost <= cap may choose no column: its row is then "at most one".

@@ -139,9 +139,10 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     if within():
         return finish(routes, bound)
     cap = makespan if upper is None else min(makespan, float(upper))
+    scaled = scale_costs(problem)
     strong_lp = False
     if name == SET_PARTITIONING:
-        outcome = set_partitioning(problem, scale_costs(problem), bound, routes, cap, mu,
+        outcome = set_partitioning(problem, scaled, bound, routes, cap, mu,
                                    began + SET_PARTITIONING_SHARE * time_limit_s,
                                    lp_deadline=began + SET_PARTITIONING_LP_SHARE * time_limit_s)
         if outcome is not None:
@@ -176,7 +177,7 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     if time.perf_counter() >= deadline:
         return finish(routes, bound, min_sum=False)
     cap = min(cap, makespan)
-    outcome = ORACLES[circuit](problem, scale_costs(problem), bound, routes, cap, mu, deadline)
+    outcome = ORACLES[circuit](problem, scaled, bound, routes, cap, mu, deadline)
     stats.update(outcome.stats)
     return finish(outcome.routes, max(bound, outcome.lower_bound), outcome.min_sum)
 
