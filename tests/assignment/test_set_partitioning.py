@@ -19,6 +19,16 @@ def _pool(problem):
     return sp.RoutePool(scale_costs(problem))
 
 
+def _with_optimum(problem):
+    return (problem, *optimum(problem.costs, problem.idle_cost))
+
+
+# Tiny instances with their brute-force (least makespan, least sum among makespan-optimal); feasible only.
+SOLVED = st.one_of(metric_problem(max_robots=3, max_tasks=6, min_tasks=1),
+                   arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True)) \
+    .map(_with_optimum).filter(lambda solved: math.isfinite(solved[1]))
+
+
 @settings(max_examples=40, deadline=None)
 @given(arbitrary_problem(max_robots=1, max_tasks=6), st.integers(0, 40))
 def test_enumeration_lists_every_set_with_its_cheapest_route(problem, cap):
@@ -49,24 +59,18 @@ def test_enumeration_gives_up_beyond_its_limit():
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.one_of(metric_problem(max_robots=3, max_tasks=6, min_tasks=1),
-                 arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True)))
-def test_lp_never_refutes_a_cap_at_or_above_the_optimum(problem):
-    best, _ = optimum(problem.costs, problem.idle_cost)
-    if math.isinf(best):
-        return
+@given(SOLVED)
+def test_lp_never_refutes_a_cap_at_or_above_the_optimum(solved):
+    problem, best, _ = solved
     pool = _pool(problem)
     assert sp.lp_refutes(pool, int(best)) is False
     assert sp.lp_refutes(pool, int(best) + 3) is False
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.one_of(metric_problem(max_robots=3, max_tasks=6, min_tasks=1),
-                 arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True)))
-def test_probe_is_the_least_sum_under_the_cap_and_infeasible_below_the_optimum(problem):
-    best, total = optimum(problem.costs, problem.idle_cost)
-    if math.isinf(best):
-        return
+@given(SOLVED)
+def test_probe_is_the_least_sum_under_the_cap_and_infeasible_below_the_optimum(solved):
+    problem, best, total = solved
     pool = _pool(problem)
     status, routes = sp.probe(pool, int(best), math.inf)
     assert status == "OPTIMAL"
@@ -76,12 +80,9 @@ def test_probe_is_the_least_sum_under_the_cap_and_infeasible_below_the_optimum(p
 
 
 @settings(max_examples=40, deadline=None)
-@given(st.one_of(metric_problem(max_robots=3, max_tasks=6, min_tasks=1),
-                 arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True)), st.integers(1, 4))
-def test_price_and_branch_claims_the_least_sum_only_when_proven(problem, kept):
-    best, total = optimum(problem.costs, problem.idle_cost)
-    if math.isinf(best):
-        return
+@given(SOLVED, st.integers(1, 4))
+def test_price_and_branch_claims_the_least_sum_only_when_proven(solved, kept):
+    problem, best, total = solved
     pool = _pool(problem)
     with pytest.MonkeyPatch.context() as patch:
         # Every probe goes through the restricted guess, on very few columns (often a poor one).
@@ -89,6 +90,26 @@ def test_price_and_branch_claims_the_least_sum_only_when_proven(problem, kept):
         patch.setattr(sp, "RESTRICTED_COLUMNS", kept)
         status, routes = sp.probe(pool, int(best), math.inf)
     assert status == "OPTIMAL" and evaluate(problem, routes) == (best, total)
+
+
+def test_a_guess_above_the_lp_bound_is_not_returned_as_the_least_sum(monkeypatch):
+    # Least sum 4 (robot 0 -> task 1, robot 1 -> task 2); the swapped split also fits under 10 but sums 20.
+    problem = AssignmentProblem.from_lists([[[0, 2, 10], [0, 0, 10], [0, 10, 0]],
+                                            [[0, 10, 2], [0, 10, 0], [0, 10, 0]]])
+    pool = _pool(problem)
+    counts = pool.columns(10)
+
+    def column(robot, mask):
+        return sum(counts[:robot]) + int(np.flatnonzero(pool.sets[robot].masks[:counts[robot]] == mask)[0])
+
+    def swapped_guess(costs, *_):
+        guess = np.zeros(len(costs))
+        guess[[column(0, 0b10), column(1, 0b01)]] = 1
+        return guess, 4
+
+    monkeypatch.setattr(sp, "RESTRICT_ABOVE", 0)
+    monkeypatch.setattr(sp, "_restricted_guess", swapped_guess)
+    assert sp.probe(pool, 10, math.inf) == ("OPTIMAL", ((1,), (2,)))
 
 
 @settings(max_examples=40, deadline=None)
