@@ -149,7 +149,6 @@ def percentiles(values: list[float]) -> str:
 def detect_trial(workdir: Path, trial: int, lease_ms: int, tick_s: float) -> dict[str, dict[str, float]]:
     config = workdir / f"detect-{trial}.toml"
     config.write_text(DETECT_MISSION.format(seed=trial, tick_s=tick_s))
-    setup = build_mission(load_config(config))
     mission = f"bench-detect-{os.getpid()}-{trial}"
     endpoint = f"unixsock-stream/{workdir}/d{trial}.sock"
     out = workdir / f"detect-{trial}.json"

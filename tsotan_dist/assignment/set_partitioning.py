@@ -202,7 +202,7 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
     if any(c == 0 and not idle for c, idle in zip(counts, may_idle)):
         return True
     tasks, owner, counts = pool.incidence(cap)
-    n, m = len(counts), pool.n_tasks
+    n = len(counts)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
     has_columns = np.array(counts) > 0
     active = np.zeros(tasks.shape[1], dtype=bool)

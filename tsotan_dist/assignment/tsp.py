@@ -8,7 +8,6 @@ assumed by the CP-SAT path (scaled like the assignment oracle otherwise).
 from __future__ import annotations
 
 import math
-import time
 from typing import Sequence
 
 import numpy as np
