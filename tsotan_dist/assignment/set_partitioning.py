@@ -170,6 +170,10 @@ class RoutePool:
         """Which robots may take no task under cap: their idle cost (earlier work) fits."""
         return np.array([v <= cap for v in self.idle])
 
+    def stranded(self, cap: int, counts: list[int]) -> bool:
+        """Some robot can neither idle nor take any route under cap: then J* > cap."""
+        return any(c == 0 and not idle for c, idle in zip(counts, self.may_idle(cap)))
+
     def columns(self, cap: int) -> list[int] | None:
         """Per robot, how many of its sets fit under cap; None when they cannot all be listed."""
         sets = self.at(cap)
@@ -198,9 +202,9 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
     counts = pool.columns(cap)
     if counts is None:
         return None
-    may_idle = pool.may_idle(cap)
-    if any(c == 0 and not idle for c, idle in zip(counts, may_idle)):
+    if pool.stranded(cap, counts):
         return True
+    may_idle = pool.may_idle(cap)
     tasks, owner, counts = pool.incidence(cap)
     n = len(counts)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
@@ -253,8 +257,7 @@ def _restricted_lp(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.nd
     robots = _robot_rows(owner, n)
     a_eq = hstack([vstack([tasks, robots]), identity(m + n, format="csc")], format="csc")
     objective = np.concatenate([np.zeros(k), np.ones(m), np.where(may_idle, 0.0, 1.0)])
-    remaining = deadline - time.perf_counter()
-    options = {"time_limit": remaining} if math.isfinite(remaining) else {}
+    options = _time_limit(deadline - time.perf_counter())
     lp = linprog(objective, A_eq=a_eq, b_eq=np.ones(m + n), bounds=(0, None), method="highs", options=options)
     if lp.status != 0:
         return None
@@ -286,7 +289,7 @@ def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> t
     # A robot with an idle cost <= cap may choose no column: its row is then "at most one".
     rows = vstack([tasks, robots], format="csc")
     lower = np.concatenate([np.ones(m), np.where(may_idle, 0.0, 1.0)])
-    if np.any(np.asarray(tasks.sum(axis=1)).ravel() == 0) or np.any(~may_idle & (np.array(counts) == 0)):
+    if np.any(np.asarray(tasks.sum(axis=1)).ravel() == 0) or pool.stranded(cap, counts):
         return "INFEASIBLE", None
     constraints = LinearConstraint(rows, lower, np.ones(m + n))
     if time.perf_counter() >= deadline:
@@ -310,10 +313,7 @@ def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> t
 def _milp(costs: np.ndarray, constraints: LinearConstraint, deadline: float, sum_gap: float = 0.0):
     # HiGHS's presolve finds nothing to remove here, took 2-3x as long as the solve without it (M = 30), and
     # ran 42 s past a 3 s limit on 80,000 columns (M = 40).
-    options = {"mip_rel_gap": sum_gap, "presolve": False}
-    remaining = deadline - time.perf_counter()
-    if math.isfinite(remaining):
-        options["time_limit"] = max(0.01, remaining)
+    options = {"mip_rel_gap": sum_gap, "presolve": False} | _time_limit(deadline - time.perf_counter())
     return milp(costs, constraints=constraints, integrality=np.ones(len(costs)), bounds=Bounds(0, 1),
                 options=options)
 
@@ -330,7 +330,7 @@ def _restricted_guess(costs, tasks, robots, may_idle, constraints, deadline):
     a_ub = vstack([robots, -robots[np.flatnonzero(busy)]], format="csc")
     b_ub = np.concatenate([np.ones(robots.shape[0]), -np.ones(int(busy.sum()))])
     remaining = deadline - time.perf_counter()
-    options = {"time_limit": max(0.01, remaining / 4)} if math.isfinite(remaining) else {}
+    options = _time_limit(remaining / 4)
     lp = linprog(costs, A_ub=a_ub, b_ub=b_ub, A_eq=tasks, b_eq=np.ones(tasks.shape[0]), bounds=(0, None),
                  method="highs", options=options)
     if lp.status != 0:
@@ -348,6 +348,14 @@ def _restricted_guess(costs, tasks, robots, may_idle, constraints, deadline):
     guess = np.zeros(len(costs))
     guess[keep] = np.round(found.x)
     return guess, least
+
+
+def _time_limit(seconds: float) -> dict:
+    """HiGHS's time-limit option: none when unlimited, else at least 10 ms.
+
+    The floor keeps the option usable when a deadline has just passed.
+    """
+    return {"time_limit": max(0.01, seconds)} if math.isfinite(seconds) else {}
 
 
 def _routes_of(pool: RoutePool, owner: np.ndarray, x: np.ndarray) -> Routes:
