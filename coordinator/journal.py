@@ -41,7 +41,9 @@ from tsotan_dist.policy import Event, TsotanPolicy
 from tsotan_dist.runner import StepInputs, apply_step
 from tsotan_dist.transport.submissions import AcceptedTask
 
-JOURNAL_SCHEMA = "tsotan.journal/1"
+JOURNAL_SCHEMA = "tsotan.journal/2"
+# The columns of a `bounds` row; the rest of a bound entry (split, missing, ...) is its JSON detail.
+BOUND_COLUMNS = ("t", "omega", "assignment_makespan", "decision", "reason")
 
 TABLES = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -62,7 +64,8 @@ CREATE TABLE IF NOT EXISTS paths (robot TEXT NOT NULL, t INTEGER NOT NULL, x INT
 CREATE TABLE IF NOT EXISTS events (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, kind TEXT NOT NULL,
                                    detail TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS bounds (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, omega REAL NOT NULL,
-                                   assignment_makespan REAL NOT NULL, decision TEXT NOT NULL, reason TEXT NOT NULL);
+                                   assignment_makespan REAL NOT NULL, decision TEXT NOT NULL, reason TEXT NOT NULL,
+                                   detail TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS resumes (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, wall_time REAL NOT NULL);
 """
 
@@ -224,7 +227,8 @@ class Journal:
             paths += [(robot.id, k, *robot.path[k]) for k in range(written, len(robot.path))]
         events = [(seq, event.t, event.kind, json.dumps(event.detail))
                   for seq, event in enumerate(policy.events[self._events_written:], self._events_written)]
-        bounds = [(seq, b["t"], b["omega"], b["assignment_makespan"], b["decision"], b["reason"])
+        bounds = [(seq, b["t"], b["omega"], b["assignment_makespan"], b["decision"], b["reason"],
+                   json.dumps({k: v for k, v in b.items() if k not in BOUND_COLUMNS}))
                   for seq, b in enumerate(policy.bounds[self._bounds_written:], self._bounds_written)]
         with self._writing() as db:
             db.execute("INSERT OR REPLACE INTO checkpoint VALUES (1, ?, ?)", (t, json.dumps(state)))
@@ -232,7 +236,7 @@ class Journal:
             self._db.executemany("INSERT OR REPLACE INTO robots VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)", robots)
             self._db.executemany("INSERT OR REPLACE INTO paths VALUES (?, ?, ?, ?)", paths)
             self._db.executemany("INSERT OR REPLACE INTO events VALUES (?, ?, ?, ?)", events)
-            self._db.executemany("INSERT OR REPLACE INTO bounds VALUES (?, ?, ?, ?, ?, ?)", bounds)
+            self._db.executemany("INSERT OR REPLACE INTO bounds VALUES (?, ?, ?, ?, ?, ?, ?)", bounds)
         self._events_written, self._bounds_written = len(policy.events), len(policy.bounds)
         for robot in policy.robots.values():
             self._path_written[robot.id] = len(robot.path)
@@ -289,8 +293,9 @@ class Journal:
             events = [Event(t, kind, json.loads(detail))
                       for t, kind, detail in db.execute("SELECT t, kind, detail FROM events ORDER BY seq")]
             bounds = [{"t": t, "omega": omega, "assignment_makespan": makespan, "decision": decision,
-                       "reason": reason} for t, omega, makespan, decision, reason in db.execute(
-                "SELECT t, omega, assignment_makespan, decision, reason FROM bounds ORDER BY seq")]
+                       "reason": reason, **json.loads(detail)} for t, omega, makespan, decision, reason, detail in
+                      db.execute("SELECT t, omega, assignment_makespan, decision, reason, detail FROM bounds "
+                                 "ORDER BY seq")]
             steps = db.execute("SELECT t, cells, released, lost, back, plan_round FROM steps WHERE t > ? "
                                "ORDER BY t", (checkpoint_t,)).fetchall()
             last = db.execute("SELECT t, plan_round FROM steps ORDER BY t DESC LIMIT 1").fetchone()

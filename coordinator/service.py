@@ -31,8 +31,8 @@ from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import Plan
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
-from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, Presence, SessionOptions, SubmissionService,
-                                   ZenohCostSource, hub_config, open_session)
+from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
+                                   SubmissionService, ZenohCostSource, hub_config, open_session)
 
 from .journal import Journal, JournalError, Restored
 from .world import ZenohWorld
@@ -49,7 +49,7 @@ class CoordinatorOptions:
     listen: tuple[str, ...] = (DEFAULT_ENDPOINT,)
     session: SessionOptions = field(default_factory=SessionOptions)
     agent_wait_s: float = 60.0          # how long to wait for every robot's liveliness token
-    gather_timeout_s: float = 1.0       # one cost gather
+    gather_timeout_s: float = 1.0       # one cost gather's base wait; it grows with the work asked (GatherBudget)
     step_timeout_s: float = 5.0         # one timestep's state reports
     progress: bool = True               # progress lines on stderr
     journal: Path | None = None         # journal the mission here (SQLite), for --resume after a crash
@@ -121,8 +121,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         presence = Presence(session, keys)
         bus = CoordinatorBus(session, keys)
         clock = {"t": 0}
+        budget = GatherBudget(base_s=options.gather_timeout_s, cells=setup.grid.width * setup.grid.height)
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
-                              ZenohCostSource(session, keys, presence, options.gather_timeout_s))
+                              ZenohCostSource(session, keys, presence, budget=budget))
         restored = journal.restore(policy) if options.resume else None
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
                                         on_accept=journal.record_submission if journal is not None else None)

@@ -1,14 +1,13 @@
 """The TSOTAN policy on tiny missions whose decisions can be checked by hand."""
 
-import itertools
-import math
-
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.config import spec_from_dict
 from tsotan_dist.simulator import simulate
 from tsotan_dist.runner import mission_result
+
+from policy_support import RecordingSource, brute_force_makespan
 
 CORRIDOR = "." * 22   # one row, x = 0..21
 
@@ -62,37 +61,6 @@ def test_greedy_method_appends(tmp_path):
     done = {t["cell"][0]: t["completed_by"] for t in result["tasks"]}
     assert done == {10: "r0", 0: "r0"}     # greedy keeps the bad append
     assert result["makespan"] == 20
-
-
-def brute_force_makespan(costs, idle=None):
-    """Optimal open-route makespan by enumerating every assignment and order."""
-    n, m = len(costs), costs[0].shape[0] - 1
-    best = math.inf
-    for owners in itertools.product(range(n), repeat=m):
-        worst = 0.0
-        for i in range(n):
-            mine = [j + 1 for j in range(m) if owners[j] == i]
-            if not mine:
-                continue
-            route_best = min(sum(costs[i][a, b] for a, b in zip((0,) + order, order))
-                             for order in itertools.permutations(mine))
-            worst = max(worst, route_best)
-            if worst >= best:
-                break
-        best = min(best, worst)
-    return best
-
-
-class RecordingSource:
-    """Wraps a cost source and keeps every gathered request and matrices."""
-
-    def __init__(self, inner):
-        self.inner, self.rounds = inner, []
-
-    def gather(self, request):
-        matrices = self.inner.gather(request)
-        self.rounds.append((request, matrices))
-        return matrices
 
 
 @settings(max_examples=12, deadline=None)

@@ -6,34 +6,12 @@ import pytest
 
 from tsotan_dist.cli import main
 from tsotan_dist.config import spec_from_dict
-from tsotan_dist.graphs import RobotGraph
-from tsotan_dist.maps import GridMap
-from tsotan_dist.paths import PlanningAgent, validate_paths
-from tsotan_dist.runner import mission_result
+from tsotan_dist.result_validation import executed_path_violations
+from tsotan_dist.runner import mission_result, without_timings
 from tsotan_dist.simulator import simulate
 
 SMALL = {"map": {"generator": "random", "width": 16, "height": 16, "seed": 2},
          "robots": {"count": 3}, "tasks": {"initial": 4, "queued": 4, "probability": 0.3}}
-
-
-def without_runtimes(result):
-    strip = {"runtime_s", "initial_runtime_s", "wall_s"}
-    return {k: v for k, v in result.items() if k not in strip}
-
-
-def executed_paths_are_valid(result):
-    """Every robot's executed path, checked by the independent validator (goals: its completed tasks in order)."""
-    grid = GridMap(tuple(result["map"]["rows"]))
-    horizon = max(len(r["path"]) for r in result["robots"])
-    agents, paths = [], []
-    for robot in result["robots"]:
-        done = sorted((t for t in result["tasks"] if t.get("completed_by") == robot["id"]), key=lambda t: t["completed_at"])
-        graph = RobotGraph(grid, robot["connectivity"], robot["speed"])
-        agents.append(PlanningAgent(robot["id"], graph, tuple(robot["path"][0]), tuple(tuple(t["cell"]) for t in done),
-                                    robot["radius"]))
-        path = [tuple(c) for c in robot["path"]]
-        paths.append(path if robot["failed_at"] is not None else path + [path[-1]] * (horizon - len(path)))
-    return validate_paths(agents, paths)
 
 
 @pytest.mark.parametrize("method", ["tsotan", "complete", "greedy"])
@@ -41,7 +19,7 @@ def test_missions_complete_safely(method):
     result = mission_result(simulate(spec_from_dict({**SMALL, "tsotan": {"method": method}}), seed=4))
     assert result["completed"]
     assert all(task["status"] == "completed" for task in result["tasks"])
-    assert executed_paths_are_valid(result) == []
+    assert executed_path_violations(result) == []
     for task in result["tasks"]:
         robot = next(r for r in result["robots"] if r["id"] == task["completed_by"])
         path = robot["path"]
@@ -50,9 +28,9 @@ def test_missions_complete_safely(method):
 
 def test_same_seed_same_result():
     spec = spec_from_dict(SMALL)
-    first, second = (without_runtimes(mission_result(simulate(spec, seed=9))) for _ in range(2))
+    first, second = (without_timings(mission_result(simulate(spec, seed=9))) for _ in range(2))
     assert first == second
-    other = without_runtimes(mission_result(simulate(spec, seed=10)))
+    other = without_timings(mission_result(simulate(spec, seed=10)))
     assert other["robots"] != first["robots"]
 
 
@@ -67,7 +45,7 @@ def test_killed_robot_stops_and_loses_no_task():
     for robot in result["robots"]:
         if robot["id"] != "r1":
             assert dead_cell not in robot["path"][7:]
-    assert executed_paths_are_valid(result) == []
+    assert executed_path_violations(result) == []
 
 
 def test_planning_time_can_cost_mission_time():
@@ -107,6 +85,6 @@ def test_heterogeneous_robots_complete_safely():
     })
     result = mission_result(simulate(spec))
     assert result["completed"]
-    assert executed_paths_are_valid(result) == []
+    assert executed_path_violations(result) == []
     fast = next(r for r in result["robots"] if r["id"] == "fast")
     assert fast["speed"] == 2

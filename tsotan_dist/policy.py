@@ -18,10 +18,26 @@ now until every known task is done):
 
 The partial assignment's makespan O is compared with γ·Ω; above it, a complete
 reassignment searches within Ω ≤ J ≤ O.
+
+The team Ω bounds is every robot that can take tasks now (alive, not parked),
+whether or not its cost matrix arrived. A robot whose matrix is missing from a
+gather (a late or lost reply; only its liveliness or the step timeout fail a
+robot) keeps its route exactly as it is and takes no new task that round.
+Then no bound is computed at all: the reach bound and a solve's bound over the
+robots that answered say nothing about the whole team's optimum, since the
+missing robot might be the one closest to a task. Ω goes on as Ω − T_e, which
+is still a proof, and a complete reassignment waits for a round in which
+every robot answered. After every decision the policy checks that each open
+task is on at most one route and that Ω ≤ J (the assignment's makespan, an
+upper bound on the optimum); should an input ever break either, it logs an
+``invariant_violated`` event with the reason and repairs the state (the
+task's later copies are dropped; Ω is lowered to J) instead of failing.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Sequence
@@ -35,6 +51,8 @@ from .cost_source import CostRequest, CostSource, RouteStart
 from .graphs import RobotGraph, RobotSpec
 from .maps import GridMap
 from .paths import DeadlockDetector, PlanningAgent, Planner, make_planner
+
+log = logging.getLogger("tsotan.policy")
 
 
 @dataclass
@@ -86,6 +104,30 @@ class Event:
         return {"t": self.t, "type": self.kind, **self.detail}
 
 
+@dataclass
+class GatherTally:
+    """Every cost gather of a mission, summed up: how many, how many robots' replies were missing."""
+
+    count: int = 0
+    asked: int = 0
+    missing: int = 0
+    with_missing: int = 0
+    total_s: float = 0.0
+    max_s: float = 0.0
+
+    def add(self, asked: int, missing: Sequence[str], seconds: float) -> None:
+        self.count += 1
+        self.asked += asked
+        self.missing += len(missing)
+        self.with_missing += bool(missing)
+        self.total_s += seconds
+        self.max_s = max(self.max_s, seconds)
+
+    def to_json(self) -> dict:
+        return {"count": self.count, "asked": self.asked, "missing_replies": self.missing,
+                "with_missing": self.with_missing, "total_s": round(self.total_s, 6), "max_s": round(self.max_s, 6)}
+
+
 class TsotanPolicy:
     """One mission's decisions. Call `begin`, then per timestep `observe`, and
     `end_window` whenever `window_due(t)` (or at once after a failure)."""
@@ -110,6 +152,7 @@ class TsotanPolicy:
         self.deadlocks = 0
         self.runtime_s = 0.0
         self.initial_runtime_s = 0.0
+        self.gathers = GatherTally()
         self.detector = DeadlockDetector(patience_windows=params.deadlock_patience)
         self._team: frozenset[str] | None = None
         self._started = False
@@ -138,15 +181,15 @@ class TsotanPolicy:
 
     def assignment_makespan(self) -> float:
         """Remaining makespan of the current assignment along direct paths (what O measures)."""
-        worst = 0.0
-        for robot in self.live_robots():
-            cell, total = robot.cell, 0.0
-            for task_id in robot.route:
-                target = self.tasks[task_id].cell
-                total += robot.graph.travel_time(robot.graph.moves_between(cell, target))
-                cell = target
-            worst = max(worst, total)
-        return worst
+        return max((self._route_time(robot) for robot in self.live_robots()), default=0.0)
+
+    def _route_time(self, robot: Robot) -> float:
+        cell, total = robot.cell, 0.0
+        for task_id in robot.route:
+            target = self.tasks[task_id].cell
+            total += robot.graph.travel_time(robot.graph.moves_between(cell, target))
+            cell = target
+        return total
 
     # -- what the driver tells ----------------------------------------------------
     def add_task(self, task_id: str, cell: Coord, t: int) -> Task:
@@ -210,11 +253,13 @@ class TsotanPolicy:
     def begin(self, t: int = 0) -> None:
         """The initial assignment of the tasks known now, and the first window's paths."""
         start = self.clock()
-        self._reassign(t, initial=True)
+        decided = self._reassign(t, initial=True)
         self.initial_runtime_s = self.clock() - start
         start = self.clock()
         self._plan(t)
-        self.runtime_s += self.clock() - start
+        planned = self.clock() - start
+        self.runtime_s += planned
+        self._close_decision(decided, planned)
         self.window_start = t
         self._started = True
 
@@ -225,8 +270,10 @@ class TsotanPolicy:
         self.omega = max(self.omega - elapsed, 0.0)
         self.window_start = t
         self._detect_deadlocks(t)
-        self._reassign(t, initial=False)
+        decided = self._reassign(t, initial=False)
+        planning = self.clock()
         self._plan(t)
+        self._close_decision(decided, self.clock() - planning)
         spent = self.clock() - start
         self.runtime_s += spent
         return spent
@@ -251,7 +298,7 @@ class TsotanPolicy:
             "counts": dict(self.counts), "deadlocks": self.deadlocks, "runtime_s": self.runtime_s,
             "initial_runtime_s": self.initial_runtime_s, "started": self._started,
             "unassigned": list(self.unassigned), "detector": self.detector.state(),
-            "events": len(self.events), "bounds": len(self.bounds),
+            "events": len(self.events), "bounds": len(self.bounds), "gathers": dataclasses.asdict(self.gathers),
             "team": sorted(self._team) if self._team is not None else None,
             # A refused submission may have no readable cell.
             "tasks": [{"id": task.id, "cell": list(task.cell) if task.cell is not None else None,
@@ -275,6 +322,7 @@ class TsotanPolicy:
         self.initial_runtime_s, self._started = state["initial_runtime_s"], state["started"]
         self.unassigned = list(state["unassigned"])
         self.detector.restore(state["detector"])
+        self.gathers = GatherTally(**state["gathers"])
         self._team = frozenset(state["team"]) if state["team"] is not None else None
         self.events = list(events)[:state["events"]]
         self.bounds = list(bounds)[:state["bounds"]]
@@ -356,8 +404,10 @@ class TsotanPolicy:
     def _available(self, t: int) -> list[Robot]:
         return [r for r in self.live_robots() if r.parked_until <= t]
 
-    def _reassign(self, t: int, initial: bool) -> None:
-        """Gather costs, update Ω, and extend or recompute the assignment as the method says."""
+    def _reassign(self, t: int, initial: bool) -> dict | None:
+        """Gather costs, update Ω, and extend or recompute the assignment as the method says.
+
+        Returns the decision's entry in `bounds` (its split still lacks the planning time), or None."""
         robots = self._available(t)
         # Robots that cannot take tasks (failed or parked) hand theirs back first.
         for robot in self.live_robots():
@@ -367,30 +417,43 @@ class TsotanPolicy:
         if not robots or not order:
             if self.unassigned:
                 self._log(t, "no_robot", tasks=list(self.unassigned))
-            return
+            return None
         self.round += 1
         request = CostRequest(self.round, tuple(self.tasks[i].cell for i in order),
                               {r.id: RouteStart(r.cell) for r in robots}, self.occupied)
+        began = self.clock()
         matrices = self.cost_source.gather(request)
+        gather_s = self.clock() - began
         answered = [r for r in robots if r.id in matrices]
+        missing = [r.id for r in robots if r.id not in matrices]
+        self.gathers.add(len(robots), missing, gather_s)
+        self._track_team(t, robots)
+        if missing:
+            log.warning("t=%d: no costs from %s (%d of %d robots): their routes are kept, Omega is not raised "
+                        "this round", t, ", ".join(missing), len(missing), len(robots))
+            self._log(t, "costs_missing", round=self.round, robots=missing)
         if not answered:
             self._log(t, "no_costs", round=self.round)
-            return
-        self._track_team(t, answered)
+            return None
         costs = [np.asarray(matrices[r.id], dtype=float) for r in answered]
         column = {task_id: k + 1 for k, task_id in enumerate(order)}
-        held = self._drop_unreachable(t, answered, costs, column)
-        tasks = [task_id for task_id in order if task_id not in held]
+        held = self._drop_unreachable(t, answered, costs, column, whole_team=not missing)
+        # A robot that did not answer keeps its tasks: they are not in this round's problem.
+        kept = {task_id for robot in robots if robot.id in missing for task_id in robot.route}
+        tasks = [task_id for task_id in order if task_id not in held and task_id not in kept]
         if not tasks:
-            return
+            return None
         index = [0] + [column[task_id] for task_id in tasks]
         problem = AssignmentProblem(tuple(m[np.ix_(index, index)] for m in costs))
-        self.omega = max(self.omega, reach_bound(problem))
+        if not missing:
+            self.omega = max(self.omega, reach_bound(problem))
         if not self.unassigned or set(self.unassigned) <= held:
-            return
+            return None
         position = {task_id: k + 1 for k, task_id in enumerate(tasks)}
         previous = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
-        result, decision, reason = self._decide(problem, previous, initial)
+        solving = self.clock()
+        result, decision, reason = self._decide(problem, previous, initial, missing)
+        solve_s = self.clock() - solving
         for robot, route in zip(answered, result.routes):
             robot.route = [tasks[k - 1] for k in route]
             for task_id in robot.route:
@@ -400,18 +463,56 @@ class TsotanPolicy:
                 task.status, task.robot = "assigned", robot.id
         assigned = {task_id for robot in answered for task_id in robot.route}
         self.unassigned = [task_id for task_id in self.unassigned if task_id not in assigned]
-        self.bounds.append({"t": t, "omega": round(float(self.omega), 6),
-                            "assignment_makespan": round(float(result.makespan), 6),
-                            "decision": decision, "reason": reason})
-        self._log(t, "assignment", decision=decision, reason=reason, makespan=float(result.makespan),
+        makespan = float(result.makespan)
+        if missing:
+            makespan = max([makespan] + [self._route_time(r) for r in robots if r.id in missing])
+        self._check_invariants(t, makespan)
+        entry = {"t": t, "omega": round(float(self.omega), 6), "assignment_makespan": round(makespan, 6),
+                 "decision": decision, "reason": reason, "missing": missing,
+                 "split": {"gather_s": round(gather_s, 6), "solve_s": round(solve_s, 6)}}
+        self.bounds.append(entry)
+        self._log(t, "assignment", decision=decision, reason=reason, makespan=makespan,
                   omega=float(self.omega), routes={r.id: list(r.route) for r in answered})
         for robot in answered:
             self._complete_arrivals(robot, t)
+        return entry
 
-    def _track_team(self, t: int, answered: list[Robot]) -> None:
-        """Ω bounds the optimum of the team that answered; a robot more (one back from a failure,
-        a deadlock or a missed gather) can lower that optimum, so Ω restarts from the reach bound."""
-        team = frozenset(r.id for r in answered)
+    def _close_decision(self, entry: dict | None, plan_s: float) -> None:
+        """The decision's planning time, and its whole runtime, go into its `bounds` entry."""
+        if entry is None:
+            return
+        split = entry["split"]
+        split["plan_s"] = round(plan_s, 6)
+        entry["runtime_s"] = round(sum(split.values()), 6)
+
+    def _check_invariants(self, t: int, makespan: float) -> None:
+        """Each open task on at most one route and Ω ≤ J; an input that broke one is logged and repaired."""
+        seen: set[str] = set()
+        for robot in self.live_robots():
+            route, copies = [], []
+            for task_id in robot.route:
+                (copies if task_id in seen else route).append(task_id)
+                seen.add(task_id)
+            if copies:
+                robot.route = route
+                self._violated(t, f"tasks {', '.join(copies)} were on two routes: dropped from {robot.id}'s")
+        doubled = [task_id for task_id in self.unassigned if task_id in seen]
+        if doubled:
+            self.unassigned = [task_id for task_id in self.unassigned if task_id not in seen]
+            self._violated(t, f"tasks {', '.join(doubled)} were both assigned and in the pool")
+        if self.omega > makespan + 1e-6:
+            self._violated(t, f"Omega = {self.omega:g} above the assignment's makespan J = {makespan:g}: "
+                              f"lowered to J")
+            self.omega = makespan
+
+    def _violated(self, t: int, reason: str) -> None:
+        log.error("t=%d: %s", t, reason)
+        self._log(t, "invariant_violated", reason=reason)
+
+    def _track_team(self, t: int, robots: list[Robot]) -> None:
+        """Ω bounds the optimum of the robots that can take tasks; a robot more (one back from a
+        failure or a deadlock) can lower that optimum, so Ω restarts from the reach bound."""
+        team = frozenset(r.id for r in robots)
         if self._team is not None and not team <= self._team:
             self.omega = 0.0
             self._log(t, "omega_reset", reason="robots joined the team: Omega restarts from the reach bound",
@@ -419,14 +520,15 @@ class TsotanPolicy:
         self._team = team
 
     def _drop_unreachable(self, t: int, answered: list[Robot], costs: list[np.ndarray],
-                          column: dict[str, int]) -> set[str]:
+                          column: dict[str, int], whole_team: bool) -> set[str]:
         """Robots give back tasks they can no longer reach; pool tasks nobody can reach are held
         for a later round, or rejected when nothing temporary (a deadlock, a missed reply) blocks them."""
         for robot, matrix in zip(answered, costs):
             for task_id in [task_id for task_id in robot.route if not np.isfinite(matrix[0, column[task_id]])]:
                 robot.route.remove(task_id)
                 self._unassign(task_id, t)
-        permanent = len(answered) == len(self.live_robots()) and all(r.parked_until <= t for r in answered)
+        permanent = whole_team and len(answered) == len(self.live_robots()) and \
+            all(r.parked_until <= t for r in answered)
         held = set()
         for task_id in list(self.unassigned):
             if any(np.isfinite(matrix[0, column[task_id]]) for matrix in costs):
@@ -438,26 +540,35 @@ class TsotanPolicy:
             held.add(task_id)
         return held
 
-    def _decide(self, problem: AssignmentProblem, previous: list[tuple[int, ...]],
-                initial: bool) -> tuple[AssignmentResult, str, str]:
+    def _decide(self, problem: AssignmentProblem, previous: list[tuple[int, ...]], initial: bool,
+                missing: list[str]) -> tuple[AssignmentResult, str, str]:
+        """The assignment of `problem` (the robots that answered), and why.
+
+        With robots `missing`, the problem is only part of the team's: its bounds prove nothing
+        about the team, so Ω is left as it is, and the tsotan method defers a complete reassignment."""
         params = self.params
         budget = params.solve_time_limit_s
+        partly = f" (no costs from {', '.join(missing)}: Omega kept)" if missing else ""
         if params.method == "greedy":
             self.counts["greedy"] += 1
             result = greedy_assign(problem, None if initial else previous)
             return result, "greedy", "greedy baseline appends each new task to the robot finishing first"
         if initial or params.method == "complete":
-            result = solve(problem, mu=params.mu, time_limit_s=budget, lower=None if initial else self.omega)
-            self.omega = max(self.omega, result.lower_bound) if not initial else result.lower_bound
+            result = solve(problem, mu=params.mu, time_limit_s=budget, lower=None if initial or missing else self.omega)
+            if not missing:
+                self.omega = max(self.omega, result.lower_bound) if not initial else result.lower_bound
             if not initial:
                 self.counts["complete"] += 1
             return result, "initial" if initial else "complete", (
-                "initial assignment" if initial else "complete method reoptimizes at every reassignment")
+                "initial assignment" if initial else "complete method reoptimizes at every reassignment") + partly
         partial = partial_assign(problem, previous, mu=params.mu, time_limit_s=budget)
         self.counts["partial"] += 1
         limit = params.gamma * self.omega
         if partial.makespan <= limit + 1e-9:
             return partial, "partial", f"O = {partial.makespan:g} <= gamma*Omega = {limit:g}"
+        if missing:
+            return partial, "partial", (f"O = {partial.makespan:g} > gamma*Omega = {limit:g}, complete reassignment "
+                                        f"deferred: no costs from {', '.join(missing)}")
         complete = solve(problem, mu=params.mu, time_limit_s=budget, lower=self.omega, upper=partial.makespan,
                          hint=partial.routes)
         self.counts["complete"] += 1

@@ -213,5 +213,22 @@ def mission_result(outcome: MissionOutcome) -> dict:
                           "greedy": policy.counts["greedy"]},
         "deadlocks": policy.deadlocks,
         "bounds": policy.bounds,
+        "gathers": policy.gathers.to_json(),
         "events": [event.to_json() for event in policy.events],
     }
+
+
+# Wall-clock measurements in a result: they differ between two runs that decide exactly the same.
+RESULT_TIMINGS = ("runtime_s", "initial_runtime_s", "wall_s")
+BOUND_TIMINGS = ("runtime_s", "split")
+GATHER_TIMINGS = ("total_s", "max_s")
+
+
+def without_timings(result: dict) -> dict:
+    """`result` less its wall-clock fields: what two runs of the same mission must agree on."""
+    kept = {key: value for key, value in result.items() if key not in RESULT_TIMINGS}
+    kept["bounds"] = [{key: value for key, value in bound.items() if key not in BOUND_TIMINGS}
+                      for bound in result.get("bounds", [])]
+    if "gathers" in result:
+        kept["gathers"] = {key: value for key, value in result["gathers"].items() if key not in GATHER_TIMINGS}
+    return kept

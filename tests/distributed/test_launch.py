@@ -7,18 +7,17 @@ import time
 import pytest
 
 from tsotan_dist.config import load_config
-from tsotan_dist.runner import mission_result
+from tsotan_dist.runner import mission_result, without_timings
 from tsotan_dist.simulator import simulate
 
 from launching import mission_processes, wait_for_line
 
 pytestmark = pytest.mark.zenoh
 
-TIMING = {"runtime_s", "initial_runtime_s", "wall_s"}
 
 
 def comparable(result):
-    return {k: v for k, v in result.items() if k not in TIMING | {"transport", "mission"}}
+    return {k: v for k, v in without_timings(result).items() if k not in {"transport", "mission"}}
 
 
 def test_launch_gives_the_simulators_result(launcher, endpoint, mission, small_config, tmp_path):

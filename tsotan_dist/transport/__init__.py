@@ -8,7 +8,7 @@ import importlib
 
 _HOMES = {
     "AioBridge": "aio",
-    "GatherReport": "gather", "ZenohCostSource": "gather",
+    "GatherBudget": "gather", "GatherReport": "gather", "ZenohCostSource": "gather",
     "Presence": "liveliness", "declare_presence": "liveliness",
     "CoordinatorBus": "mission_bus",
     "DEFAULT_ENDPOINT": "sessions", "SessionOptions": "sessions", "client_config": "sessions",

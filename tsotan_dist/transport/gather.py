@@ -2,10 +2,17 @@
 
 One get on ``agents/*/cost`` (every queryable, no consolidation) carries the
 `CostRequest`; each asked robot replies with its matrix, computed on its own
-graph. The gather ends at the timeout or as soon as every *expected live*
-robot replied (a robot in the request whose liveliness token is up). A dead
+graph. The gather ends as soon as every *expected live* robot replied (a
+robot in the request whose liveliness token is up), or at its budget. A dead
 robot's queryable is gone at once, so the get does not wait for it; a hung
-one is waited for until the timeout (or until its lease expires).
+one is waited for until the budget runs out (or until its lease expires).
+
+The budget scales with the work asked (`GatherBudget`): a robot answers with
+one shortest-path search per task it has not met before, so a request of M
+tasks to N robots sharing W cores may take M·N/W searches before the last
+reply. A robot still silent at the budget is *missing* from the gather: the
+policy keeps its route as it is (tsotan_dist/policy.py says why that keeps
+Ω a proof), and the gather says so at WARNING.
 
 Replies are validated: from a robot that was asked, for this round, of shape
 (M+1)x(M+1), entries >= 0 or inf. A reply that fails is dropped and counted.
@@ -15,6 +22,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import os
 import time
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -41,24 +49,62 @@ class GatherReport:
     replied: frozenset[str]
     rejected: tuple[str, ...] = field(default=())   # one reason per bad reply
     elapsed_s: float = 0.0
+    budget_s: float = 0.0
 
     @property
     def missing(self) -> frozenset[str]:
         return self.expected - self.replied
 
 
+# One breadth-first search costs about 1.2e-7 s per map cell on an idle core here (64x64: 0.5 ms);
+# four times that leaves room for a loaded machine and for encoding the replies.
+SECONDS_PER_CELL_SEARCH = 5e-7
+
+
+@dataclass(frozen=True)
+class GatherBudget:
+    """How long one gather waits: `base_s`, plus the searches the request may cost the robots.
+
+    `cells` is the map's cell count (a search's size), `workers` the cores the
+    asked robots share (this machine's, as for a local launch)."""
+
+    base_s: float = 1.0
+    cells: int = 0
+    workers: int = os.cpu_count() or 1
+    seconds_per_cell_search: float = SECONDS_PER_CELL_SEARCH
+
+    def __post_init__(self) -> None:
+        if not self.base_s > 0:
+            raise ValueError(f"the gather's base timeout must be positive, got {self.base_s!r}")
+        if self.cells < 0 or self.workers < 1 or self.seconds_per_cell_search < 0:
+            raise ValueError("cells and seconds_per_cell_search must be >= 0 and workers >= 1")
+
+    def seconds(self, tasks: int, robots: int) -> float:
+        searches = tasks * robots / self.workers
+        return self.base_s + self.seconds_per_cell_search * self.cells * searches
+
+
 class ZenohCostSource:
-    """A `CostSource` over Zenoh; `gather` blocks (use it from a worker thread), `gather_async` does not."""
+    """A `CostSource` over Zenoh; `gather` blocks (use it from a worker thread), `gather_async` does not.
+
+    `timeout_s` alone is a fixed wait; with `budget`, the wait is `budget.seconds` of the request."""
 
     def __init__(self, session: zenoh.Session, keys: MissionKeys, presence: Presence | None = None,
-                 timeout_s: float = 1.0) -> None:
+                 timeout_s: float = 1.0, budget: GatherBudget | None = None) -> None:
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
         self.session = session
         self.keys = keys
         self.presence = presence
-        self.timeout_s = timeout_s
+        self.budget = budget or GatherBudget(base_s=timeout_s, seconds_per_cell_search=0.0)
         self.last_report: GatherReport | None = None
+
+    @property
+    def timeout_s(self) -> float:
+        return self.budget.base_s
+
+    def budget_s(self, request: CostRequest) -> float:
+        return self.budget.seconds(len(request.tasks), len(request.starts))
 
     def expected(self, request: CostRequest) -> frozenset[str]:
         """The robots whose reply ends the gather early: asked, and alive if presence is tracked."""
@@ -70,19 +116,23 @@ class ZenohCostSource:
         expected = self.expected(request)
         matrices: dict[str, np.ndarray] = {}
         rejected: list[str] = []
+        budget_s = self.budget_s(request)
         if expected:
             replies = self.session.get(self.keys.all_costs, payload=CostQuery(request).encode(),
                                        encoding=zenoh.Encoding(MSGPACK), target=zenoh.QueryTarget.ALL,
-                                       consolidation=zenoh.ConsolidationMode.NONE, timeout=self.timeout_s)
+                                       consolidation=zenoh.ConsolidationMode.NONE, timeout=budget_s)
             for reply in replies:
                 self._take(reply, request, matrices, rejected)
                 if expected <= matrices.keys():
                     break
         report = GatherReport(request.round, expected, frozenset(matrices), tuple(rejected),
-                              time.perf_counter() - began)
+                              time.perf_counter() - began, budget_s)
         self.last_report = report
-        if report.missing or rejected:
-            log.info("gather round %d: missing %s, rejected %s", request.round, sorted(report.missing), rejected)
+        if report.missing:
+            log.warning("gather round %d: no reply from %s within %.1f s (their routes are kept)%s", request.round,
+                        ", ".join(sorted(report.missing)), budget_s, f"; rejected {rejected}" if rejected else "")
+        elif rejected:
+            log.info("gather round %d: rejected %s", request.round, rejected)
         return matrices
 
     async def gather_async(self, request: CostRequest) -> dict[str, np.ndarray]:
