@@ -51,6 +51,7 @@ from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix  # noq
 from tsotan_dist.generators import generate  # noqa: E402
 from tsotan_dist.graphs import RobotGraph, RobotSpec  # noqa: E402
 from tsotan_dist.keys import MissionKeys  # noqa: E402
+from tsotan_dist.runner import without_timings  # noqa: E402
 from tsotan_dist.transport import Presence, ZenohCostSource, hub_config, open_session  # noqa: E402
 
 MAP = dict(family="random", width=50, height=50, obstacle_density=0.2)
@@ -160,7 +161,7 @@ def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: in
     return results
 
 
-TIMING = {"runtime_s", "initial_runtime_s", "wall_s", "transport", "mission"}
+NOT_COMPARED = {"transport", "mission"}   # besides the timings
 
 
 def bench_mission(configs: list[str], repeat: int, seed: int) -> dict:
@@ -186,8 +187,8 @@ def bench_mission(configs: list[str], repeat: int, seed: int) -> dict:
                                 str(simulated_path)], check=True, cwd=REPO, stdout=subprocess.DEVNULL)
                 launched = json.loads(launched_path.read_text())
                 simulated = json.loads(simulated_path.read_text())
-            same = ({k: v for k, v in launched.items() if k not in TIMING}
-                    == {k: v for k, v in simulated.items() if k not in TIMING})
+            same = ({k: v for k, v in without_timings(launched).items() if k not in NOT_COMPARED}
+                    == {k: v for k, v in without_timings(simulated).items() if k not in NOT_COMPARED})
             rows.append({"launch_wall_s": launch_wall, "loop_distributed_s": launched["wall_s"],
                          "loop_in_process_s": simulated["wall_s"], "same_result": same,
                          "makespan": launched["makespan"]})

@@ -469,7 +469,7 @@ class TsotanPolicy:
         self._check_invariants(t, makespan)
         entry = {"t": t, "omega": round(float(self.omega), 6), "assignment_makespan": round(makespan, 6),
                  "decision": decision, "reason": reason, "missing": missing,
-                 "split": {"gather_s": round(gather_s, 6), "solve_s": round(solve_s, 6)}}
+                 "split": {"gather": round(gather_s, 6), "solve": round(solve_s, 6)}}
         self.bounds.append(entry)
         self._log(t, "assignment", decision=decision, reason=reason, makespan=makespan,
                   omega=float(self.omega), routes={r.id: list(r.route) for r in answered})
@@ -482,7 +482,7 @@ class TsotanPolicy:
         if entry is None:
             return
         split = entry["split"]
-        split["plan_s"] = round(plan_s, 6)
+        split["plan"] = round(plan_s, 6)
         entry["runtime_s"] = round(sum(split.values()), 6)
 
     def _check_invariants(self, t: int, makespan: float) -> None:

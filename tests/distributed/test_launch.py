@@ -7,10 +7,11 @@ import time
 import pytest
 
 from tsotan_dist.config import load_config
+from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result, without_timings
 from tsotan_dist.simulator import simulate
 
-from launching import mission_processes, wait_for_line
+from launching import REPO, mission_processes, wait_for_line
 
 pytestmark = pytest.mark.zenoh
 
@@ -69,3 +70,36 @@ def test_outside_tasks_are_accepted_or_rejected(launcher, endpoint, mission, sma
     result = json.loads(out.read_text())
     task = next(t for t in result["tasks"] if t["id"] == "ext-free")
     assert task["status"] == "completed" and task["cell"] == list(free)
+
+
+FLEET = REPO / "configs" / "fleet-50-random-64.toml"
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.skipif(not (REPO.parent / "shared" / "benchmarks" / "movingai").is_dir(),
+                    reason="the MovingAI maps are read from ../shared/benchmarks beside the checkout")
+def test_a_launched_50_robot_fleet_decides_what_the_simulator_does(launcher, endpoint, mission, tmp_path):
+    """Issue 16's fleet (50 robots, 100 + 200 tasks on random-64-64-20) at tick_s = 0: every reply is waited
+    for within a budget that grows with the work asked, so the launch decides exactly what the simulator
+    does; a reply that still missed its budget (a starved machine) must show in the result, and the
+    mission must stay complete, safe, and within 5 % of the simulated makespan."""
+    config = tmp_path / "fleet.toml"
+    config.write_text(FLEET.read_text().replace("../../shared", str(REPO.parent / "shared"))
+                      .replace("tick_s = 0.3", "tick_s = 0.0"))
+    out = tmp_path / "launched.json"
+    process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
+                       stderr_to_file=True)
+    process.communicate(timeout=880)
+    assert process.returncode == 0, process.stderr_path.read_text()[-3000:]
+    launched = json.loads(out.read_text())
+    simulated = mission_result(simulate(load_config(config)))
+    assert launched["completed"] and all(task["status"] == "completed" for task in launched["tasks"])
+    assert executed_path_violations(launched) == []
+    assert not [e for e in launched["events"] if e["type"] == "invariant_violated"]
+    assert all(b["omega"] <= b["assignment_makespan"] + 1e-6 for b in launched["bounds"])
+    if launched["gathers"]["missing_replies"] == 0:
+        assert comparable(launched) == comparable(simulated)
+    else:
+        assert [e for e in launched["events"] if e["type"] == "costs_missing"]
+        assert abs(launched["makespan"] / simulated["makespan"] - 1) <= 0.05
