@@ -437,7 +437,7 @@ class TsotanPolicy:
             return None
         costs = [np.asarray(matrices[r.id], dtype=float) for r in answered]
         column = {task_id: k + 1 for k, task_id in enumerate(order)}
-        held = self._drop_unreachable(t, answered, costs, column, whole_team=not missing)
+        held = self._drop_unreachable(t, answered, costs, column)
         # A robot that did not answer keeps its tasks: they are not in this round's problem.
         kept = {task_id for robot in robots if robot.id in missing for task_id in robot.route}
         tasks = [task_id for task_id in order if task_id not in held and task_id not in kept]
@@ -520,15 +520,14 @@ class TsotanPolicy:
         self._team = team
 
     def _drop_unreachable(self, t: int, answered: list[Robot], costs: list[np.ndarray],
-                          column: dict[str, int], whole_team: bool) -> set[str]:
+                          column: dict[str, int]) -> set[str]:
         """Robots give back tasks they can no longer reach; pool tasks nobody can reach are held
         for a later round, or rejected when nothing temporary (a deadlock, a missed reply) blocks them."""
         for robot, matrix in zip(answered, costs):
             for task_id in [task_id for task_id in robot.route if not np.isfinite(matrix[0, column[task_id]])]:
                 robot.route.remove(task_id)
                 self._unassign(task_id, t)
-        permanent = whole_team and len(answered) == len(self.live_robots()) and \
-            all(r.parked_until <= t for r in answered)
+        permanent = len(answered) == len(self.live_robots()) and all(r.parked_until <= t for r in answered)
         held = set()
         for task_id in list(self.unassigned):
             if any(np.isfinite(matrix[0, column[task_id]]) for matrix in costs):
