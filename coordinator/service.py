@@ -30,6 +30,7 @@ from tsotan_dist.keys import MissionKeys
 from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import Plan
+from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
                                    SubmissionService, ZenohCostSource, hub_config, open_session)
@@ -79,8 +80,19 @@ class StaticReach:
 
 
 def progress_line(snapshot: dict) -> str:
+    late = f"  late ticks {snapshot['late_ticks']}" if "late_ticks" in snapshot else ""
     return (f"t={snapshot['t']:>4}  done {snapshot['done']}  pending {snapshot['pending']}  "
-            f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}")
+            f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}{late}")
+
+
+def decisions_ahead(setup: MissionSetup) -> ThreadedDecisions | None:
+    """Decisions beside execution when the clock is a wall clock (mission.decisions, docs/realtime.md)."""
+    mission = setup.mission
+    if mission.decisions == "lockstep" or (mission.decisions == "auto" and mission.tick_s == 0):
+        return None
+    if mission.tick_s == 0:
+        raise CoordinatorError('mission.decisions = "ahead" needs mission.tick_s > 0 in a launched mission')
+    return ThreadedDecisions(mission.tick_s)
 
 
 def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = CoordinatorOptions(),
@@ -170,7 +182,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                 if options.progress:
                     print(progress_line(snapshot), file=sys.stderr, flush=True)
 
-            outcome = run_mission(setup, policy, world, on_progress, journal=journal, resume=resume)
+            outcome = run_mission(setup, policy, world, on_progress, journal=journal, resume=resume,
+                                  ahead=decisions_ahead(setup))
             world.sync(policy, outcome.end_t)
             world.publish_status(policy, outcome.end_t)
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)

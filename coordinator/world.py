@@ -74,6 +74,7 @@ class ZenohWorld:
         self._stop_reason: str | None = None
         self._stop_lock = threading.Lock()
         self._next_tick_at: float | None = None
+        self._lateness_s = 0.0                      # the most a tick went out behind its schedule
         self._down_since: dict[str, int] = {}       # failed robot -> the timestep it was declared failed
         self._silent: set[str] = set()              # token up but no report within a step timeout
         self._refused: queue.Queue[TaskReply] = queue.Queue()
@@ -129,8 +130,11 @@ class ZenohWorld:
             self._open_tasks = len(policy.open_tasks)
         if self.tick_s > 0:
             now = time.monotonic()
-            self._next_tick_at = max(self._next_tick_at or now, now - self.tick_s) + self.tick_s
+            due = now if self._next_tick_at is None else self._next_tick_at + self.tick_s
+            # A tick that goes out late does not make the next ones hurry to catch up.
+            self._next_tick_at = max(due, now)
             time.sleep(max(0.0, self._next_tick_at - now))
+            self._lateness_s = max(self._lateness_s, time.monotonic() - due)
         self.bus.tick(t)
         reported = self._wait_reports(t, set(planned))
         alive = self.presence.alive
@@ -159,6 +163,9 @@ class ZenohWorld:
     def interrupted(self) -> str | None:
         with self._stop_lock:
             return self._stop_reason
+
+    def tick_lateness_s(self) -> float:
+        return self._lateness_s
 
     # -- the coordinator's side ---------------------------------------------------------------
     @property

@@ -18,6 +18,7 @@ from .generators import FAMILIES
 
 METHODS = ("tsotan", "complete", "greedy")
 PLANNERS = ("pbs", "cbs")
+DECISIONS = ("auto", "lockstep", "ahead")
 
 
 class ConfigError(ValueError):
@@ -134,6 +135,9 @@ class MissionConfig:
     max_timesteps: int = 5000
     planning_costs_time: bool = False   # planning time halts the robots for ceil(runtime / step_s) timesteps
     step_s: float = 0.1                 # wall seconds per timestep charged for planning when planning_costs_time
+    # "lockstep": the mission waits for each window-end decision; "ahead": it is made while the robots move
+    # (tsotan_dist/realtime.py); "auto": ahead when launched with tick_s > 0, lockstep otherwise.
+    decisions: str = "auto"
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and self.name != "", "mission.name must be a non-empty string")
@@ -141,6 +145,10 @@ class MissionConfig:
         _check(_integer(self.max_timesteps) and self.max_timesteps >= 1, "mission.max_timesteps must be an integer >= 1")
         _check(isinstance(self.planning_costs_time, bool), "mission.planning_costs_time must be true or false")
         _check(_number(self.step_s) and self.step_s > 0, f"mission.step_s must be > 0, got {self.step_s!r}")
+        _check(self.decisions in DECISIONS,
+               f"mission.decisions must be one of {', '.join(DECISIONS)}, got {self.decisions!r}")
+        _check(not (self.decisions == "ahead" and self.planning_costs_time),
+               "mission.planning_costs_time halts the robots for each decision; it cannot go with decisions = \"ahead\"")
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ task's later copies are dropped; Ω is lowered to J) instead of failing.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import logging
 import time
@@ -284,6 +285,55 @@ class TsotanPolicy:
             offset = t - robot.plan_t
             robot.plan = robot.plan[:offset + 1] + [self.planned_cell(robot.id, t)] * steps + robot.plan[offset + 1:]
         self.window_start += steps
+
+    def stand_still(self, t: int) -> None:
+        """Every live robot stays where it stands at t until its next plan (a still fleet never collides)."""
+        for robot in self.live_robots():
+            if robot.plan != [robot.cell]:     # a one-cell plan already keeps it there for good
+                robot.plan, robot.plan_t = [robot.cell], t
+
+    # -- deciding ahead (tsotan_dist/realtime.py) ---------------------------------------------
+    def fork(self) -> TsotanPolicy:
+        """A copy that can decide on its own while this policy goes on taking in timesteps.
+
+        It shares what does not change between decisions (parameters, map, cost source,
+        planner, the robots' graphs); everything a decision changes is its own."""
+        twin = copy.copy(self)
+        twin.robots = {robot_id: dataclasses.replace(robot, path=list(robot.path), route=list(robot.route),
+                                                     plan=list(robot.plan))
+                       for robot_id, robot in self.robots.items()}
+        twin.tasks = {task_id: dataclasses.replace(task) for task_id, task in self.tasks.items()}
+        twin.unassigned = list(self.unassigned)
+        twin.bounds, twin.events = list(self.bounds), list(self.events)
+        twin.counts, twin.gathers = dict(self.counts), dataclasses.replace(self.gathers)
+        twin.detector = DeadlockDetector(patience_windows=self.params.deadlock_patience)
+        twin.detector.restore(self.detector.state())
+        return twin
+
+    def adopt(self, decided: TsotanPolicy, events_from: int, shift: int = 0) -> None:
+        """Take the decision `decided` (a `fork` of this policy) made, `shift` timesteps after the
+        timestep it was made for, during which every robot stood still.
+
+        The fork's own events from index `events_from` on (its decision's) are appended; tasks
+        released here after the fork joined the pool and stay there, for the next decision."""
+        self.omega, self.round, self.deadlocks = decided.omega, decided.round, decided.deadlocks
+        self.window_start = decided.window_start + shift
+        self.counts, self.gathers, self._team = dict(decided.counts), decided.gathers, decided._team
+        self.runtime_s = decided.runtime_s
+        self.detector.restore(decided.detector.state())
+        self.bounds.extend(decided.bounds[len(self.bounds):])
+        self.events.extend(decided.events[events_from:])
+        for task_id, task in decided.tasks.items():
+            mine = self.tasks[task_id]
+            mine.status, mine.robot, mine.reason = task.status, task.robot, task.reason
+            mine.completed_at, mine.completed_by = task.completed_at, task.completed_by
+        self.unassigned = list(decided.unassigned) + [task_id for task_id in self.unassigned
+                                                      if task_id not in decided.tasks]
+        for robot_id, robot in decided.robots.items():
+            mine = self.robots[robot_id]
+            mine.route, mine.plan, mine.plan_t = list(robot.route), list(robot.plan), robot.plan_t + shift
+            mine.parked_until = robot.parked_until + shift if robot.parked_until >= 0 else robot.parked_until
+            mine.watched = robot.watched
 
     # -- journaling (coordinator crash recovery) ---------------------------------------------
     def checkpoint_state(self) -> dict:

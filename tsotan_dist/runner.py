@@ -16,6 +16,7 @@ from typing import Callable, Protocol
 from .coords import Coord
 from .mission import MissionSetup, TaskRelease
 from .policy import TsotanPolicy
+from .realtime import AheadDecisions, DecisionRunner
 
 RESULT_SCHEMA = "tsotan.result/1"
 
@@ -43,6 +44,10 @@ class World(Protocol):
 
     def interrupted(self) -> str | None:
         """Why the mission must stop now (e.g. a signal), or None to go on."""
+        ...
+
+    def tick_lateness_s(self) -> float:
+        """The largest delay of a tick behind its wall-clock schedule so far (0 without a wall clock)."""
         ...
 
 
@@ -99,6 +104,7 @@ class MissionOutcome:
     stopped: str | None              # None when every task was done; otherwise why the mission stopped
     wall_s: float
     progress: list[dict] = field(default_factory=list)
+    clock: dict = field(default_factory=dict)    # tick_s, ticks, late_ticks, max_tick_lateness_s
 
 
 ProgressHook = Callable[[dict], None]
@@ -106,24 +112,38 @@ ProgressHook = Callable[[dict], None]
 
 def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
                 on_progress: ProgressHook | None = None, *, journal: MissionJournal | None = None,
-                resume: ResumePoint | None = None) -> MissionOutcome:
-    """Run the mission to its end; with `resume`, continue a `policy` restored from a journal."""
+                resume: ResumePoint | None = None, ahead: DecisionRunner | None = None) -> MissionOutcome:
+    """Run the mission to its end; with `resume`, continue a `policy` restored from a journal.
+
+    Window-end decisions stop the mission while they run (lockstep), or with `ahead` they are made
+    beside execution (tsotan_dist/realtime.py)."""
     params, mission = setup.params, setup.mission
     wall_start = time.perf_counter()
+    decider = AheadDecisions(policy, ahead) if ahead is not None else None
 
     def advance(t: int, cells: dict[str, Coord], back: dict[str, Coord], replan: bool) -> None:
         step = StepInputs(t, cells, tuple(world.releases(t)), tuple(world.failures(t)), {**world.rejoins(t), **back})
         if journal is not None:
             journal.record_step(step)
         apply_step(policy, step)
-        if replan or step.lost or step.back or policy.window_due(t):
+        urgent = bool(replan or step.lost or step.back)
+        if decider is not None:
+            decided = decider.after_step(t, step.cells, urgent)
+        elif urgent or policy.window_due(t):
             spent = policy.end_window(t)
             if mission.planning_costs_time:
                 policy.hold(t, math.ceil(spent / mission.step_s))
+            decided = True
+        else:
+            decided = False
+        if decided:
             if journal is not None:
                 journal.record_window(policy, t)
             if on_progress is not None:
-                on_progress(progress_snapshot(policy, t))
+                snapshot = progress_snapshot(policy, t)
+                if decider is not None:
+                    snapshot["late_ticks"] = decider.late_ticks
+                on_progress(snapshot)
 
     if resume is None:
         t = 0
@@ -154,7 +174,9 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
         planned = {r.id: policy.planned_cell(r.id, t + 1) for r in policy.live_robots()}
         t += 1
         advance(t, world.step(t, planned, policy), {}, replan=False)
-    return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start)
+    clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
+             "max_tick_lateness_s": round(world.tick_lateness_s(), 6)}
+    return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start, clock=clock)
 
 
 def progress_snapshot(policy: TsotanPolicy, t: int) -> dict:
@@ -214,6 +236,7 @@ def mission_result(outcome: MissionOutcome) -> dict:
         "deadlocks": policy.deadlocks,
         "bounds": policy.bounds,
         "gathers": policy.gathers.to_json(),
+        "clock": outcome.clock,
         "events": [event.to_json() for event in policy.events],
     }
 
@@ -222,6 +245,7 @@ def mission_result(outcome: MissionOutcome) -> dict:
 RESULT_TIMINGS = ("runtime_s", "initial_runtime_s", "wall_s")
 BOUND_TIMINGS = ("runtime_s", "split")
 GATHER_TIMINGS = ("total_s", "max_s")
+CLOCK_TIMINGS = ("max_tick_lateness_s",)
 
 
 def without_timings(result: dict) -> dict:
@@ -231,4 +255,6 @@ def without_timings(result: dict) -> dict:
                       for bound in result.get("bounds", [])]
     if "gathers" in result:
         kept["gathers"] = {key: value for key, value in result["gathers"].items() if key not in GATHER_TIMINGS}
+    if "clock" in result:
+        kept["clock"] = {key: value for key, value in result["clock"].items() if key not in CLOCK_TIMINGS}
     return kept

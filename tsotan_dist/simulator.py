@@ -10,6 +10,7 @@ from .cost_source import LocalCostSource
 from .graphs import RobotGraph
 from .mission import MissionSetup, TaskRelease, build_mission
 from .policy import TsotanPolicy
+from .realtime import ChargedDecisions
 from .runner import MissionOutcome, ProgressHook, run_mission
 
 
@@ -50,9 +51,14 @@ class SimulatedWorld:
     def interrupted(self) -> str | None:
         return None
 
+    def tick_lateness_s(self) -> float:
+        return 0.0
+
 
 def simulate(spec: MissionSpec, seed: int | None = None, on_progress: ProgressHook | None = None) -> MissionOutcome:
     setup = build_mission(spec, seed)
     graphs = {robot.id: RobotGraph.for_robot(setup.grid, robot) for robot in setup.robots}
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs))
-    return run_mission(setup, policy, SimulatedWorld(setup), on_progress)
+    # Deciding ahead, a decision's wall time costs ticks of step_s while the robots follow the plan in force.
+    ahead = ChargedDecisions(setup.mission.step_s) if setup.mission.decisions == "ahead" else None
+    return run_mission(setup, policy, SimulatedWorld(setup), on_progress, ahead=ahead)

@@ -1,0 +1,206 @@
+"""Decisions beside execution: the fleet keeps moving while the next window is decided.
+
+In lockstep (the default without a wall clock) the mission stops at each
+window end while the policy decides. Deciding *ahead* instead, the decision
+for the window that starts at t' (the current window's end) is computed while
+the robots execute the plan in force: a `fork` of the policy is advanced along
+that plan to t' — the plan is collision-free and checked for h ≥ T_e
+timesteps, so the state at t' is known — and decides there, in the
+background (`ThreadedDecisions`), or at once with its wall time charged in
+timesteps (`ChargedDecisions`, the simulator's model of it). It starts as
+late as it can while still finishing in time — 1.5 times the longest of
+the last few decisions, in ticks, plus one, at most T_e before t' — so that
+it sees as many of the tasks released meanwhile as it can.
+
+At t' the decision is spliced in if the robots are where it assumed (every
+report on plan, nobody lost or back). A decision not ready by t', or made
+from a state that did not come true, leaves every robot standing where it is
+at t' (a fleet standing still is always collision-free) until one made from
+the real state is ready: those are **late ticks**. A robot lost or back
+holds the fleet at once, as its plan may assume the lost robot moving, and a
+decision from the real state is made.
+
+Why Ω stays a proof. The fork's Ω is a bound for the state it decided from.
+When it is spliced in at t', the real state is that state plus the tasks
+released since the fork was made; more tasks never lower the optimum, so Ω
+still bounds it. When it is spliced in k ticks late, the fleet stood still
+for those k ticks: the state is the same one (plus new tasks), so Ω holds
+without subtracting k, and the next window's Ω − T_e counts from the splice.
+Tasks released after the fork was made join the pool and the next decision.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from dataclasses import dataclass
+from typing import Protocol
+
+from .coords import Coord
+from .policy import TsotanPolicy
+
+
+class DecisionRunner(Protocol):
+    """Where a forked decision runs; `tick_s` converts its runtime into ticks for the lead."""
+
+    tick_s: float
+
+    def start(self, t: int, decide) -> None:
+        """Run `decide()` (it returns its computation time) for a decision started at tick t."""
+        ...
+
+    def ready(self, t: int) -> bool:
+        """Whether the decision started last is finished by tick t."""
+        ...
+
+    def wait(self) -> None:
+        """Block until the decision started last is finished."""
+        ...
+
+
+class ThreadedDecisions:
+    """The decision runs in a thread of its own while the mission loop goes on ticking."""
+
+    def __init__(self, tick_s: float) -> None:
+        if not tick_s > 0:
+            raise ValueError(f"deciding ahead in real time needs tick_s > 0, got {tick_s!r}")
+        self.tick_s = tick_s
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
+
+    def start(self, t: int, decide) -> None:
+        def run() -> None:
+            try:
+                decide()
+            except BaseException as error:   # noqa: BLE001 - re-raised in the mission loop by wait/ready
+                self._error = error
+        self._thread = threading.Thread(target=run, name=f"decision@{t}", daemon=True)
+        self._thread.start()
+
+    def ready(self, t: int) -> bool:
+        done = self._thread is None or not self._thread.is_alive()
+        if done:
+            self._raise()
+        return done
+
+    def wait(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+        self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+
+class ChargedDecisions:
+    """The simulator's model: the decision runs at once, and is ready ceil(runtime / step_s) ticks later."""
+
+    def __init__(self, step_s: float) -> None:
+        if not step_s > 0:
+            raise ValueError(f"step_s must be > 0, got {step_s!r}")
+        self.tick_s = step_s
+        self._ready_at = -1
+
+    def start(self, t: int, decide) -> None:
+        self._ready_at = t + math.ceil(decide() / self.tick_s)
+
+    def ready(self, t: int) -> bool:
+        return t >= self._ready_at
+
+    def wait(self) -> None:
+        return None
+
+
+RUNTIMES_KEPT = 8      # decisions the lead is sized on
+
+
+@dataclass
+class _Pending:
+    fork: TsotanPolicy
+    target: int            # the timestep it decides for
+    events_from: int       # the fork's events from here on are its decision's
+    valid: bool = True     # every robot did what the fork assumed
+    spent_s: float = 0.0
+
+
+class AheadDecisions:
+    """Drives the policy's window-end decisions ahead of time (see the module docstring)."""
+
+    def __init__(self, policy: TsotanPolicy, runner: DecisionRunner) -> None:
+        self.policy = policy
+        self.runner = runner
+        self.pending: _Pending | None = None
+        self.late_ticks = 0
+        self.decisions = 0
+        self._runtimes_s: deque[float] = deque(maxlen=RUNTIMES_KEPT)
+
+    @property
+    def horizon(self) -> int:
+        return self.policy.params.execution_horizon
+
+    def lead(self) -> int:
+        """How many ticks before the window's end a decision starts: the longest of the last few
+        decisions, with half of it again and a tick to spare (decisions grow with the open tasks)."""
+        longest = max(self._runtimes_s, default=0.0)
+        ticks = math.ceil(1.5 * longest / self.runner.tick_s) + 1
+        return max(1, min(self.horizon, ticks))
+
+    def after_step(self, t: int, cells: dict[str, Coord], urgent: bool) -> bool:
+        """Called once the policy took in timestep t; returns True when a decision was spliced in."""
+        policy = self.policy
+        pending = self.pending
+        if pending is not None:
+            # Where the fork assumed each robot: along the plan in force, then standing still.
+            predicted = {robot.id: robot.path[t] if t < len(robot.path) else robot.cell
+                         for robot in pending.fork.live_robots()}
+            if urgent or any(predicted.get(robot_id) != cell for robot_id, cell in cells.items()):
+                pending.valid = False
+        if urgent:
+            # The plan in force may assume a robot that is gone: everybody stands still from now on.
+            if pending is not None:
+                pending.target = min(pending.target, t)
+                pending.valid = False
+            else:
+                self._start(t, t)
+        pending = self.pending
+        if pending is None:
+            target = policy.window_start + self.horizon
+            if t >= target - self.lead():
+                self._start(t, max(target, t))
+            pending = self.pending
+        if pending is None or t < pending.target:
+            return False
+        if not self.runner.ready(t):
+            self._hold(t)
+            return False
+        if not pending.valid:
+            self.runner.wait()
+            self.pending = None
+            self._start(t, t)          # from the real state, which is now the state at t
+            return self.after_step(t, cells, urgent=False)
+        self.pending = None
+        policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
+        self._runtimes_s.append(pending.spent_s)
+        self.decisions += 1
+        return True
+
+    def _start(self, t: int, target: int) -> None:
+        fork = self.policy.fork()
+        # Advance the fork along the plan in force to the timestep it decides for.
+        for step in range(t + 1, target + 1):
+            fork.observe(step, {robot.id: fork.planned_cell(robot.id, step) for robot in fork.live_robots()})
+        pending = _Pending(fork, target, len(fork.events))
+
+        def decide() -> float:
+            pending.spent_s = fork.end_window(target)
+            return pending.spent_s
+
+        self.pending = pending
+        self.runner.start(t, decide)
+
+    def _hold(self, t: int) -> None:
+        self.policy.stand_still(t)
+        self.late_ticks += 1
