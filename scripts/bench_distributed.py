@@ -27,6 +27,17 @@ total wall time (start-up included) and the mission loop's wall time in both
 paper config; default ``tsotan launch`` <= 60 s wall including start-up.
 
     python scripts/bench_distributed.py --part mission [--configs default configs/paper-random.toml] [--repeat 3]
+
+``--part realtime``: launched missions on a wall clock with decisions made
+ahead (tsotan_dist/realtime.py): 20 robots x (40 + 100) tasks at tick_s = 0.2
+and 50 x (100 + 200) at 0.5 on random-64-64-20, the paper's setup at 0.1. Per
+mission: late ticks, tick jitter as an observer client on the hub sees it
+(|interval - tick_s|, p99 and max), the mission loop's wall time against
+makespan x tick_s, start-up, and the makespan against lockstep ``simulate``.
+Targets: 0 late ticks and jitter p99 <= 20 ms at 20 robots, late ticks <= 1 %
+and makespan within 3 % of lockstep at 50, 0 late ticks on the paper setup.
+
+    python scripts/bench_distributed.py --part realtime [--cases 20x140@0.2 50x300@0.5 paper@0.1]
 """
 
 from __future__ import annotations
@@ -204,9 +215,91 @@ def bench_mission(configs: list[str], repeat: int, seed: int) -> dict:
     return results
 
 
+REALTIME_CASES = {
+    # name: (robots, initial, queued, map, tick_s); maps from ../shared/benchmarks/movingai beside the checkout
+    "20x140@0.2": (20, 40, 100, "random-64-64-20.map", 0.2),
+    "50x300@0.5": (50, 100, 200, "random-64-64-20.map", 0.5),
+    "paper@0.1": (6, 10, 20, None, 0.1),
+}
+
+
+def _realtime_config(folder: Path, name: str, seed: int) -> Path:
+    robots, initial, queued, map_file, tick_s = REALTIME_CASES[name]
+    where = (f'file = "{REPO.parent / "shared" / "benchmarks" / "movingai" / map_file}"' if map_file else
+             'generator = "random"\nwidth = 50\nheight = 50\nobstacle_density = 0.2\nseed = 1')
+    probability = 1.0 if map_file else 0.25
+    config = folder / f"{name.replace('@', '-')}.toml"
+    config.write_text(f"seed = {seed}\n[map]\n{where}\n[robots]\ncount = {robots}\n[tasks]\ninitial = {initial}\n"
+                      f"queued = {queued}\nprobability = {probability}\n[mission]\ntick_s = {tick_s}\n"
+                      f"[tsotan]\ngamma = 1.5\n")
+    return config
+
+
+def bench_realtime(cases: list[str], seed: int) -> dict:
+    """Launched missions on a wall clock, decisions made ahead: late ticks, tick jitter seen by an
+    observer on the hub, wall time against makespan x tick_s, makespan against lockstep simulate."""
+    import tempfile
+    import uuid
+
+    import zenoh
+
+    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_guarded
+
+    tsotan = [sys.executable, "-m", "tsotan_dist"]
+    results = {}
+    for name in cases:
+        tick_s = REALTIME_CASES[name][4]
+        with tempfile.TemporaryDirectory() as scratch:
+            folder = Path(scratch)
+            config = _realtime_config(folder, name, seed)
+            endpoint = f"tcp/127.0.0.1:{_free_port()}"
+            mission = f"rt-{uuid.uuid4().hex[:8]}"
+            out, simulated_out = folder / "launch.json", folder / "simulate.json"
+            began = time.perf_counter()
+            launch = subprocess.Popen([*tsotan, "launch", str(config), "--mission", mission, "--listen", endpoint,
+                                       "--out", str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
+                                      stderr=subprocess.DEVNULL)
+            arrivals: list[float] = []
+            observer = None
+            while observer is None and launch.poll() is None:
+                try:
+                    observer = open_guarded(client_config([endpoint], SessionOptions(connect_timeout_ms=500)))
+                except zenoh.ZError:
+                    time.sleep(0.2)
+            if observer is not None:
+                observer.declare_subscriber(MissionKeys(mission).clock, lambda _sample: arrivals.append(time.monotonic()))
+            launch.wait()
+            launch_wall = time.perf_counter() - began
+            if observer is not None:
+                observer.close()
+            subprocess.run([*tsotan, "simulate", str(config), "--quiet", "--out", str(simulated_out)], check=True,
+                           cwd=REPO, stdout=subprocess.DEVNULL)
+            launched, simulated = json.loads(out.read_text()), json.loads(simulated_out.read_text())
+        intervals = np.diff(arrivals[1:]) if len(arrivals) > 2 else np.array([0.0])
+        jitter = np.abs(intervals - tick_s)
+        clock = launched["clock"]
+        ideal = launched["makespan"] * tick_s
+        row = {"robots": REALTIME_CASES[name][0], "tick_s": tick_s, "completed": launched["completed"],
+               "makespan": launched["makespan"], "lockstep_makespan": simulated["makespan"],
+               "ticks": clock["ticks"], "late_ticks": clock["late_ticks"],
+               "late_share": clock["late_ticks"] / max(clock["ticks"], 1),
+               "max_tick_lateness_s": clock["max_tick_lateness_s"],
+               "jitter_p99_ms": float(1000 * np.percentile(jitter, 99)), "jitter_max_ms": float(1000 * jitter.max()),
+               "loop_wall_s": launched["wall_s"], "ideal_s": ideal, "startup_s": launch_wall - launched["wall_s"],
+               "decisions_max_s": max((b.get("runtime_s", 0.0) for b in launched["bounds"][1:]), default=0.0)}
+        results[name] = row
+        print(f"{name}: {row['robots']} robots, completed {row['completed']}, makespan {row['makespan']} "
+              f"(lockstep {row['lockstep_makespan']}), late ticks {row['late_ticks']}/{row['ticks']}, "
+              f"tick jitter p99 {row['jitter_p99_ms']:.1f} ms (max {row['jitter_max_ms']:.1f}), mission loop "
+              f"{row['loop_wall_s']:.1f} s vs makespan x tick_s {ideal:.1f} s (start-up {row['startup_s']:.1f} s), "
+              f"longest window decision {row['decisions_max_s']:.2f} s", flush=True)
+    return results
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--part", choices=("gather", "mission"), required=True)
+    parser.add_argument("--part", choices=("gather", "mission", "realtime"), required=True)
+    parser.add_argument("--cases", nargs="+", default=list(REALTIME_CASES), help="--part realtime: which missions")
     parser.add_argument("--configs", nargs="+", default=["default", "configs/paper-random.toml"],
                         help="--part mission: configs to launch ('default' = the built-in mission)")
     parser.add_argument("--repeat", type=int, default=3, help="--part mission: runs per config")
@@ -218,6 +311,8 @@ def main() -> int:
     args = parser.parse_args()
     if args.part == "mission":
         results = bench_mission(args.configs, args.repeat, args.seed)
+    elif args.part == "realtime":
+        results = bench_realtime(args.cases, args.seed)
     else:
         results = bench_gather(args.agents, args.rounds, args.tasks, args.seed)
     if args.out:

@@ -150,42 +150,47 @@ class AheadDecisions:
 
     def after_step(self, t: int, cells: dict[str, Coord], urgent: bool) -> bool:
         """Called once the policy took in timestep t; returns True when a decision was spliced in."""
-        policy = self.policy
         pending = self.pending
-        if pending is not None:
-            # Where the fork assumed each robot: along the plan in force, then standing still.
-            predicted = {robot.id: robot.path[t] if t < len(robot.path) else robot.cell
-                         for robot in pending.fork.live_robots()}
-            if urgent or any(predicted.get(robot_id) != cell for robot_id, cell in cells.items()):
-                pending.valid = False
+        if pending is not None and (urgent or self._strayed(pending.fork, t, cells)):
+            pending.valid = False
         if urgent:
             # The plan in force may assume a robot that is gone: everybody stands still from now on.
             if pending is not None:
                 pending.target = min(pending.target, t)
-                pending.valid = False
             else:
                 self._start(t, t)
-        pending = self.pending
-        if pending is None:
-            target = policy.window_start + self.horizon
+        if self.pending is None:
+            target = self.policy.window_start + self.horizon
             if t >= target - self.lead():
                 self._start(t, max(target, t))
-            pending = self.pending
+        pending = self.pending
         if pending is None or t < pending.target:
             return False
         if not self.runner.ready(t):
             self._hold(t)
             return False
         if not pending.valid:
-            self.runner.wait()
-            self.pending = None
-            self._start(t, t)          # from the real state, which is now the state at t
-            return self.after_step(t, cells, urgent=False)
+            # Made from a state that did not come true: decide again from the real one, which is t's.
+            self._start(t, t)
+            pending = self.pending
+            if not self.runner.ready(t):
+                self._hold(t)
+                return False
         self.pending = None
-        policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
+        self.policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
         self._runtimes_s.append(pending.spent_s)
         self.decisions += 1
         return True
+
+    @staticmethod
+    def _strayed(fork: TsotanPolicy, t: int, cells: dict[str, Coord]) -> bool:
+        """Whether a robot the fork counts on is not where it assumed at t: along the plan in force
+        up to the timestep it decides for, standing still after."""
+        for robot in fork.live_robots():
+            assumed = robot.path[t] if t < len(robot.path) else robot.cell
+            if robot.id in cells and cells[robot.id] != assumed:
+                return True
+        return False
 
     def _start(self, t: int, target: int) -> None:
         fork = self.policy.fork()
