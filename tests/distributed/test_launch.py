@@ -103,3 +103,21 @@ def test_a_launched_50_robot_fleet_decides_what_the_simulator_does(launcher, end
     else:
         assert [e for e in launched["events"] if e["type"] == "costs_missing"]
         assert abs(launched["makespan"] / simulated["makespan"] - 1) <= 0.05
+
+
+def test_on_a_wall_clock_decisions_are_made_while_the_robots_move(launcher, endpoint, mission, small_config,
+                                                                  tmp_path):
+    """tick_s > 0: the clock ticks on while the next window is decided; late ticks are counted and shown."""
+    out = tmp_path / "realtime.json"
+    process = launcher("launch", str(small_config(tick_s=0.1)), "--listen", endpoint, "--mission", mission,
+                       "--out", str(out))
+    _, stderr = process.communicate(timeout=180)
+    assert process.returncode == 0, stderr
+    result = json.loads(out.read_text())
+    assert result["completed"] and executed_path_violations(result) == []
+    clock = result["clock"]
+    assert clock["tick_s"] == 0.1 and clock["ticks"] == result["makespan"]
+    assert 0 <= clock["late_ticks"] < clock["ticks"] and clock["max_tick_lateness_s"] >= 0
+    assert "late ticks" in stderr
+    assert all("runtime_s" in bound and set(bound["split"]) == {"gather", "solve", "plan"}
+               for bound in result["bounds"])
