@@ -10,7 +10,10 @@ background (`ThreadedDecisions`), or at once with its wall time charged in
 timesteps (`ChargedDecisions`, the simulator's model of it). It starts as
 late as it can while still finishing in time — 1.5 times the longest of
 the last few decisions, in ticks, plus one, at most T_e before t' — so that
-it sees as many of the tasks released meanwhile as it can.
+it sees as many of the tasks released meanwhile as it can. Its assignment
+solves get half of a window's time, T_e × tick_s / 2, when that is less than
+`solve_time_limit_s` (they are anytime: at their budget they return their best
+assignment with its proven bound).
 
 At t' the decision is spliced in if the robots are where it assumed (every
 report on plan, nobody lost or back). A decision not ready by t', or made
@@ -31,6 +34,7 @@ Tasks released after the fork was made join the pool and the next decision.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from collections import deque
@@ -115,6 +119,8 @@ class ChargedDecisions:
 
 
 RUNTIMES_KEPT = 8      # decisions the lead is sized on
+SOLVE_SHARE = 0.5      # of the time before the splice, what the assignment solves may take
+MIN_SOLVE_S = 0.05
 
 
 @dataclass
@@ -194,6 +200,11 @@ class AheadDecisions:
 
     def _start(self, t: int, target: int) -> None:
         fork = self.policy.fork()
+        # Its solves get a share of a window's time; the rest is for the gather and the paths. (The lead
+        # then grows to fit a decision that takes its whole budget.)
+        budget_s = max(MIN_SOLVE_S, SOLVE_SHARE * self.horizon * self.runner.tick_s)
+        if budget_s < fork.params.solve_time_limit_s:
+            fork.params = dataclasses.replace(fork.params, solve_time_limit_s=budget_s)
         # Advance the fork along the plan in force to the timestep it decides for.
         for step in range(t + 1, target + 1):
             fork.observe(step, {robot.id: fork.planned_cell(robot.id, step) for robot in fork.live_robots()})
