@@ -81,9 +81,10 @@ FLEET = REPO / "configs" / "fleet-50-random-64.toml"
                     reason="the MovingAI maps are read from ../shared/benchmarks beside the checkout")
 def test_a_launched_50_robot_fleet_decides_what_the_simulator_does(launcher, endpoint, mission, tmp_path):
     """Issue 16's fleet (50 robots, 100 + 200 tasks on random-64-64-20) at tick_s = 0: every reply is waited
-    for within a budget that grows with the work asked, so the launch decides exactly what the simulator
-    does; a reply that still missed its budget (a starved machine) must show in the result, and the
-    mission must stay complete, safe, and within 5 % of the simulated makespan."""
+    for within a budget that grows with the work asked; a reply that still missed it (a starved machine)
+    must show in the result. The mission stays complete, safe, and within 5 % of the simulated makespan.
+    (Not equal to the letter: at 50 x 100 the assignment solves stop at their time budget, so what they
+    find depends on the machine's load; scripts/bench_fleet_launch.py measures how far apart they end.)"""
     config = tmp_path / "fleet.toml"
     config.write_text(FLEET.read_text().replace("../../shared", str(REPO.parent / "shared"))
                       .replace("tick_s = 0.3", "tick_s = 0.0"))
@@ -98,8 +99,6 @@ def test_a_launched_50_robot_fleet_decides_what_the_simulator_does(launcher, end
     assert executed_path_violations(launched) == []
     assert not [e for e in launched["events"] if e["type"] == "invariant_violated"]
     assert all(b["omega"] <= b["assignment_makespan"] + 1e-6 for b in launched["bounds"])
-    if launched["gathers"]["missing_replies"] == 0:
-        assert comparable(launched) == comparable(simulated)
-    else:
-        assert [e for e in launched["events"] if e["type"] == "costs_missing"]
-        assert abs(launched["makespan"] / simulated["makespan"] - 1) <= 0.05
+    missing = [e for e in launched["events"] if e["type"] == "costs_missing"]
+    assert len(missing) == launched["gathers"]["with_missing"]
+    assert abs(launched["makespan"] / simulated["makespan"] - 1) <= 0.05
