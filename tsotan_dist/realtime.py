@@ -9,7 +9,8 @@ timesteps, so the state at t' is known — and decides there, in the
 background (`ThreadedDecisions`), or at once with its wall time charged in
 timesteps (`ChargedDecisions`, the simulator's model of it). It starts as
 late as it can while still finishing in time — 1.5 times the longest of
-the last few decisions, in ticks, plus one, at most T_e before t' — so that
+the last few decisions, in ticks, plus one, at most T_e before t' (T_e
+before any decision was timed) — so that
 it sees as many of the tasks released meanwhile as it can. Its assignment
 solves get half of a window's time, T_e × tick_s / 2, when that is less than
 `solve_time_limit_s` (they are anytime: at their budget they return their best
@@ -149,8 +150,11 @@ class AheadDecisions:
 
     def lead(self) -> int:
         """How many ticks before the window's end a decision starts: the longest of the last few
-        decisions, with half of it again and a tick to spare (decisions grow with the open tasks)."""
-        longest = max(self._runtimes_s, default=0.0)
+        decisions, with half of it again and a tick to spare (decisions grow with the open tasks);
+        a whole window before any decision was timed."""
+        if not self._runtimes_s:
+            return self.horizon        # nothing known yet: as early as possible
+        longest = max(self._runtimes_s)
         ticks = math.ceil(1.5 * longest / self.runner.tick_s) + 1
         return max(1, min(self.horizon, ticks))
 
