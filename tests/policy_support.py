@@ -35,3 +35,29 @@ class RecordingSource:
         matrices = self.inner.gather(request)
         self.rounds.append((request, matrices))
         return matrices
+
+
+def assert_sound(result: dict) -> None:
+    """A finished mission kept every promise: all tasks done, safe paths, Ω ≤ J at every decision, no repair."""
+    from tsotan_dist.result_validation import executed_path_violations
+
+    assert result["completed"], result["stopped_reason"]
+    assert all(task["status"] == "completed" for task in result["tasks"])
+    assert executed_path_violations(result) == []
+    assert not [e for e in result["events"] if e["type"] == "invariant_violated"]
+    for bound in result["bounds"]:
+        assert bound["omega"] <= bound["assignment_makespan"] + 1e-6, bound
+
+
+def tiny_mission(seed: int, method: str, robots: int = 2, queued: int = 2, probability: float = 0.3):
+    """A mission small enough for brute force (10x10 map, 3 initial tasks), and its robots' graphs."""
+    from tsotan_dist.config import spec_from_dict
+    from tsotan_dist.graphs import RobotGraph
+    from tsotan_dist.mission import build_mission
+
+    spec = spec_from_dict({"map": {"generator": "random", "width": 10, "height": 10, "seed": seed % 7},
+                           "robots": {"count": robots},
+                           "tasks": {"initial": 3, "queued": queued, "probability": probability},
+                           "tsotan": {"method": method, "execution_horizon": 3, "planning_window": 6}})
+    setup = build_mission(spec, seed)
+    return setup, {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}

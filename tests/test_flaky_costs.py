@@ -11,11 +11,10 @@ from tsotan_dist.flaky_costs import FlakyCostSource
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.mission import build_mission
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld, simulate
 
-from policy_support import RecordingSource, brute_force_makespan
+from policy_support import RecordingSource, assert_sound, brute_force_makespan, tiny_mission
 
 # Map side and task counts per team size: small enough for a test, dense enough to interact.
 SIZES = {6: (16, 6, 6), 12: (20, 10, 10), 25: (26, 20, 20), 50: (34, 40, 30)}
@@ -63,12 +62,7 @@ def test_flaky_source_refuses_bad_parameters():
        loss=st.floats(0.0, 0.6), stall=st.floats(0.0, 0.3), method=st.sampled_from(["tsotan", "complete"]))
 def test_lost_replies_never_break_the_mission(robots, seed, loss, stall, method):
     result, _ = flaky_mission(fleet_spec(robots, method), seed, loss, stall)
-    assert result["completed"], result["stopped_reason"]
-    assert all(task["status"] == "completed" for task in result["tasks"])
-    assert executed_path_violations(result) == []
-    assert not [e for e in result["events"] if e["type"] == "invariant_violated"]
-    for bound in result["bounds"]:
-        assert bound["omega"] <= bound["assignment_makespan"] + 1e-6, bound
+    assert_sound(result)
     gathers = result["gathers"]
     assert gathers["count"] >= len(result["bounds"]) and gathers["missing_replies"] <= gathers["asked"]
 
@@ -97,11 +91,7 @@ def test_with_every_reply_the_flaky_source_changes_nothing():
 @given(seed=st.integers(0, 10_000), loss=st.floats(0.0, 0.7), method=st.sampled_from(["tsotan", "complete"]))
 def test_omega_never_exceeds_the_whole_teams_optimum_when_replies_are_lost(seed, loss, method):
     """Brute force over every robot's matrix (the lost ones too): Ω is never above that optimum."""
-    spec = spec_from_dict({"map": {"generator": "random", "width": 10, "height": 10, "seed": seed % 7},
-                           "robots": {"count": 3}, "tasks": {"initial": 3, "queued": 2, "probability": 0.3},
-                           "tsotan": {"method": method, "execution_horizon": 3, "planning_window": 6}})
-    setup = build_mission(spec, seed)
-    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    setup, graphs = tiny_mission(seed, method, robots=3)
     full = RecordingSource(LocalCostSource(graphs))
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
                           FlakyCostSource(full, np.random.default_rng(seed), loss=loss))

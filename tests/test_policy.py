@@ -7,7 +7,7 @@ from tsotan_dist.config import spec_from_dict
 from tsotan_dist.simulator import simulate
 from tsotan_dist.runner import mission_result
 
-from policy_support import RecordingSource, brute_force_makespan
+from policy_support import RecordingSource, brute_force_makespan, tiny_mission
 
 CORRIDOR = "." * 22   # one row, x = 0..21
 
@@ -68,15 +68,9 @@ def test_greedy_method_appends(tmp_path):
 def test_omega_never_exceeds_the_optimal_remaining_makespan(seed, method):
     from tsotan_dist import simulator
     from tsotan_dist.cost_source import LocalCostSource
-    from tsotan_dist.graphs import RobotGraph
-    from tsotan_dist.mission import build_mission
     from tsotan_dist.policy import TsotanPolicy
 
-    spec = spec_from_dict({"map": {"generator": "random", "width": 10, "height": 10, "seed": seed % 7},
-                           "robots": {"count": 2}, "tasks": {"initial": 3, "queued": 2, "probability": 0.3},
-                           "tsotan": {"method": method, "execution_horizon": 3, "planning_window": 6}})
-    setup = build_mission(spec, seed)
-    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    setup, graphs = tiny_mission(seed, method)
     source = RecordingSource(LocalCostSource(graphs))
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, source)
     checks = []

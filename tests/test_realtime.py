@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.config import ConfigError, spec_from_dict
-from tsotan_dist.cost_source import LocalCostSource
+from tsotan_dist.cost_source import CostRequest, LocalCostSource, RouteStart
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.mission import build_mission
 from tsotan_dist.policy import TsotanPolicy
@@ -16,7 +16,7 @@ from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld, simulate
 
-from policy_support import RecordingSource, brute_force_makespan
+from policy_support import assert_sound, brute_force_makespan, tiny_mission
 
 SMALL = {"map": {"generator": "random", "width": 16, "height": 16, "seed": 2, "obstacle_density": 0.1},
          "robots": {"count": 4}, "tasks": {"initial": 5, "queued": 8, "probability": 0.4},
@@ -43,17 +43,10 @@ def run_ahead(spec: dict, seed: int, clock=None, world=None, step_s: float = 0.1
     return mission_result(outcome)
 
 
-def safe_and_complete(result):
-    assert result["completed"], result["stopped_reason"]
-    assert all(task["status"] == "completed" for task in result["tasks"])
-    assert executed_path_violations(result) == []
-    assert all(b["omega"] <= b["assignment_makespan"] + 1e-6 for b in result["bounds"])
-
-
 def test_fast_decisions_are_never_late_and_cost_little_makespan():
     lockstep = mission_result(simulate(spec_from_dict(SMALL), seed=1))
     ahead = run_ahead(SMALL, 1, clock=TickingClock(1e-4))
-    safe_and_complete(ahead)
+    assert_sound(ahead)
     assert ahead["clock"]["late_ticks"] == 0 and ahead["clock"]["ticks"] == ahead["makespan"]
     # Tasks released after a decision started wait for the next one: a little later, never much.
     assert lockstep["makespan"] <= ahead["makespan"] <= 1.3 * lockstep["makespan"]
@@ -63,7 +56,7 @@ def test_slow_decisions_hold_the_fleet_and_count_late_ticks():
     """Every clock reading 0.2 s apart: each decision costs several ticks of 0.1 s, more than T_e allows
     when the lead is still unknown, so some ticks are late; robots stand still then, safely."""
     result = run_ahead(SMALL, 1, clock=TickingClock(0.2))
-    safe_and_complete(result)
+    assert_sound(result)
     assert result["clock"]["late_ticks"] > 0
 
 
@@ -111,22 +104,17 @@ def test_a_robot_off_its_plan_makes_the_decision_start_over_from_where_it_is():
        method=st.sampled_from(["tsotan", "complete"]))
 def test_omega_decided_ahead_never_exceeds_the_optimum(seed, slowness, method):
     """Brute force over the real state whenever a decision is spliced in: Ω is never above it."""
-    spec = spec_from_dict({"map": {"generator": "random", "width": 10, "height": 10, "seed": seed % 7},
-                           "robots": {"count": 2}, "tasks": {"initial": 3, "queued": 3, "probability": 0.4},
-                           "tsotan": {"method": method, "execution_horizon": 3, "planning_window": 6}})
-    setup = build_mission(spec, seed)
-    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    setup, graphs = tiny_mission(seed, method, queued=3, probability=0.4)
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs),
                           clock=TickingClock(slowness))
     checks = []
 
     def check(snapshot):
         # The real state now: every open task, every robot that can take tasks, from where it stands.
-        from tsotan_dist.cost_source import CostRequest, RouteStart
         robots = [r for r in policy.live_robots() if r.parked_until <= snapshot["t"]]
         tasks = [task.cell for task in policy.open_tasks]
         if robots and tasks:
-            source = RecordingSource(LocalCostSource({r.id: RobotGraph.for_robot(setup.grid, r.spec) for r in robots}))
+            source = LocalCostSource({r.id: RobotGraph.for_robot(setup.grid, r.spec) for r in robots})
             matrices = source.gather(CostRequest(0, tuple(tasks), {r.id: RouteStart(r.cell) for r in robots},
                                                  policy.occupied))
             checks.append((policy.omega, brute_force_makespan([np.asarray(matrices[r.id]) for r in robots])))
@@ -146,7 +134,7 @@ def test_ahead_and_planning_costs_time_do_not_go_together():
 def test_simulate_decides_ahead_when_asked():
     result = mission_result(simulate(spec_from_dict({**SMALL, "mission": {"decisions": "ahead", "step_s": 0.05}}),
                                      seed=2))
-    safe_and_complete(result)
+    assert_sound(result)
     assert result["clock"]["ticks"] == result["makespan"]
 
 

@@ -9,11 +9,12 @@ from tsotan_dist.config import spec_from_dict
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.mission import build_mission
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld
 from tsotan_dist.transport.gather import ZenohCostSource
 from tsotan_dist.transport.misbehaving import ACTIONS, MisbehavingRobots
+
+from policy_support import assert_sound
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(240)]
 
@@ -39,12 +40,7 @@ def test_missions_survive_misbehaving_cost_replies(hub, client, keys, robots, se
         source = ZenohCostSource(hub, keys, timeout_s=BUDGET_S)
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots, source)
         result = mission_result(run_mission(setup, policy, SimulatedWorld(setup)))
-    assert result["completed"], result["stopped_reason"]
-    assert all(task["status"] == "completed" for task in result["tasks"])
-    assert executed_path_violations(result) == []
-    assert not [e for e in result["events"] if e["type"] == "invariant_violated"]
-    for bound in result["bounds"]:
-        assert bound["omega"] <= bound["assignment_makespan"] + 1e-6, bound
+    assert_sound(result)
     # Every reply dropped, late or stale leaves its robot out of that gather (slow right ones may too).
     lost = stand_ins.done["drop"] + stand_ins.done["late"] + stand_ins.done["stale"]
     assert result["gathers"]["missing_replies"] >= lost
