@@ -55,9 +55,12 @@ def _round_up(problem: AssignmentProblem, value: float) -> float:
     return float(value)
 
 
-def reach_bound(problem: AssignmentProblem) -> float:
-    """max over tasks of min over robots of the cost to reach it; and every robot's least finishing time."""
-    reach = np.vstack([reach_costs(m) for m in problem.costs])
+def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> float:
+    """max over tasks of min over robots of the cost to reach it; and every robot's least finishing time.
+
+    ``reach``: the robots' ``reach_costs`` stacked, when the caller has them already.
+    """
+    reach = np.vstack([reach_costs(m) for m in problem.costs]) if reach is None else reach
     bound = 0.0
     if problem.n_tasks:
         bound = float(np.max(np.min(reach[:, 1:], axis=0)))
@@ -81,13 +84,16 @@ def omega_bound(problem: AssignmentProblem) -> float:
     m = problem.n_tasks
     if m == 0:
         return 0.0
-    entries = []
+    cheapest = []
     for matrix in problem.costs:
         block = np.array(matrix[:, 1:], dtype=float)
         block[np.arange(1, m + 1), np.arange(m)] = np.inf  # j -> j is not an arc
-        entries.append(block[np.isfinite(block)])
-    values = np.sort(np.concatenate(entries))
-    return float(values[m - 1]) if len(values) >= m else math.inf
+        finite = block[np.isfinite(block)]
+        # Only each robot's m cheapest entries can be among the m cheapest overall (a full sort of
+        # 100 robots' 401² entries took a second).
+        cheapest.append(np.partition(finite, m - 1)[:m] if len(finite) > m else finite)
+    values = np.concatenate(cheapest)
+    return float(np.partition(values, m - 1)[m - 1]) if len(values) >= m else math.inf
 
 
 class ArcFlowLP:

@@ -6,6 +6,8 @@ import math
 import time
 from typing import Sequence
 
+import numpy as np
+
 from .bounds import reach_bound, reach_costs
 from .problem import AssignmentProblem, AssignmentResult, make_result
 
@@ -32,24 +34,27 @@ def greedy_assign(problem: AssignmentProblem, previous: Sequence[Sequence[int]] 
     has no task. Raises ValueError if a task cannot be appended anywhere.
     """
     began = time.perf_counter()
+    routes = greedy_routes(problem, previous)
+    return make_result(problem, routes, reach_bound(problem), time.perf_counter() - began, "greedy")
+
+
+def greedy_routes(problem: AssignmentProblem, previous: Sequence[Sequence[int]] | None = None) -> list[list[int]]:
+    """The routes of ``greedy_assign`` without its result (no bound computed)."""
     previous = [list(r) for r in previous] if previous is not None else [[] for _ in problem.costs]
     if len(previous) != problem.n_robots:
         raise ValueError(f"previous needs one route per robot ({problem.n_robots}), got {len(previous)}")
-    matrices = [m.tolist() for m in problem.costs]
     routes = [list(r) for r in previous]
-    cost = [problem.finishing_time(i, r) if r else 0.0 for i, r in enumerate(routes)]
+    cost = np.array([problem.finishing_time(i, r) if r else 0.0 for i, r in enumerate(routes)])
+    last = [r[-1] if r else 0 for r in routes]
     taken = {t for r in routes for t in r}
     for task in range(1, problem.n_tasks + 1):
         if task in taken:
             continue
-        best, best_time = -1, math.inf
-        for i, route in enumerate(routes):
-            last = route[-1] if route else 0
-            finish = cost[i] + matrices[i][last][task]
-            if finish < best_time:
-                best, best_time = i, finish
-        if best < 0:
+        # Vectorised over robots: at 100 robots × 400 tasks the per-robot Python loop took 2 s.
+        finish = cost + np.array([m[j, task] for m, j in zip(problem.costs, last)])
+        best = int(np.argmin(finish))      # the first minimum: ties go to the lowest robot index
+        if not math.isfinite(finish[best]):
             raise ValueError(f"task {task} cannot be appended to any robot's route (unreachable)")
         routes[best].append(task)
-        cost[best] = best_time
-    return make_result(problem, routes, reach_bound(problem), time.perf_counter() - began, "greedy")
+        cost[best], last[best] = finish[best], task
+    return routes

@@ -67,14 +67,21 @@ class ScaledCosts:
         return int(longest + max(self.idle, default=0) + 1)
 
 
-def scale_costs(problem: AssignmentProblem) -> ScaledCosts:
-    values = np.concatenate([m[np.isfinite(m)].ravel() for m in problem.costs] + [np.array(problem.idle_cost)])
-    scale, exact = 10**6, False
+def cost_scale(problem: AssignmentProblem) -> tuple[int, bool]:
+    """(10^k, exact): the smallest k <= 6 that makes every finite cost an integer, else (10^6, False)."""
     for k in range(7):
-        scaled = values * 10**k
-        if np.all(np.abs(scaled - np.round(scaled)) < 1e-9 * np.maximum(1.0, np.abs(scaled))):
-            scale, exact = 10**k, True
-            break
+        if all(_integral(m[np.isfinite(m)] * 10**k) for m in problem.costs) and \
+                _integral(np.array(problem.idle_cost) * 10**k):
+            return 10**k, True
+    return 10**6, False
+
+
+def _integral(values: np.ndarray) -> bool:
+    return bool(np.all(np.abs(values - np.round(values)) < 1e-9 * np.maximum(1.0, np.abs(values))))
+
+
+def scale_costs(problem: AssignmentProblem) -> ScaledCosts:
+    scale, exact = cost_scale(problem)
     matrices = tuple(tuple(tuple(int(round(v * scale)) if math.isfinite(v) else None for v in row)
                            for row in m.tolist()) for m in problem.costs)
     idle = tuple(int(round(v * scale)) for v in problem.idle_cost)

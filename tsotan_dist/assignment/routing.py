@@ -21,8 +21,13 @@ _SPAN_WEIGHT = 100
 
 
 def routing_routes(problem: AssignmentProblem, time_limit_s: float,
-                   start: Sequence[Sequence[int]] | None = None, solution_limit: int = 3000) -> Routes | None:
-    """Routes from a guided-local-search run (None if routing finds nothing)."""
+                   start: Sequence[Sequence[int]] | None = None, solution_limit: int | None = 3000,
+                   first_solution: str = "PATH_CHEAPEST_ARC") -> Routes | None:
+    """Routes from a guided-local-search run (None if routing finds nothing).
+
+    ``solution_limit=None`` lets only the clock end the search; ``first_solution`` names an OR-Tools
+    FirstSolutionStrategy (scripts/bench_assignment.py's baseline uses PARALLEL_CHEAPEST_INSERTION).
+    """
     n, m = problem.n_robots, problem.n_tasks
     if m == 0:
         return tuple(() for _ in range(n))
@@ -56,11 +61,12 @@ def routing_routes(problem: AssignmentProblem, time_limit_s: float,
         if len(allowed) < n:
             routing.VehicleVar(manager.NodeToIndex(task)).SetValues([-1, *allowed])
     params = pywrapcp.DefaultRoutingSearchParameters()
-    params.first_solution_strategy = routing_enums_pb2.FirstSolutionStrategy.PATH_CHEAPEST_ARC
+    params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first_solution)
     params.local_search_metaheuristic = routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH
     params.time_limit.FromMilliseconds(max(1, int(1000 * time_limit_s)))
     # A solution count, not the clock, normally ends the search: same input, same routes.
-    params.solution_limit = solution_limit
+    if solution_limit is not None:
+        params.solution_limit = solution_limit
     if start is not None:
         routing.CloseModelWithParameters(params)
         initial = routing.ReadAssignmentFromRoutes([[t - 1 for t in r] for r in start], True)

@@ -28,6 +28,7 @@ import numpy as np
 
 from .bisection import bisection
 from .bounds import lp_bound, omega_bound, reach_bound
+from .fleet import fleet_solve
 from .greedy import greedy_assign, require_reachable
 from .local_search import improve
 from .minmax import minmax
@@ -38,6 +39,11 @@ from .set_partitioning import set_partitioning
 
 ORACLES = {"minmax": minmax, "bisection": bisection}
 SET_PARTITIONING = "set-partitioning"
+FLEET = "pyvrp"
+# Above this many tasks ``auto`` uses the fleet-scale engine (fleet.py: PyVRP probes): set partitioning
+# proved optima up to M = 30 and most at M = 40 (6 robots), but its enumeration and the circuit model
+# stop scaling past that (docs/assignment.md, "Choosing the engine").
+FLEET_ABOVE_TASKS = 40
 # Picked by scripts/bench_assignment.py (docs/assignment.md): set partitioning proved every M = 20 and
 # M = 30 instance there; where it cannot settle a solve it hands over to the circuit-model bisection,
 # which was faster than minmax at M = 20, with the same guarantee.
@@ -102,9 +108,12 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     if not (time_limit_s >= 0):
         raise ValueError(f"time limit must be >= 0, got {time_limit_s!r}")
     name = AUTO_ORACLE if oracle == "auto" else oracle
-    if name not in (SET_PARTITIONING, *ORACLES):
-        raise ValueError(f"unknown oracle {oracle!r}: choose auto, {SET_PARTITIONING}, {', '.join(ORACLES)}")
-    circuit = CIRCUIT_FALLBACK if name == SET_PARTITIONING else name
+    if name not in (SET_PARTITIONING, FLEET, *ORACLES):
+        raise ValueError(f"unknown oracle {oracle!r}: choose auto, {SET_PARTITIONING}, {FLEET}, "
+                         f"{', '.join(ORACLES)}")
+    if problem.n_tasks and (name == FLEET or (oracle == "auto" and problem.n_tasks > FLEET_ABOVE_TASKS)):
+        return fleet_solve(problem, mu, time_limit_s, lower, hint, began, FLEET)
+    circuit = CIRCUIT_FALLBACK if name in (SET_PARTITIONING, FLEET) else name
     require_reachable(problem)
     deadline = began + time_limit_s
     stats: dict = {}
