@@ -89,8 +89,12 @@ class RouteSets:
         return tuple(reversed(tasks))
 
 
-def enumerate_route_sets(matrix: np.ndarray, cap: float, max_prefixes: int) -> RouteSets | None:
-    """All sets of ``matrix``'s robot with a route costing <= cap; None beyond ``max_prefixes`` DP states."""
+def enumerate_route_sets(matrix: np.ndarray, cap: float, max_prefixes: int,
+                         deadline: float = math.inf) -> RouteSets | None:
+    """All sets of ``matrix``'s robot with a route costing <= cap; None beyond ``max_prefixes`` DP states.
+
+    Also None once ``deadline`` (perf_counter) passes: a level at M = 40 can take 0.1 s.
+    """
     m = matrix.shape[0] - 1
     bits = np.left_shift(np.int64(1), np.arange(m, dtype=np.int64))
     start = np.flatnonzero(matrix[0, 1:] <= cap)
@@ -99,7 +103,7 @@ def enumerate_route_sets(matrix: np.ndarray, cap: float, max_prefixes: int) -> R
     offset, total = 0, len(start)
     frontier = (masks[0], last[0], cost[0])
     while len(frontier[0]):
-        if total > max_prefixes:
+        if total > max_prefixes or time.perf_counter() > deadline:
             return None
         grown, candidates = [], 0
         for i in range(0, len(frontier[0]), _CHUNK):
@@ -149,17 +153,19 @@ class RoutePool:
         self.sets: list[RouteSets] | None = None
         self.too_many_above = math.inf
 
-    def at(self, cap: int) -> list[RouteSets] | None:
-        """The route sets of every robot enumerated at >= cap; None if that is more than the limit allows."""
+    def at(self, cap: int, deadline: float = math.inf) -> list[RouteSets] | None:
+        """The route sets of every robot enumerated at >= cap; None if that is more than the limit allows
+        (remembered) or the deadline passes first (not remembered: a later call may have the time)."""
         if cap >= self.too_many_above:
             return None
         if self.sets is not None and self.sets[0].cap >= cap:
             return self.sets
         sets, budget = [], self.max_prefixes
         for matrix in self.matrices:
-            found = enumerate_route_sets(matrix, cap, budget)
+            found = enumerate_route_sets(matrix, cap, budget, deadline)
             if found is None:
-                self.too_many_above = cap
+                if time.perf_counter() <= deadline:
+                    self.too_many_above = cap
                 return None
             budget -= len(found.last)
             sets.append(found)
@@ -174,9 +180,9 @@ class RoutePool:
         """Some robot can neither idle nor take any route under cap: then J* > cap."""
         return any(c == 0 and not idle for c, idle in zip(counts, self.may_idle(cap)))
 
-    def columns(self, cap: int) -> list[int] | None:
-        """Per robot, how many of its sets fit under cap; None when they cannot all be listed."""
-        sets = self.at(cap)
+    def columns(self, cap: int, deadline: float = math.inf) -> list[int] | None:
+        """Per robot, how many of its sets fit under cap; None when they cannot all be listed (in time)."""
+        sets = self.at(cap, deadline)
         return None if sets is None else [s.count(cap) for s in sets]
 
     def incidence(self, cap: int) -> tuple[csc_matrix, np.ndarray, list[int]]:
@@ -199,7 +205,7 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
     restricted LP feasible (so the whole LP is), or adds the columns that
     violate its duals.
     """
-    counts = pool.columns(cap)
+    counts = pool.columns(cap, deadline)
     if counts is None:
         return None
     if pool.stranded(cap, counts):
@@ -278,7 +284,9 @@ def probe(pool: RoutePool, cap: int, deadline: float, sum_gap: float = 0.0) -> t
     CP-SAT on the same model took 1.4 s to more than 20 s (linearization
     level 2; at its default level it settled one of five M = 30 solves in 10 s).
     """
-    counts = pool.columns(cap)
+    counts = pool.columns(cap, deadline)
+    if counts is None and time.perf_counter() > deadline:
+        return "UNKNOWN", None
     if counts is None or sum(counts) > MAX_COLUMNS:
         return "TOO_MANY_ROUTES", None
     tasks, owner, counts = pool.incidence(cap)
