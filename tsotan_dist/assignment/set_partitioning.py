@@ -220,7 +220,7 @@ def lp_refutes(pool: RoutePool, cap: int, deadline: float = math.inf) -> bool | 
         active[first:first + min(count, _FIRST_COLUMNS)] = True
     while time.perf_counter() < deadline:
         chosen = np.flatnonzero(active)
-        duals = _restricted_lp(tasks[:, chosen], owner[chosen], n, may_idle, deadline)
+        duals = phase1_duals(tasks[:, chosen], owner[chosen], n, may_idle, deadline)
         if duals is None:
             return None
         if duals is True:
@@ -252,7 +252,7 @@ def _robot_rows(owner: np.ndarray, n: int) -> csc_matrix:
     return csc_matrix((np.ones(len(owner)), (owner, np.arange(len(owner)))), shape=(n, len(owner)))
 
 
-def _restricted_lp(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.ndarray, deadline: float):
+def phase1_duals(tasks: csc_matrix, owner: np.ndarray, n: int, may_idle: np.ndarray, deadline: float):
     """Phase-1 LP over some columns: True if feasible, else (task duals, robot duals); None on time.
 
     Every row has an artificial variable of cost 1 (a robot that may idle has
