@@ -3,9 +3,12 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 from tsotan_dist.assignment import AssignmentProblem, AssignmentResult, evaluate, route_cost
-from tsotan_dist.assignment.problem import make_result
+from tsotan_dist.assignment.problem import chain_costs, make_result
+
+from .strategies import arbitrary_problem
 
 CONTRACT_COSTS = [[[0, 5, 9], [0, 0, 4], [0, 4, 0]],
                   [[0, 7, 3], [0, 0, 4], [0, 4, 0]]]
@@ -72,3 +75,16 @@ def test_result_refuses_incomplete_routes():
 def test_gap():
     result = AssignmentResult(((1,),), 12.0, 12.0, 10.0, False, 0.0, "x")
     assert result.gap == pytest.approx(0.2)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arbitrary_problem(max_robots=1, max_tasks=6))
+def test_chain_costs_match_floyd_warshall(problem):
+    matrix = problem.costs[0]
+    dist = np.array(matrix, dtype=float)
+    dist[:, 0] = np.inf                     # no chain returns to the start
+    np.fill_diagonal(dist, 0.0)
+    for k in range(len(dist)):
+        dist = np.minimum(dist, dist[:, [k]] + dist[[k], :])
+    sources = list(range(problem.n_tasks + 1))
+    assert np.array_equal(chain_costs(matrix, sources), dist)

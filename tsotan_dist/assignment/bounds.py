@@ -22,30 +22,9 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
-from .problem import AssignmentProblem, is_integral
+from .problem import AssignmentProblem, is_integral, reach_costs
 
 _TOL = 1e-7
-
-
-def reach_costs(matrix: np.ndarray) -> np.ndarray:
-    """Cheapest cost from the route's start (index 0) to each index, chaining matrix entries.
-
-    Bellman–Ford from index 0, one vectorised O(M²) relaxation per round: matrices
-    of direct-path costs obey the triangle inequality, so the first round already
-    changes nothing and the loop stops after it (Floyd–Warshall's O(M³) made this
-    the bottleneck with hundreds of open tasks).
-    """
-    dist = np.array(matrix, dtype=float)
-    dist[:, 0] = np.inf
-    np.fill_diagonal(dist, 0.0)
-    reach = dist[0].copy()
-    reach[0] = 0.0
-    for _ in range(dist.shape[0]):
-        relaxed = np.minimum(reach, np.min(reach[:, None] + dist, axis=0))
-        if np.array_equal(relaxed, reach):
-            break
-        reach = relaxed
-    return reach
 
 
 def _round_up(problem: AssignmentProblem, value: float) -> float:
@@ -60,7 +39,7 @@ def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> 
 
     ``reach``: the robots' ``reach_costs`` stacked, when the caller has them already.
     """
-    reach = np.vstack([reach_costs(m) for m in problem.costs]) if reach is None else reach
+    reach = problem.reach if reach is None else reach
     bound = 0.0
     if problem.n_tasks:
         bound = float(np.max(np.min(reach[:, 1:], axis=0)))
@@ -112,7 +91,7 @@ class ArcFlowLP:
 
     def __init__(self, problem: AssignmentProblem, max_rounds: int = 6) -> None:
         self.problem = problem
-        self.reach = [reach_costs(m) for m in problem.costs]
+        self.reach = list(problem.reach)
         self.cuts: list[tuple[int, frozenset[int], int]] = []
         self.max_rounds = max_rounds
 

@@ -20,7 +20,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .bounds import omega_bound, reach_bound, reach_costs
+from .bounds import omega_bound, reach_bound
 from .greedy import greedy_routes
 from .oracle_cpsat import cost_scale
 from .route_lp import route_lp_bound
@@ -40,7 +40,7 @@ def fleet_solve(problem: AssignmentProblem, mu: float, time_limit_s: float, lowe
                 hint: Sequence[Sequence[int]] | None, began: float, method: str) -> AssignmentResult:
     """See ``solve``; ``began`` is when the caller's budget started."""
     deadline = began + time_limit_s
-    reach = np.vstack([reach_costs(m) for m in problem.costs])
+    reach = problem.reach
     blocked = [k for k in range(1, problem.n_tasks + 1) if not np.isfinite(reach[:, k]).any()]
     if blocked:
         raise ValueError(f"task(s) {', '.join(map(str, blocked))} cannot be reached by any of the "

@@ -8,15 +8,14 @@ from typing import Sequence
 
 import numpy as np
 
-from .bounds import reach_bound, reach_costs
+from .bounds import reach_bound
 from .problem import AssignmentProblem, AssignmentResult, make_result
 
 
 def unreachable(problem: AssignmentProblem, tasks: Sequence[int] | None = None) -> list[int]:
     """Tasks that no robot can get to at all (not even via other tasks)."""
-    reach = [reach_costs(m) for m in problem.costs]
-    tasks = range(1, problem.n_tasks + 1) if tasks is None else tasks
-    return [t for t in tasks if all(math.isinf(r[t]) for r in reach)]
+    tasks = np.arange(1, problem.n_tasks + 1) if tasks is None else np.asarray(tasks, dtype=np.int64)
+    return [int(t) for t in tasks[np.isinf(problem.reach[:, tasks]).all(axis=0)]] if len(tasks) else []
 
 
 def require_reachable(problem: AssignmentProblem) -> None:

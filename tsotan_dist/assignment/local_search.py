@@ -32,24 +32,35 @@ class _State:
         # The first fixed[i] tasks of robot i are not to be moved (partial assignment).
         self.fixed = list(fixed) if fixed else [0] * len(self.routes)
         self.travel = [_route_cost(self.c[i], r) for i, r in enumerate(self.routes)]
+        self._refresh()
+
+    def _refresh(self) -> None:
+        # The three largest finishing times: a move changes at most two robots, so the makespan of the
+        # others is the first of these not changed (O(1) per candidate move instead of O(N)).
+        times = [self.time(i, t, not r) for i, (t, r) in enumerate(zip(self.travel, self.routes))]
+        self.top = sorted(((v, i) for i, v in enumerate(times)), reverse=True)[:3]
+        self.total = sum(self.travel)
 
     def time(self, i: int, travel: float, empty: bool) -> float:
         return self.idle[i] if empty else travel
 
     def key(self) -> tuple[float, float]:
-        times = [self.time(i, t, not r) for i, (t, r) in enumerate(zip(self.travel, self.routes))]
-        return max(times), sum(self.travel)
+        return self.top[0][0] if self.top else 0.0, self.total
 
     def key_with(self, changed: dict[int, tuple[float, bool]]) -> tuple[float, float]:
-        makespan, total = 0.0, 0.0
-        for i, (travel, route) in enumerate(zip(self.travel, self.routes)):
-            if i in changed:
-                travel, empty = changed[i]
-            else:
-                empty = not route
+        makespan = next((v for v, i in self.top if i not in changed), 0.0)
+        total = self.total
+        for i, (travel, empty) in changed.items():
             makespan = max(makespan, self.time(i, travel, empty))
-            total += travel
+            total += travel - self.travel[i]
         return makespan, total
+
+    def update(self, changed: Sequence[int]) -> tuple[float, float]:
+        """After routes[i] changed for i in ``changed``: recompute their costs and the key."""
+        for i in changed:
+            self.travel[i] = _route_cost(self.c[i], self.routes[i])
+        self._refresh()
+        return self.key()
 
 
 def improve(problem: AssignmentProblem, routes: Sequence[Sequence[int]], time_limit_s: float = 0.2,
@@ -104,9 +115,7 @@ def _relocate(state: _State, best: tuple[float, float], deadline: float):
                             routes[a] = new_route
                         else:
                             routes[a], routes[b] = rest, new_route
-                        state.travel[a] = _route_cost(c[a], routes[a])
-                        state.travel[b] = _route_cost(c[b], routes[b])
-                        return state.key()
+                        return state.update((a, b))
     return None
 
 
@@ -127,6 +136,5 @@ def _swap(state: _State, best: tuple[float, float], deadline: float):
                     key = state.key_with({a: (cost_a, False), b: (cost_b, False)})
                     if key < best:
                         routes[a], routes[b] = new_a, new_b
-                        state.travel[a], state.travel[b] = cost_a, cost_b
-                        return state.key()
+                        return state.update((a, b))
     return None

@@ -24,7 +24,7 @@ import numpy as np
 
 from .bounds import reach_bound
 from .greedy import unreachable
-from .problem import AssignmentProblem, AssignmentResult, is_integral, make_result, route_cost
+from .problem import AssignmentProblem, AssignmentResult, is_integral, make_result, chain_costs, route_cost
 from .solve import solve
 from .tsp import HELD_KARP_MAX, best_order
 
@@ -99,28 +99,31 @@ def partial_assign(problem: AssignmentProblem, previous: Sequence[Sequence[int]]
 def _restricted_bound(problem: AssignmentProblem, previous: Sequence[Sequence[int]]) -> float:
     """Proven lower bound for the restricted problem (see the module docstring)."""
     bound = reach_bound(problem)
-    for matrix, route in zip(problem.costs, previous):
-        if not route:
-            continue
-        chained = _chained(matrix)
+    # A robot's chained path over its tasks costs at most its current order's cost, so robots whose
+    # current order costs no more than the bound so far cannot raise it: dearest first, and stop there
+    # (at 50 robots × 300 tasks this leaves one or two chained Held–Karp runs instead of 50).
+    order_cost = [route_cost(m, r) for m, r in zip(problem.costs, previous)]
+    for i in sorted(range(problem.n_robots), key=lambda j: -order_cost[j]):
+        matrix, route = problem.costs[i], previous[i]
+        if not route or order_cost[i] <= bound:
+            break
         if len(route) <= HELD_KARP_MAX:
-            order, _ = best_order(chained, route)
+            chained = _chained(matrix, route)
+            order, _ = best_order(chained, range(1, len(route) + 1))
             bound = max(bound, route_cost(chained, order))
         else:
-            bound = max(bound, float(max(chained[0, t] for t in route)))
+            bound = max(bound, float(max(problem.reach[i][t] for t in route)))
     if math.isfinite(bound) and is_integral(problem):
         bound = float(math.ceil(bound - 1e-9))
     return bound
 
 
-def _chained(matrix: np.ndarray) -> np.ndarray:
-    """All-pairs cheapest chains of matrix entries (the triangle-inequality closure).
+def _chained(matrix: np.ndarray, route: Sequence[int]) -> np.ndarray:
+    """Cheapest chains of matrix entries (through any task) between the start and ``route``'s tasks.
 
-    Column 0 is not an arc (routes never return to their start), so no chain passes through it.
+    Local indices: 0 the start, j the route's j-th task. Column 0 is not an arc (routes never return
+    to their start), so no chain passes through it. One Bellman–Ford pass from these sources, not a
+    Floyd–Warshall over all M tasks (2.5 s at 50 robots × 300 tasks).
     """
-    dist = np.array(matrix, dtype=float)
-    dist[:, 0] = np.inf
-    np.fill_diagonal(dist, 0.0)
-    for k in range(dist.shape[0]):
-        np.minimum(dist, dist[:, [k]] + dist[[k], :], out=dist)
-    return dist
+    nodes = [0, *route]
+    return chain_costs(matrix, nodes)[:, nodes]

@@ -10,6 +10,7 @@ finishing time; the paper breaks ties by the sum of costs.
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from dataclasses import dataclass, field
@@ -58,6 +59,18 @@ class AssignmentProblem:
             raise ValueError("idle costs must be finite and >= 0")
         object.__setattr__(self, "idle_cost", idle)
 
+    @functools.cached_property
+    def reach(self) -> np.ndarray:
+        """(N, M+1): ``reach_costs`` of every robot's matrix, computed once (three callers per solve)."""
+        return np.vstack([reach_costs(m) for m in self.costs])
+
+    @functools.cached_property
+    def integral(self) -> bool:
+        """Every finite cost and idle cost is a whole number; computed once (see ``is_integral``)."""
+        # inf rounds to itself, and NaN is rejected above, so no finiteness mask (a copy) is needed.
+        return all(np.array_equal(m, np.round(m)) for m in self.costs) and \
+            all(float(v).is_integer() for v in self.idle_cost)
+
     @property
     def n_robots(self) -> int:
         return len(self.costs)
@@ -99,6 +112,34 @@ class AssignmentProblem:
         if sorted(seen) != list(range(1, self.n_tasks + 1)):
             raise ValueError("routes must visit every task 1..M exactly once")
         return tuple(tuple(int(t) for t in r) for r in routes)
+
+
+def reach_costs(matrix: np.ndarray, source: int = 0) -> np.ndarray:
+    """Cheapest cost from ``source`` (default the route's start, index 0) to each index, chaining entries."""
+    return chain_costs(matrix, [source])[0]
+
+
+def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
+    """(len(sources), M+1): cheapest chains of matrix entries from each source to each index.
+
+    No chain passes through index 0 (routes never return to their start).
+    Bellman–Ford from all sources at once, one vectorised relaxation per round:
+    matrices of direct-path costs obey the triangle inequality, so the first
+    round already changes nothing and the loop stops after it (Floyd–Warshall's
+    O(M³) made this the bottleneck with hundreds of open tasks).
+    """
+    dist = np.array(matrix, dtype=float)
+    dist[:, 0] = np.inf
+    np.fill_diagonal(dist, 0.0)
+    sources = np.asarray(sources, dtype=np.int64)
+    reach = dist[sources]
+    reach[np.arange(len(sources)), sources] = 0.0
+    for _ in range(dist.shape[0]):
+        relaxed = np.minimum(reach, np.min(reach[:, :, None] + dist[None, :, :], axis=1))
+        if np.array_equal(relaxed, reach):
+            break
+        reach = relaxed
+    return reach
 
 
 def route_cost(matrix: np.ndarray, route: Sequence[int]) -> float:
@@ -179,5 +220,4 @@ def is_proven(makespan: float, lower_bound: float) -> bool:
 
 def is_integral(problem: AssignmentProblem) -> bool:
     """Every finite cost and idle cost is a whole number (the usual case: timesteps)."""
-    finite = [m[np.isfinite(m)] for m in problem.costs]
-    return all(np.all(f == np.round(f)) for f in finite) and all(float(v).is_integer() for v in problem.idle_cost)
+    return problem.integral
