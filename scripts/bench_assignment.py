@@ -9,6 +9,15 @@ on stderr.
 
     python scripts/bench_assignment.py --quick
     python scripts/bench_assignment.py --maps random --sizes 10 20 30 --seeds 5 --out docs/assignment-bench.md
+
+``--ladder`` runs the fleet-scale ladder instead: N robots × M tasks on a random 20 % map of the given
+side (default 20x100 on 64×64, 50x200 and 100x400 on 128×128), robots and tasks on distinct random free
+cells, one shared graph; for each budget, side by side on the same instance: ``solve`` (ours), OR-Tools
+routing (one vehicle per robot with its own matrix via RegisterTransitMatrix, open routes to free dummy
+ends, a global span cost, PARALLEL_CHEAPEST_INSERTION then guided local search, the same budget as its
+search limit; its model building comes on top and is in its wall time) and greedy.
+
+    python scripts/bench_assignment.py --ladder --seeds 5 --budgets 1 10
 """
 
 from __future__ import annotations
@@ -21,8 +30,9 @@ import time
 
 import numpy as np
 
-from tsotan_dist.assignment import AssignmentProblem, greedy_assign, solve
+from tsotan_dist.assignment import AssignmentProblem, evaluate, greedy_assign, solve
 from tsotan_dist.assignment.mip import mip_bisection
+from tsotan_dist.assignment.routing import routing_routes
 from tsotan_dist.costs import complete_matrix
 from tsotan_dist.generators import generate
 from tsotan_dist.graphs import RobotGraph
@@ -47,6 +57,72 @@ def instance(family: str, n_tasks: int, seed: int, n_robots: int = ROBOTS):
     return AssignmentProblem(tuple(matrices)), per_robot
 
 
+def fleet_instance(n_robots: int, n_tasks: int, side: int, seed: int) -> AssignmentProblem:
+    """A fleet-scale instance: random 20 % map, distinct random free cells, one graph for all robots."""
+    grid = generate("random", side, side, seed=seed, obstacle_density=0.2)
+    rng = np.random.default_rng(1000 + seed)
+    free = grid.free_cells()
+    picks = rng.choice(len(free), size=n_robots + n_tasks, replace=False)
+    cells = [tuple(int(v) for v in free[i]) for i in picks]
+    graph = RobotGraph(grid)     # shared: every robot's matrix reads the same cached distance fields
+    return AssignmentProblem(tuple(complete_matrix(graph, s, cells[n_robots:]) for s in cells[:n_robots]))
+
+
+def ladder(args, command: str) -> str:
+    rows = []
+    for spec in args.ladder_sizes:
+        n, m, side = (int(v) for v in spec.split("x"))
+        for seed in range(args.seeds):
+            problem = fleet_instance(n, m, side, seed)
+            began = time.perf_counter()
+            greedy = greedy_assign(problem)
+            greedy_s = time.perf_counter() - began
+            for budget in args.budgets:
+                began = time.perf_counter()
+                ours = solve(problem, mu=1.0, time_limit_s=budget)
+                ours_s = time.perf_counter() - began
+                began = time.perf_counter()
+                routes = routing_routes(problem, budget, solution_limit=None,
+                                        first_solution="PARALLEL_CHEAPEST_INSERTION")
+                routing_s = time.perf_counter() - began
+                routing = evaluate(problem, routes)[0] if routes is not None else float("inf")
+                rows.append(dict(size=f"{n} × {m}", side=side, seed=seed, budget=budget, ours=ours.makespan,
+                                 bound=ours.lower_bound, reach=ours.stats.get("reach_bound", np.nan),
+                                 ours_s=ours_s, routing=routing, routing_s=routing_s, greedy=greedy.makespan,
+                                 greedy_s=greedy_s))
+                print(f"{n}x{m} seed={seed} budget={budget:g}s: ours {ours.makespan:g} (bound {ours.lower_bound:g}, "
+                      f"{ours_s:.2f}s) routing {routing:g} ({routing_s:.2f}s) greedy {greedy.makespan:g}",
+                      file=sys.stderr, flush=True)
+    return render_ladder(rows, command)
+
+
+def render_ladder(rows, command) -> str:
+    def med(values, fmt="{:.3g}"):
+        return fmt.format(statistics.median(values))
+
+    lines = [f"Command: `{command}`", "",
+             "| N × M (map) | budget | ours: makespan per seed | proven bound per seed (reach) | gap median (max) "
+             "| wall s median (max) | OR-Tools routing: makespan per seed | wall s median (max) "
+             "| greedy per seed | ours / routing median (max) | ours / greedy median (max) | over 1.05 S + 50 ms |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    keys = sorted({(r["size"], r["side"], r["budget"]) for r in rows}, key=lambda k: (int(k[0].split()[0]), k[2]))
+    for size, side, budget in keys:
+        group = [r for r in rows if (r["size"], r["side"], r["budget"]) == (size, side, budget)]
+        gaps = [r["ours"] / r["bound"] for r in group]
+        vs_routing = [r["ours"] / r["routing"] for r in group]
+        vs_greedy = [r["ours"] / r["greedy"] for r in group]
+        over = sum(r["ours_s"] > 1.05 * budget + 0.05 for r in group)
+        join = lambda key: " / ".join(f"{r[key]:g}" for r in group)
+        lines.append(
+            f"| {size} ({side}×{side}) | {budget:g} s | {join('ours')} | {join('bound')} ({join('reach')}) "
+            f"| {med(gaps)} ({max(gaps):.3g}) | {med([r['ours_s'] for r in group], '{:.2f}')} "
+            f"({max(r['ours_s'] for r in group):.2f}) | {join('routing')} "
+            f"| {med([r['routing_s'] for r in group], '{:.2f}')} ({max(r['routing_s'] for r in group):.2f}) "
+            f"| {join('greedy')} | {med(vs_routing)} ({max(vs_routing):.3g}) | {med(vs_greedy)} "
+            f"({max(vs_greedy):.3g}) | {over}/{len(group)} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--maps", nargs="+", default=["random", "office", "forest"])
@@ -61,6 +137,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-mip", action="store_true")
     parser.add_argument("--quick", action="store_true", help="random map, M in {10, 20}, 2 seeds, 10 s limits")
     parser.add_argument("--out", help="also write the markdown to this file")
+    parser.add_argument("--ladder", action="store_true", help="the fleet-scale ladder instead (module docstring)")
+    parser.add_argument("--ladder-sizes", nargs="+", default=["20x100x64", "50x200x128", "100x400x128"],
+                        help="robots x tasks x map side")
+    parser.add_argument("--budgets", nargs="+", type=float, default=[1.0, 10.0], help="ladder budgets, seconds")
     args = parser.parse_args(argv)
     if args.quick:
         args.maps, args.sizes, args.seeds = ["random"], [10, 20], 2
@@ -68,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         args.mip_time_limit = min(args.mip_time_limit, 10.0)
         args.mip_sizes = [10]
     command = "python scripts/bench_assignment.py " + " ".join(argv if argv is not None else sys.argv[1:])
+    if args.ladder:
+        return _emit(ladder(args, command), args.out)
     rows, costgen = [], {}
     for family in args.maps:
         for m in args.sizes:
@@ -91,12 +173,15 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"{family} M={m} seed={seed} {oracle} mu={mu}: {result.runtime_s:.2f}s makespan "
                           f"{result.makespan:g} bound {result.lower_bound:g} greedy {greedy.makespan:g}"
                           f"{'' if within else '  (not within mu)'}", file=sys.stderr, flush=True)
-    text = render(rows, costgen, command)
+    return _emit(render(rows, costgen, command), args.out)
+
+
+def _emit(text: str, out: str | None) -> int:
     text += f"\nLoad average at the end (1, 5, 15 min): {', '.join(f'{v:.1f}' for v in os.getloadavg())} " \
             f"on {os.cpu_count()} cores.\n"
     print(text)
-    if args.out:
-        with open(args.out, "w") as handle:
+    if out:
+        with open(out, "w") as handle:
             handle.write(text)
     return 0
 
