@@ -142,6 +142,31 @@ def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
     return reach
 
 
+def task_block_groups(problem: AssignmentProblem) -> list[list[int]]:
+    """Robots grouped by identical task-to-task costs (rows/columns 1..M), first-seen order.
+
+    Robots on one map at one speed differ only in row 0 (where they stand), so the fleet engine keeps one
+    copy of the block per group. Each robot is compared with the groups' first members only.
+    """
+    groups: list[list[int]] = []
+    for i, matrix in enumerate(problem.costs):
+        block = matrix[1:, 1:]
+        for group in groups:
+            if np.array_equal(problem.costs[group[0]][1:, 1:], block):
+                group.append(i)
+                break
+        else:
+            groups.append([i])
+    return groups
+
+
+def scaled_integers(values: np.ndarray, scale: int, impossible: int) -> np.ndarray:
+    """``values`` × scale rounded to int64, inf (and anything above ``impossible``) as ``impossible``."""
+    finite = np.isfinite(values)
+    scaled = np.round(np.where(finite, values, 0.0) * scale)
+    return np.where(finite, np.minimum(scaled, impossible), impossible).astype(np.int64)
+
+
 def route_cost(matrix: np.ndarray, route: Sequence[int]) -> float:
     """Cost of one open route from index 0 through ``route`` (0 for the empty route)."""
     if not route:

@@ -33,7 +33,7 @@ import time
 import numpy as np
 from scipy.sparse import csc_matrix
 
-from .problem import AssignmentProblem
+from .problem import AssignmentProblem, scaled_integers, task_block_groups
 from .set_partitioning import phase1_duals
 
 _MARGIN = 1e-6
@@ -53,24 +53,17 @@ class WalkPricing:
         self.starts = np.empty((n, m), dtype=np.int64)
         self.idle = np.round(np.array(problem.idle_cost) * scale).astype(np.int64)
         self.groups: list[tuple[np.ndarray, list[int]]] = []
-        self.group_of: list[int] = []
-        keys: dict[bytes, int] = {}
+        self.group_of = [0] * n
         big = np.iinfo(np.int64).max // 4
         self.usable = True
-        for i, cost in enumerate(problem.costs):
-            scaled = np.where(np.isfinite(cost), np.round(np.where(np.isfinite(cost), cost, 0) * scale), big)
-            scaled = scaled.astype(np.int64)
-            self.starts[i] = scaled[0, 1:]
-            block = scaled[1:, 1:].copy()
+        for g, robots in enumerate(task_block_groups(problem)):
+            block = scaled_integers(problem.costs[robots[0]][1:, 1:], scale, big)
             np.fill_diagonal(block, big)                  # k -> k is not an arc
-            if block.min() < 1:
-                self.usable = False
-            key = block.tobytes()
-            if key not in keys:
-                keys[key] = len(self.groups)
-                self.groups.append((block, []))
-            self.groups[keys[key]][1].append(i)
-            self.group_of.append(keys[key])
+            self.usable = self.usable and (m < 2 or block.min() >= 1)
+            self.groups.append((block, robots))
+            for i in robots:
+                self.starts[i] = scaled_integers(problem.costs[i][0, 1:], scale, big)
+                self.group_of[i] = g
 
     def cost(self, robot: int, visits: list[int]) -> int:
         """Scaled cost of a walk (0-based tasks) of ``robot``."""

@@ -38,7 +38,7 @@ import numpy as np
 import pyvrp
 from pyvrp import Client, Depot, Location, ProblemData, Route, Solution, VehicleType
 
-from .problem import AssignmentProblem, Routes, evaluate
+from .problem import AssignmentProblem, Routes, evaluate, scaled_integers, task_block_groups
 
 # Stands for "no such arc": large enough that a route using it always exceeds any cap, small enough that
 # PyVRP's sums over a few hundred arcs stay far from int64 overflow.
@@ -67,21 +67,16 @@ class VrpModel:
         n, m = problem.n_robots, problem.n_tasks
         self.n, self.m = n, m
         size = n + 1 + m
-        blocks: dict[bytes, int] = {}
-        self.profile_of: list[int] = []
+        self.profile_of = [0] * n
         matrices: list[np.ndarray] = []
-        for i, cost in enumerate(problem.costs):
-            scaled = self._integers(cost)
-            key = scaled[1:, 1:].tobytes()
-            if key not in blocks:
-                blocks[key] = len(matrices)
-                matrix = np.full((size, size), _FORBIDDEN, dtype=np.int64)
-                matrix[n + 1:, n + 1:] = scaled[1:, 1:]
-                matrix[:, n] = 0                      # into the shared end: open routes
-                matrices.append(matrix)
-            profile = blocks[key]
-            matrices[profile][i, n + 1:] = scaled[0, 1:]
-            self.profile_of.append(profile)
+        for profile, robots in enumerate(task_block_groups(problem)):
+            matrix = np.full((size, size), _FORBIDDEN, dtype=np.int64)
+            matrix[n + 1:, n + 1:] = scaled_integers(problem.costs[robots[0]][1:, 1:], scale, _FORBIDDEN)
+            matrix[:, n] = 0                          # into the shared end: open routes
+            for i in robots:
+                matrix[i, n + 1:] = scaled_integers(problem.costs[i][0, 1:], scale, _FORBIDDEN)
+                self.profile_of[i] = profile
+            matrices.append(matrix)
         for matrix in matrices:
             np.fill_diagonal(matrix, 0)
         locations = [Location(0, 0) for _ in range(size)]
@@ -89,11 +84,6 @@ class VrpModel:
         clients = [Client(n + 1 + k) for k in range(m)]
         durations = [np.zeros((size, size), dtype=np.int64) for _ in matrices]
         self.data = ProblemData(locations, clients, depots, self._vehicle_types(None), matrices, durations)
-
-    def _integers(self, cost: np.ndarray) -> np.ndarray:
-        finite = np.isfinite(cost)
-        values = np.round(np.where(finite, cost, 0.0) * self.scale)
-        return np.where(finite, np.minimum(values, _FORBIDDEN), _FORBIDDEN).astype(np.int64)
 
     def _vehicle_types(self, cap: int | None) -> list[VehicleType]:
         limit = {} if cap is None else {"max_distance": int(cap)}
