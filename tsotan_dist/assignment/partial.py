@@ -87,10 +87,15 @@ def partial_assign(problem: AssignmentProblem, previous: Sequence[Sequence[int]]
                      append_optimal=appended.optimal)
         deadline = began + time_limit_s
         receivers = [i for i, r in enumerate(appended.routes) if r]
-        for i in receivers:
+        for done, i in enumerate(receivers):
             appended_route = [*previous[i], *(new_tasks[t - 1] for t in appended.routes[i])]
-            share = max(0.05, (deadline - time.perf_counter()) / max(1, len(receivers)))
-            order, _ = best_order(problem.costs[i], appended_route, share, fallback=appended_route)
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                # Out of budget: the appended order is feasible and keeps the makespan solve promised.
+                routes[i] = appended_route
+                continue
+            order, _ = best_order(problem.costs[i], appended_route, left / (len(receivers) - done),
+                                  fallback=appended_route)
             routes[i] = list(order)
     bound = _restricted_bound(problem, previous)
     return make_result(problem, routes, bound, time.perf_counter() - began, "partial", **stats)
