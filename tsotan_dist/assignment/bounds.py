@@ -22,30 +22,9 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
-from .problem import AssignmentProblem, is_integral
+from .problem import AssignmentProblem, is_integral, reach_costs
 
 _TOL = 1e-7
-
-
-def reach_costs(matrix: np.ndarray) -> np.ndarray:
-    """Cheapest cost from the route's start (index 0) to each index, chaining matrix entries.
-
-    Bellman–Ford from index 0, one vectorised O(M²) relaxation per round: matrices
-    of direct-path costs obey the triangle inequality, so the first round already
-    changes nothing and the loop stops after it (Floyd–Warshall's O(M³) made this
-    the bottleneck with hundreds of open tasks).
-    """
-    dist = np.array(matrix, dtype=float)
-    dist[:, 0] = np.inf
-    np.fill_diagonal(dist, 0.0)
-    reach = dist[0].copy()
-    reach[0] = 0.0
-    for _ in range(dist.shape[0]):
-        relaxed = np.minimum(reach, np.min(reach[:, None] + dist, axis=0))
-        if np.array_equal(relaxed, reach):
-            break
-        reach = relaxed
-    return reach
 
 
 def _round_up(problem: AssignmentProblem, value: float) -> float:
@@ -55,9 +34,12 @@ def _round_up(problem: AssignmentProblem, value: float) -> float:
     return float(value)
 
 
-def reach_bound(problem: AssignmentProblem) -> float:
-    """max over tasks of min over robots of the cost to reach it; and every robot's least finishing time."""
-    reach = np.vstack([reach_costs(m) for m in problem.costs])
+def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> float:
+    """max over tasks of min over robots of the cost to reach it; and every robot's least finishing time.
+
+    ``reach``: the robots' ``reach_costs`` stacked, when the caller has them already.
+    """
+    reach = problem.reach if reach is None else reach
     bound = 0.0
     if problem.n_tasks:
         bound = float(np.max(np.min(reach[:, 1:], axis=0)))
@@ -81,13 +63,16 @@ def omega_bound(problem: AssignmentProblem) -> float:
     m = problem.n_tasks
     if m == 0:
         return 0.0
-    entries = []
+    cheapest = []
     for matrix in problem.costs:
         block = np.array(matrix[:, 1:], dtype=float)
         block[np.arange(1, m + 1), np.arange(m)] = np.inf  # j -> j is not an arc
-        entries.append(block[np.isfinite(block)])
-    values = np.sort(np.concatenate(entries))
-    return float(values[m - 1]) if len(values) >= m else math.inf
+        finite = block[np.isfinite(block)]
+        # Only each robot's m cheapest entries can be among the m cheapest overall (a full sort of
+        # 100 robots' 401² entries took a second).
+        cheapest.append(np.partition(finite, m - 1)[:m] if len(finite) > m else finite)
+    values = np.concatenate(cheapest)
+    return float(np.partition(values, m - 1)[m - 1]) if len(values) >= m else math.inf
 
 
 class ArcFlowLP:
@@ -106,7 +91,7 @@ class ArcFlowLP:
 
     def __init__(self, problem: AssignmentProblem, max_rounds: int = 6) -> None:
         self.problem = problem
-        self.reach = [reach_costs(m) for m in problem.costs]
+        self.reach = list(problem.reach)
         self.cuts: list[tuple[int, frozenset[int], int]] = []
         self.max_rounds = max_rounds
 
