@@ -17,7 +17,7 @@ from .coords import Coord, as_coord
 from .generators import FAMILIES
 
 METHODS = ("tsotan", "complete", "greedy")
-PLANNERS = ("pbs", "cbs")
+PLANNERS = ("pbs", "cbs", "pibt")
 
 
 class ConfigError(ValueError):

@@ -153,7 +153,7 @@ def test_out_of_budget_falls_back_without_raising(planner):
 """)
     agents = [agent("a", graph, (0, 0), (6, 0)), agent("b", graph, (6, 0), (0, 0))]
     paths = planner.plan(agents, 10)
-    assert planner.last_method in ("prioritized", "wait")
+    assert planner.last_method in ("prioritized", "pibt")
     assert validate_paths(agents, paths, upto=10) == []
 
 

@@ -7,11 +7,12 @@ import json
 from ..cli import UserError
 from ..paths import DeadlockDetector, make_planner, run_windowed
 from ..paths.instance import InstanceError, parse_instance
+from ..paths.planner import PLANNER_NAMES
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("instance", help="path-finding instance JSON (map rows, agents, window, horizon)")
-    parser.add_argument("--planner", choices=("cbs", "pbs"), default="pbs", help="high-level search (default pbs)")
+    parser.add_argument("--planner", choices=PLANNER_NAMES, default="pbs", help="high-level search (default pbs)")
     parser.add_argument("--time-limit", type=float, default=1.0, metavar="S",
                         help="planning budget per window in seconds before falling back (default 1)")
     parser.add_argument("--max-timesteps", type=int, default=10_000, help="stop after this many timesteps")

@@ -235,12 +235,3 @@ def complete_path(agent: PlanningAgent, cells: list[Coord], visited: int, window
     while len(cells) < window + 1:
         cells.append(cells[-1])
     return cells
-
-
-def waiting_path(agent: PlanningAgent, window: int) -> list[Coord]:
-    """Stand still for the whole window, then go: collision-free in the window whenever the starts are."""
-    visited = 0
-    targets = agent.targets
-    while visited < len(targets) and targets[visited] == agent.start:
-        visited += 1
-    return complete_path(agent, [agent.start] * (window + 1), visited, window)

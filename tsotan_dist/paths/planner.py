@@ -3,8 +3,10 @@
 A planner never raises on a hard instance and never runs unbounded: when its
 search runs out of budget (or, for PBS, which is incomplete, finds no
 priority order) it hands over to the next method of its chain: CBS -> PBS ->
-prioritized planning -> everybody waits, or PBS -> CBS -> prioritized ->
-everybody waits (collision-free in the window whenever the starts are). Each
+prioritized planning -> PIBT, or PBS -> CBS -> prioritized -> PIBT. PIBT
+(`pibt.py`) always answers, in time linear in the agents, with a window that is
+collision-free whenever the starts are and in which agents keep moving towards
+their targets, so no window is planned by "everybody waits". Each
 search method gets the planner's whole time budget. ``planner.counts`` says how many plans each
 method produced, ``planner.last_method`` which one produced the latest.
 """
@@ -20,8 +22,9 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .conflicts import ConflictFinder
-from .lowlevel import Reservations, lower_bound, plan_single, waiting_path
+from .lowlevel import Reservations, lower_bound, plan_single
 from .motion import move_table
+from .pibt import PIBTPlanner
 
 
 class Planner(Protocol):
@@ -53,7 +56,7 @@ def prioritized(agents: Sequence[PlanningAgent], window: int, order: Sequence[in
 
 class FallbackChain:
     """What every planner shares: its searches tried in order, each with the full budget, then
-    prioritized planning (a few orders), then waiting. Subclasses name their `searches`."""
+    prioritized planning (a few orders), then PIBT. Subclasses name their `searches`."""
 
     def __init__(self, time_limit_s: float, rng: np.random.Generator | None, node_limit: int,
                  attempts: int = 3) -> None:
@@ -63,6 +66,7 @@ class FallbackChain:
         self.attempts = attempts
         self.counts: Counter[str] = Counter()
         self.last_method: str | None = None
+        self.pibt = PIBTPlanner(self.rng)
 
     def searches(self) -> tuple[tuple[str, Callable], ...]:
         """``(name, search(agents, window, deadline, node_limit) -> paths | None)`` in the order to try."""
@@ -83,7 +87,7 @@ class FallbackChain:
         return paths
 
     def fallback(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
-        """Prioritized planning in a few orders, then everybody waits."""
+        """Prioritized planning in a few orders, then PIBT (which always answers)."""
         deadline = time.perf_counter() + self.time_limit_s
         # Agents with the longest way to go first: they are the hardest to fit in later.
         order = sorted(range(len(agents)), key=lambda i: (-lower_bound(agents[i]), i))
@@ -92,16 +96,21 @@ class FallbackChain:
             if paths is not None and not ConflictFinder(agents, window).all(paths, first_only=True):
                 return self.record("prioritized", paths)
             order = [int(i) for i in self.rng.permutation(len(agents))]
-        return self.record("wait", [waiting_path(agent, window) for agent in agents])
+        return self.record("pibt", self.pibt.plan(agents, window))
+
+
+PLANNER_NAMES = ("pbs", "cbs", "pibt")
 
 
 def make_planner(name: str, **params) -> Planner:
-    """``"cbs"`` or ``"pbs"`` with that planner's keyword parameters."""
+    """``"cbs"``, ``"pbs"`` or ``"pibt"`` with that planner's keyword parameters."""
     from .cbs import CBSPlanner
     from .pbs import PBSPlanner
 
-    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner}
-    try:
-        return planners[name](**params)
-    except KeyError:
-        raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}") from None
+    if name == "pibt":
+        # PIBT has no search to budget: callers that pass every planner a time limit may.
+        params.pop("time_limit_s", None)
+    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner}
+    if name not in planners:
+        raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}")
+    return planners[name](**params)
