@@ -19,7 +19,7 @@ def agents_of(instance):
                           tuple(tuple(g) for g in a["goals"]), a["radius"]) for i, a in enumerate(instance["agents"])]
 
 
-@pytest.mark.parametrize("planner", ("cbs", "pbs"))
+@pytest.mark.parametrize("planner", ("cbs", "pbs", "pibt"))
 def test_example_instance_end_to_end(planner):
     done = subprocess.run([sys.executable, "-m", "tsotan_dist.cli", "paths", str(EXAMPLE), "--planner", planner],
                           capture_output=True, text=True, timeout=120)
@@ -30,6 +30,10 @@ def test_example_instance_end_to_end(planner):
     assert answer["completed"] and answer["deadlocked"] == []
     assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]]) == []
     assert answer["makespan"] == max(len(p) - 1 for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])
+    # Exit 0 means every agent ends on its last goal (classic semantics); first visits come no later.
+    assert all(p[-1] == a["goals"][-1] for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])
+    assert answer["first_visit_sum_of_costs"] <= answer["sum_of_costs"]
+    assert answer["first_visit_makespan"] <= answer["makespan"]
 
 
 BASE = {"map": {"rows": ["....", ".@..", "...."]},

@@ -69,3 +69,47 @@ def test_mixed_speeds_connectivities_and_radii_on_movingai(name):
                           deadlock=DeadlockDetector(patience_windows=3))
     assert validate_paths(agents, result.paths, check_goals=result.completed) == []
     assert result.completed
+
+
+def classic_cost(agent, path):
+    """The timestep from which the agent stands on its last goal for good, its goals visited."""
+    pending, first_done = list(agent.goals), None
+    for t, cell in enumerate(path):
+        while pending and pending[0] == cell:
+            pending.pop(0)
+        if not pending and first_done is None:
+            first_done = t
+    assert not pending and path[-1] == agent.goals[-1]
+    last = len(path) - 1
+    while last > first_done and path[last - 1] == agent.goals[-1]:
+        last -= 1
+    return last
+
+
+@pytest.mark.parametrize("name", ("cbs", "pbs", "pibt"))
+def test_an_agent_pushed_off_its_last_goal_comes_back_and_costs_count_its_last_arrival(name):
+    graph = ascii_graph("""
+.......
+@@@.@@@
+""")
+    # "early" reaches its goal at t = 1, then must make way for "through" and come back.
+    agents = [agent("early", graph, (2, 0), (3, 0)), agent("through", graph, (0, 0), (6, 0))]
+    result = run_windowed(agents, make_planner(name, rng=np.random.default_rng(0)), window=10, horizon=5)
+    assert result.completed and validate_paths(agents, result.paths) == []
+    assert [path[-1] for path in result.paths] == [(3, 0), (6, 0)]
+    costs = [classic_cost(a, p) for a, p in zip(agents, result.paths)]
+    assert result.sum_of_costs == sum(costs) and result.makespan == max(costs)
+    assert result.first_visit_sum_of_costs < result.sum_of_costs and costs[0] > 1
+    assert (3, 1) in result.paths[0]
+
+
+def test_run_stops_only_when_everyone_stands_on_its_last_goal():
+    grid = movingai_map("random-32-32-20.map")
+    agents = random_agents(grid, 40, seed=3, goals_per_agent=1)
+    result = run_windowed(agents, make_planner("pbs", rng=np.random.default_rng(0)), 10, 5,
+                          deadlock=DeadlockDetector())
+    assert result.completed and validate_paths(agents, result.paths) == []
+    assert all(path[-1] == a.goals[-1] for a, path in zip(agents, result.paths))
+    costs = [classic_cost(a, p) for a, p in zip(agents, result.paths)]
+    assert result.sum_of_costs == sum(costs) >= result.first_visit_sum_of_costs
+    assert result.makespan == max(costs) == max(len(p) - 1 for p in result.paths)

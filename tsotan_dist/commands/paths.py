@@ -43,6 +43,8 @@ def run(args) -> int:
         "paths": [[list(cell) for cell in path] for path in result.paths],
         "makespan": result.makespan,
         "sum_of_costs": result.sum_of_costs,
+        "first_visit_makespan": result.first_visit_makespan,
+        "first_visit_sum_of_costs": result.first_visit_sum_of_costs,
         "runtime_s": round(result.runtime_s, 6),
         "completed": result.completed,
         "deadlocked": list(result.deadlocked),

@@ -1,10 +1,16 @@
 """Rolling-horizon collision resolution (RHCR): plan a window, execute part of it, repeat.
 
 Every ``horizon`` (T_e) steps the planner is called from where the agents stand
-with their remaining goals and a window of ``window`` (h >= T_e) steps. An agent
-whose goals are all visited stays in the plan as a parked agent (it may step
-aside and come back). Goals count when an agent stands on them at an integer
-timestep, in order.
+with their remaining goals and a window of ``window`` (h >= T_e) steps. Goals
+count when an agent stands on them at an integer timestep, in order.
+
+Classic MAPF goal semantics: an agent that has visited its whole goal sequence
+keeps its last goal as its target (it may be pushed off and then comes back);
+the run succeeds at the first timestep at which every agent that has goals
+stands on its last goal having visited all of them. Its cost is the timestep
+from which it stays there (its last arrival); makespan and sum of costs are the
+largest and the sum of these. Agents without goals are parked: they may step
+aside and come back, and count in neither figure.
 """
 
 from __future__ import annotations
@@ -22,13 +28,16 @@ from .planner import Planner
 @dataclass
 class PathsResult:
     paths: list[list[Coord]]          # executed, from t = 0, each ending when the agent last moved
-    makespan: int                     # timestep of the last goal visit
-    sum_of_costs: int                 # per agent: timestep of its last goal visit (0 if it had none)
+    makespan: int                     # the timestep from which every agent stands on its last goal
+    sum_of_costs: int                 # per agent: the timestep from which it stands on its last goal (classic);
+    #                                   an agent not there when the run stopped counts the stopping time
     runtime_s: float
     window_times_s: list[float] = field(default_factory=list)
     deadlocked: tuple[str, ...] = ()  # agents judged deadlocked (in the order judged)
-    completed: bool = False           # every agent visited all its goals
+    completed: bool = False           # every agent visited all its goals and stands on its last one
     methods: dict[str, int] = field(default_factory=dict)   # plans per method (fallbacks show here)
+    first_visit_makespan: int = 0     # the timestep of the last first visit of a last goal
+    first_visit_sum_of_costs: int = 0  # per agent: when it first completed its goal sequence (0 if it did not)
 
 
 def _visit(goals: list[Coord], cell: Coord) -> bool:
@@ -41,37 +50,59 @@ def _visit(goals: list[Coord], cell: Coord) -> bool:
 
 def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int = 10, horizon: int = 5,
                  max_timesteps: int = 10_000, deadlock: DeadlockDetector | None = None) -> PathsResult:
-    """Plan and execute until every agent visited all its goals, ``max_timesteps`` passed, or every
-    agent that still has goals is judged deadlocked by ``deadlock`` (None: no detection)."""
+    """Plan and execute until every agent stands on its last goal having visited all its goals,
+    ``max_timesteps`` passed, or every agent not yet there is judged deadlocked by ``deadlock``
+    (None: no detection)."""
     if not 1 <= horizon <= window:
         raise ValueError(f"need 1 <= horizon <= window, got horizon {horizon} and window {window}")
     began = time.perf_counter()
     remaining = [list(agent.goals) for agent in agents]
-    finish = [0] * len(agents)
+    finals = [agent.goals[-1] if agent.goals else None for agent in agents]
+    first_finish = [0] * len(agents)
     for goals, agent in zip(remaining, agents):
         _visit(goals, agent.start)
+    # settled[i]: since when agent i stands on its last goal with all goals visited (None: it does not).
+    settled: list[int | None] = [0 if final is not None and not goals and agent.start == final else None
+                                 for agent, goals, final in zip(agents, remaining, finals)]
     executed = [[agent.start] for agent in agents]
     window_times: list[float] = []
     judged: list[str] = []
     now = 0
-    while any(remaining) and now < max_timesteps:
-        current = [PlanningAgent(a.id, a.graph, path[-1], tuple(goals), a.radius)
-                   for a, path, goals in zip(agents, executed, remaining)]
+
+    def unsettled() -> list[int]:
+        return [i for i, final in enumerate(finals) if final is not None and settled[i] is None]
+
+    while unsettled() and now < max_timesteps:
+        current = [PlanningAgent(a.id, a.graph, path[-1], tuple(goals) if goals or final is None else (final,),
+                                 a.radius)
+                   for a, path, goals, final in zip(agents, executed, remaining, finals)]
         tic = time.perf_counter()
         plan = planner.plan(current, window)
         window_times.append(time.perf_counter() - tic)
         steps = min(horizon, max_timesteps - now)
-        for i, path in enumerate(plan):
-            for t in range(1, steps + 1):
+        for t in range(1, steps + 1):
+            for i, path in enumerate(plan):
                 cell = path[min(t, len(path) - 1)]
                 executed[i].append(cell)
                 if _visit(remaining[i], cell) and not remaining[i]:
-                    finish[i] = now + t
+                    first_finish[i] = now + t
+                if finals[i] is not None:
+                    home = not remaining[i] and cell == finals[i]
+                    settled[i] = (settled[i] if settled[i] is not None else now + t) if home else None
+            if not unsettled():
+                steps = t
+                break
         now += steps
         if deadlock is not None:
             # Distances read from the goal's cached field (the graph is undirected).
-            progress = {a.id: (len(goals), float(a.graph.distance_field(goals[0])[path[-1][1], path[-1][0]]))
-                        for a, path, goals in zip(agents, executed, remaining) if goals}
+            progress = {}
+            for i in unsettled():
+                target = remaining[i][0] if remaining[i] else finals[i]
+                x, y = executed[i][-1]
+                progress[agents[i].id] = (len(remaining[i]), float(agents[i].graph.distance_field(target)[y, x]))
+            for i, final in enumerate(finals):
+                if final is not None and settled[i] is not None:
+                    deadlock.forget(agents[i].id)   # home: its next displacement starts a fresh record
             judged.extend(sorted(deadlock.update(progress)))
             if progress and set(progress) <= deadlock.deadlocked:
                 break
@@ -79,5 +110,7 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
         while len(path) > 1 and path[-1] == path[-2]:
             path.pop()
     methods = dict(getattr(planner, "counts", {}))
-    return PathsResult(executed, max(finish, default=0), sum(finish), time.perf_counter() - began,
-                       window_times, tuple(judged), not any(remaining), methods)
+    costs = [now if settled[i] is None else settled[i] for i, final in enumerate(finals) if final is not None]
+    return PathsResult(executed, max(costs, default=0), sum(costs), time.perf_counter() - began,
+                       window_times, tuple(judged), not unsettled(), methods,
+                       max(first_finish, default=0), sum(first_finish))
