@@ -286,13 +286,24 @@ class PIBTPlanner:
 def pibt_step(crowd: Crowd, here: Sequence[int], visited: Sequence[int], priority: Sequence[float],
               fractions: Sequence[float], rng: np.random.Generator):
     """One timestep for everyone: new cells, targets visited and priorities."""
-    order = sorted(range(len(here)), key=lambda i: (-priority[i], i))
-    moves = PIBTStep(crowd, here, visited, rng).run(order)
+    moves = PIBTStep(crowd, here, visited, rng).run(priority_order(priority))
     new_here = [move.dest for move in moves]
-    new_visited, new_priority = [], []
+    new_visited = [crowd.advance(i, visited[i], cell) for i, cell in enumerate(new_here)]
+    return new_here, new_visited, next_priorities(crowd, visited, new_visited, new_here, priority, fractions)
+
+
+def priority_order(priority: Sequence[float]) -> list[int]:
+    """Agents by decreasing priority (ties by index)."""
+    return sorted(range(len(priority)), key=lambda i: (-priority[i], i))
+
+
+def next_priorities(crowd: Crowd, visited: Sequence[int], new_visited: Sequence[int], new_here: Sequence[int],
+                    priority: Sequence[float], fractions: Sequence[float]) -> list[float]:
+    """Priority + 1 for an agent still on its way; back to its fraction once it reached its next target
+    or stands on its last one."""
+    updated = []
     for i, cell in enumerate(new_here):
-        seen = crowd.advance(i, visited[i], cell)
-        new_visited.append(seen)
-        arrived = seen > visited[i] or (seen == len(crowd.targets[i]) and cell == crowd.targets[i][-1])
-        new_priority.append(fractions[i] if arrived else priority[i] + 1.0)
-    return new_here, new_visited, new_priority
+        targets = crowd.targets[i]
+        arrived = new_visited[i] > visited[i] or (new_visited[i] == len(targets) and cell == targets[-1])
+        updated.append(fractions[i] if arrived else priority[i] + 1.0)
+    return updated

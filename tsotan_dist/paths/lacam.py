@@ -1,0 +1,188 @@
+"""LaCAM (Okumura, AAAI 2023): a complete search over configurations with PIBT as its successor generator.
+
+The high level is a depth-first search over configurations (every agent's cell
+and how many of its targets it has visited, at one timestep). Each
+configuration node carries a lazily grown tree of *constraints* — "agent i goes
+to cell v", added one agent at a time in the node's priority order, every move
+of that agent (waiting included) in a seeded shuffled order. Expanding a node
+takes its next constraint, lets PIBT (`pibt.PIBTStep` with ``forced``) fill in
+every other agent's move, and pushes the resulting configuration (or, if it was
+seen before, the node that holds it). A node is dropped once its constraint
+tree is exhausted, that is once every combination of moves has been tried, so
+on a finite graph the search finds a solution whenever one exists (LaCAM's
+completeness), while PIBT's greedy steps make the first ones cheap.
+
+The goal: every agent has visited its targets in order and stands on its last
+one (a parked agent's only target is its own cell). Paths are collision-free at
+every step: each successor is one PIBT step (continuous-space checks).
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from ..coords import Coord
+from .agent import PlanningAgent
+from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorities, priority_order
+
+
+@dataclass(eq=False)
+class _Node:
+    cells: tuple[int, ...]
+    visited: tuple[int, ...]
+    parent: _Node | None
+    priority: list[float]
+    order: list[int]
+    # Constraints still to try: (agents, their destinations), grown breadth-first.
+    tree: deque = field(default_factory=lambda: deque([((), ())]))
+
+
+def _is_goal(crowd: Crowd, cells: Sequence[int], visited: Sequence[int]) -> bool:
+    return all(v == len(t) and c == t[-1] for c, v, t in zip(cells, visited, crowd.targets))
+
+
+def lacam_search(crowd: Crowd, starts: Sequence[int], rng: np.random.Generator, deadline: float,
+                 node_limit: int) -> list[tuple[int, ...]] | None:
+    """Configurations from ``starts`` to the goal (one per timestep), or None out of budget."""
+    visited = tuple(crowd.advance(i, 0, cell) for i, cell in enumerate(starts))
+    fractions = initial_priorities(crowd, starts)
+    root = _Node(tuple(starts), visited, None, list(fractions), priority_order(fractions))
+    explored = {(root.cells, root.visited): root}
+    stack = [root]
+    while stack:
+        if time.perf_counter() > deadline or len(explored) > node_limit:
+            return None
+        node = stack[-1]
+        if _is_goal(crowd, node.cells, node.visited):
+            return _backtrack(node)
+        if not node.tree:
+            stack.pop()
+            continue
+        who, where = node.tree.popleft()
+        if len(who) < len(starts):
+            agent = node.order[len(who)]
+            moves = crowd.moves(agent, node.cells[agent])
+            for k in rng.permutation(len(moves)):
+                node.tree.append((who + (agent,), where + (moves[int(k)].dest,)))
+        step = PIBTStep(crowd, node.cells, node.visited, rng).run(node.order, dict(zip(who, where)))
+        if step is None:
+            continue
+        cells = tuple(move.dest for move in step)
+        seen = tuple(crowd.advance(i, node.visited[i], cell) for i, cell in enumerate(cells))
+        known = explored.get((cells, seen))
+        if known is not None:
+            stack.append(known)
+            continue
+        priority = next_priorities(crowd, node.visited, seen, cells, node.priority, fractions)
+        child = _Node(cells, seen, node, priority, priority_order(priority))
+        explored[(cells, seen)] = child
+        stack.append(child)
+    return None   # every configuration reachable from the start was exhausted: no solution
+
+
+def _backtrack(node: _Node) -> list[tuple[int, ...]]:
+    configurations = []
+    while node is not None:
+        configurations.append(node.cells)
+        node = node.parent
+    return configurations[::-1]
+
+
+class LaCAMPlanner:
+    """One-shot LaCAM from the current configuration to every agent's last target, reused while the
+    agents follow it; a window it cannot solve within ``time_limit_s`` (or ``node_limit``
+    configurations) is planned by PIBT, which always answers.
+
+    Windowed callers execute a prefix of each plan and call again: when the agents stand where the
+    cached solution says they should, with the same remaining targets, its continuation is returned.
+    """
+
+    def __init__(self, time_limit_s: float = 10.0, rng: np.random.Generator | None = None,
+                 node_limit: int = 2_000_000) -> None:
+        if not time_limit_s > 0:
+            raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
+        self.time_limit_s = time_limit_s
+        self.node_limit = node_limit
+        self.rng = rng if rng is not None else np.random.default_rng(0)
+        self.pibt = PIBTPlanner(self.rng)
+        self.counts: dict[str, int] = {}
+        self.last_method: str | None = None
+        # (agents and their graph masks, paths, per agent and timestep the targets still to visit)
+        self._solution: tuple[list[tuple], list[list[Coord]], list[list[tuple[Coord, ...]]]] | None = None
+
+    def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
+        if not agents:
+            return []
+        paths = self._continuation(agents, window)
+        if paths is None:
+            crowd = Crowd(agents)
+            starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
+            found = lacam_search(crowd, starts, self.rng, time.perf_counter() + self.time_limit_s, self.node_limit)
+            if found is None:
+                self._solution = None
+                return self._record("pibt", self.pibt.plan(agents, window))
+            paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
+            self._remember(agents, paths)
+            paths = self._pad(paths, 0, window)
+        return self._record("lacam", paths)
+
+    def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
+        self.counts[method] = self.counts.get(method, 0) + 1
+        self.last_method = method
+        return paths
+
+    @staticmethod
+    def _setup(agents: Sequence[PlanningAgent]) -> list[tuple]:
+        # The mask is replaced whenever a graph's occupied cells change: the solution is then stale.
+        return [(a.id, a.graph, a.graph.mask, a.radius) for a in agents]
+
+    @staticmethod
+    def _same_setup(cached: list[tuple], agents: Sequence[PlanningAgent]) -> bool:
+        return len(cached) == len(agents) and all(
+            name == a.id and graph is a.graph and mask is a.graph.mask and radius == a.radius
+            for (name, graph, mask, radius), a in zip(cached, agents))
+
+    def _remember(self, agents: Sequence[PlanningAgent], paths: list[list[Coord]]) -> None:
+        # Per agent and timestep: the targets it still has to visit after standing there.
+        remaining = []
+        for agent, path in zip(agents, paths):
+            pending, per_step = list(agent.goals), []
+            for cell in path:
+                while pending and pending[0] == cell:
+                    pending.pop(0)
+                per_step.append(tuple(pending))
+            remaining.append(per_step)
+        self._solution = (self._setup(agents), paths, remaining)
+
+    def _continuation(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]] | None:
+        """The cached solution from the timestep at which the agents stand as it says, if any."""
+        if self._solution is None:
+            return None
+        setup, paths, remaining = self._solution
+        if not self._same_setup(setup, agents):
+            return None
+        length = len(paths[0])
+        for t in range(length):
+            if all(path[t] == agent.start and self._same_targets(agent, pending[t], path[-1])
+                   for agent, path, pending in zip(agents, paths, remaining)):
+                return self._pad(paths, t, window)
+        return None
+
+    @staticmethod
+    def _same_targets(agent: PlanningAgent, pending: tuple[Coord, ...], final: Coord) -> bool:
+        # A windowed caller hands a finished agent its last goal again, and a parked one no goals.
+        return agent.goals == pending or (not pending and agent.goals == (final,))
+
+    @staticmethod
+    def _pad(paths: list[list[Coord]], t: int, window: int) -> list[list[Coord]]:
+        out = []
+        for path in paths:
+            rest = list(path[t:])
+            rest.extend([rest[-1]] * (window + 1 - len(rest)))
+            out.append(rest)
+        return out
