@@ -19,7 +19,7 @@ def agents_of(instance):
                           tuple(tuple(g) for g in a["goals"]), a["radius"]) for i, a in enumerate(instance["agents"])]
 
 
-@pytest.mark.parametrize("planner", ("cbs", "pbs", "pibt"))
+@pytest.mark.parametrize("planner", ("cbs", "pbs", "pibt", "lacam"))
 def test_example_instance_end_to_end(planner):
     done = subprocess.run([sys.executable, "-m", "tsotan_dist.cli", "paths", str(EXAMPLE), "--planner", planner],
                           capture_output=True, text=True, timeout=120)

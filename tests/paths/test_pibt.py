@@ -12,10 +12,10 @@ from .helpers import agent, ascii_graph, movingai_map
 
 
 def crowd_on(grid, count, rng, graphs, radii):
-    """``count`` agents on distinct, mutually collision-free free cells, with random goals."""
+    """``count`` agents on distinct, mutually collision-free free cells, with distinct random goals."""
     free = grid.free_cells()
     picks = rng.permutation(len(free))
-    agents, starts = [], []
+    agents, starts, goals = [], [], set()
     for k in picks:
         cell = free[int(k)]
         graph = graphs[len(agents) % len(graphs)]
@@ -25,9 +25,10 @@ def crowd_on(grid, count, rng, graphs, radii):
                np.hypot(cell[0] - s[0], cell[1] - s[1]) < radius + r for s, r in starts):
             continue
         goal = free[int(rng.integers(len(free)))]
-        if graph.moves_between(cell, goal) == float("inf"):
+        if graph.moves_between(cell, goal) == float("inf") or goal in goals:
             continue
         starts.append((cell, radius))
+        goals.add(goal)
         agents.append(PlanningAgent(f"r{len(agents)}", graph, cell, (goal,), radius))
         if len(agents) == count:
             break

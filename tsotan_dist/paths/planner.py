@@ -99,18 +99,19 @@ class FallbackChain:
         return self.record("pibt", self.pibt.plan(agents, window))
 
 
-PLANNER_NAMES = ("pbs", "cbs", "pibt")
+PLANNER_NAMES = ("pbs", "cbs", "pibt", "lacam")
 
 
 def make_planner(name: str, **params) -> Planner:
-    """``"cbs"``, ``"pbs"`` or ``"pibt"`` with that planner's keyword parameters."""
+    """``"cbs"``, ``"pbs"``, ``"pibt"`` or ``"lacam"`` with that planner's keyword parameters."""
     from .cbs import CBSPlanner
+    from .lacam import LaCAMPlanner
     from .pbs import PBSPlanner
 
     if name == "pibt":
         # PIBT has no search to budget: callers that pass every planner a time limit may.
         params.pop("time_limit_s", None)
-    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner}
+    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner}
     if name not in planners:
         raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}")
     return planners[name](**params)
