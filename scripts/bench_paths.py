@@ -8,6 +8,16 @@ p95), success rate, and makespan and sum of costs over their lower bounds
 
     python scripts/bench_paths.py --quick
     python scripts/bench_paths.py --maps random-32-32-20 --agents 50 --planners pbs --seeds 0 1 2
+
+The dense ladder (``--ladder``) is the one-shot MAPF benchmark instead: the
+first K agents of a MovingAI ``.scen`` file (one goal each, 4-connected,
+radius 0.3, so our conflicts are vertex and swap conflicts), classic goal
+semantics, every planner side by side in one run, with makespan and sum of
+costs over their bounds (each agent's own shortest path) and the wall time of
+the whole run:
+
+    python scripts/bench_paths.py --ladder --maps random-32-32-20 --agents 25 50 100 200 300 \
+        --planners pbs pibt lacam
 """
 
 from __future__ import annotations
@@ -26,8 +36,9 @@ from tsotan_dist.maps import largest_component, read_map
 from tsotan_dist.paths import DeadlockDetector, PlanningAgent, lower_bound, make_planner, run_windowed, validate_paths
 
 MOVINGAI = Path("/work/shared/benchmarks/movingai")
-MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d")
-SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen"}
+MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d", "ost003d")
+SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen", "ost003d": "ost003d-random-1.scen"}
+PLANNERS = ("cbs", "pbs", "pibt", "lacam")
 
 
 def load_map(name: str, seed: int):
@@ -80,8 +91,17 @@ def make_agents(grid, name: str, count: int, seed: int, radius: float) -> list[P
     return agents
 
 
-def run_one(grid, name, count, seed, planner_name, time_limit, radius, max_timesteps):
-    agents = make_agents(grid, name, count, seed, radius)
+def scenario_agents(grid, name: str, count: int, radius: float) -> list[PlanningAgent] | None:
+    """The first ``count`` start/goal pairs of the map's .scen file (None if it has fewer)."""
+    pairs = scenario_pairs(name)
+    if len(pairs) < count:
+        return None
+    graph = RobotGraph(grid)
+    return [PlanningAgent(f"r{k}", graph, start, (goal,), radius) for k, (start, goal) in enumerate(pairs[:count])]
+
+
+def run_one(grid, name, count, seed, planner_name, time_limit, radius, max_timesteps, agents=None):
+    agents = agents if agents is not None else make_agents(grid, name, count, seed, radius)
     planner = make_planner(planner_name, time_limit_s=time_limit, rng=np.random.default_rng(seed))
     result = run_windowed(agents, planner, window=10, horizon=5, max_timesteps=max_timesteps,
                           deadlock=DeadlockDetector(patience_windows=2))
@@ -108,12 +128,17 @@ def main(argv=None) -> int:
     parser.add_argument("--maps", nargs="+", default=list(MAPS), choices=MAPS)
     parser.add_argument("--agents", nargs="+", type=int, default=[6, 25, 50, 100])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
-    parser.add_argument("--planners", nargs="+", default=["cbs", "pbs"], choices=["cbs", "pbs"])
+    parser.add_argument("--planners", nargs="+", default=["cbs", "pbs"], choices=PLANNERS)
     parser.add_argument("--time-limit", type=float, default=1.0, help="per-window budget before falling back")
+    parser.add_argument("--lacam-time-limit", type=float, default=60.0, help="LaCAM's budget for one search")
+    parser.add_argument("--ladder", action="store_true",
+                        help="one-shot: the first K agents of each map's .scen file (random-32-32-20, ost003d)")
     parser.add_argument("--radius", type=float, default=0.3)
     parser.add_argument("--max-timesteps", type=int, default=2000)
     parser.add_argument("--quick", action="store_true", help="one seed, 6 and 25 agents, two small maps")
     args = parser.parse_args(argv)
+    if args.ladder:
+        return ladder(args)
     if args.quick:
         args.maps = [m for m in args.maps if m in ("random-50-50-20-generated", "random-32-32-20")]
         args.agents, args.seeds = [a for a in args.agents if a <= 25] or [6], args.seeds[:1]
@@ -145,6 +170,40 @@ def main(argv=None) -> int:
                 print(f"{name:<26} {count:>4} {planner_name:<7} {len(rows):>4} {len(done) / len(rows):>7.0%} "
                       f"{percentile(times, 50):>10.1f} {percentile(times, 95):>10.1f} {makespan:>6.3f} {soc:>6.3f} "
                       f"{sum(r['fallbacks'] for r in rows):>6} {violations:>4} {time.perf_counter() - began:>7.1f}",
+                      flush=True)
+    print(f"validator violations over all runs: {total_violations}")
+    return 1 if total_violations else 0
+
+
+def ladder(args) -> int:
+    header = (f"{'map':<16} {'K':>4} {'planner':<7} {'solved':>6} {'makespan':>8} {'mk/LB':>6} {'SOC':>7} "
+              f"{'soc/LB':>6} {'1st-visit SOC':>13} {'windows':>7} {'methods':<28} {'viol':>4} {'wall s':>7}")
+    print(header)
+    print("-" * len(header))
+    total_violations = 0
+    for name in args.maps:
+        if name not in SCENARIOS:
+            print(f"{name:<16} skipped: no .scen file")
+            continue
+        grid = load_map(name, 0)
+        for count in args.agents:
+            agents = scenario_agents(grid, name, count, args.radius) if grid is not None else None
+            if agents is None:
+                print(f"{name:<16} {count:>4} skipped: map or scenario missing under {MOVINGAI}")
+                continue
+            bounds = [lower_bound(agent) for agent in agents]
+            for planner_name in args.planners:
+                limit = args.lacam_time_limit if planner_name == "lacam" else args.time_limit
+                planner = make_planner(planner_name, time_limit_s=limit, rng=np.random.default_rng(args.seeds[0]))
+                result = run_windowed(agents, planner, window=10, horizon=5, max_timesteps=args.max_timesteps,
+                                      deadlock=DeadlockDetector(patience_windows=2))
+                violations = len(validate_paths(agents, result.paths, check_goals=result.completed))
+                total_violations += violations
+                methods = ",".join(f"{k}:{v}" for k, v in sorted(result.methods.items()))
+                print(f"{name:<16} {count:>4} {planner_name:<7} {'yes' if result.completed else 'no':>6} "
+                      f"{result.makespan:>8} {result.makespan / max(1, max(bounds)):>6.3f} {result.sum_of_costs:>7} "
+                      f"{result.sum_of_costs / max(1, sum(bounds)):>6.3f} {result.first_visit_sum_of_costs:>13} "
+                      f"{len(result.window_times_s):>7} {methods:<28} {violations:>4} {result.runtime_s:>7.2f}",
                       flush=True)
     print(f"validator violations over all runs: {total_violations}")
     return 1 if total_violations else 0

@@ -131,6 +131,11 @@ class LaCAMPlanner:
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)
 
+    @property
+    def plan_is_complete(self) -> bool:
+        """Whether the latest plan is a LaCAM solution: collision-free all the way to every last target."""
+        return self.last_method == "lacam"
+
     def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
         self.counts[method] = self.counts.get(method, 0) + 1
         self.last_method = method

@@ -52,7 +52,8 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
                  max_timesteps: int = 10_000, deadlock: DeadlockDetector | None = None) -> PathsResult:
     """Plan and execute until every agent stands on its last goal having visited all its goals,
     ``max_timesteps`` passed, or every agent not yet there is judged deadlocked by ``deadlock``
-    (None: no detection)."""
+    (None: no detection) while the planner's latest plan is not a complete solution (a planner
+    says so with a true ``plan_is_complete``)."""
     if not 1 <= horizon <= window:
         raise ValueError(f"need 1 <= horizon <= window, got horizon {horizon} and window {window}")
     began = time.perf_counter()
@@ -104,7 +105,8 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
                 if final is not None and settled[i] is not None:
                     deadlock.forget(agents[i].id)   # home: its next displacement starts a fresh record
             judged.extend(sorted(deadlock.update(progress)))
-            if progress and set(progress) <= deadlock.deadlocked:
+            # A planner following a complete solution (LaCAM) gets there even through long waits.
+            if progress and set(progress) <= deadlock.deadlocked and not getattr(planner, "plan_is_complete", False):
                 break
     for path in executed:
         while len(path) > 1 and path[-1] == path[-2]:
