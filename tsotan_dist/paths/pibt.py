@@ -170,21 +170,25 @@ class PIBTStep:
                     found.append(j)
         return found
 
-    def _candidates(self, i: int) -> list[Move]:
+    def _candidates(self, i: int, pusher: int | None) -> list[Move]:
         moves = self.crowd.moves(i, self.here[i])
         field = self.fields[i]
+        away = self.fields[pusher] if pusher is not None else None
         noise = self.rng.random(len(moves))
-        # Nearest to the target first; among equals, cells nobody stands on, then a seeded coin.
-        keys = [(float(field[m.dest]), bool(self.standing.get(m.dest)) and m.dest != self.here[i], float(noise[k]))
+        # Nearest to the target first; among equals, cells nobody stands on, then (when pushed) out
+        # of the pusher's way, i.e. farther from its target, so that it is not pushed again next
+        # step; then a seeded coin.
+        keys = [(float(field[m.dest]), bool(self.standing.get(m.dest)) and m.dest != self.here[i],
+                 -float(away[m.dest]) if away is not None else 0.0, float(noise[k]))
                 for k, m in enumerate(moves)]
         return [moves[k] for k in sorted(range(len(moves)), key=keys.__getitem__)]
 
     # -- the search ----------------------------------------------------------------
-    def push(self, i: int) -> bool:
+    def push(self, i: int, pusher: int | None = None) -> bool:
         """Give agent i a move that avoids every decided and tentative chain; False if none exists."""
         self.busy[i] = True
         try:
-            for move in self._candidates(i):
+            for move in self._candidates(i, pusher):
                 if not self._free(i, move):
                     continue
                 mark = len(self.journal)
@@ -192,7 +196,7 @@ class PIBTStep:
                 blocked = None
                 for j in self._blockers(i, move):
                     # A blocker decided meanwhile (pushed by an earlier one) is checked by `_free` below.
-                    if self.decided[j] is None and (self.failed[j] or not self.push(j)):
+                    if self.decided[j] is None and (self.failed[j] or not self.push(j, i)):
                         blocked = j
                         break
                 self._release(i, move)
