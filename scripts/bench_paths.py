@@ -38,7 +38,7 @@ from tsotan_dist.paths import DeadlockDetector, PlanningAgent, lower_bound, make
 MOVINGAI = Path("/work/shared/benchmarks/movingai")
 MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d", "ost003d")
 SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen", "ost003d": "ost003d-random-1.scen"}
-PLANNERS = ("cbs", "pbs", "pibt", "lacam")
+PLANNERS = ("cbs", "pbs", "pibt", "lacam", "lacam+pbs")
 
 
 def load_map(name: str, seed: int):
@@ -193,8 +193,14 @@ def ladder(args) -> int:
                 continue
             bounds = [lower_bound(agent) for agent in agents]
             for planner_name in args.planners:
-                limit = args.lacam_time_limit if planner_name == "lacam" else args.time_limit
-                planner = make_planner(planner_name, time_limit_s=limit, rng=np.random.default_rng(args.seeds[0]))
+                rng = np.random.default_rng(args.seeds[0])
+                if planner_name == "lacam":
+                    planner = make_planner(planner_name, time_limit_s=args.lacam_time_limit, rng=rng)
+                elif planner_name == "lacam+pbs":
+                    planner = make_planner(planner_name, time_limit_s=args.time_limit, rng=rng,
+                                           lacam_time_limit_s=args.lacam_time_limit)
+                else:
+                    planner = make_planner(planner_name, time_limit_s=args.time_limit, rng=rng)
                 result = run_windowed(agents, planner, window=10, horizon=5, max_timesteps=args.max_timesteps,
                                       deadlock=DeadlockDetector(patience_windows=2))
                 violations = len(validate_paths(agents, result.paths, check_goals=result.completed))

@@ -1,7 +1,7 @@
 """Windowed multi-agent path finding (RHCR) with continuous-space collisions.
 
 Public API: `PlanningAgent`, the `Planner` protocol with `CBSPlanner`,
-`PBSPlanner`, `PIBTPlanner` and `LaCAMPlanner` (`make_planner`), `run_windowed` -> `PathsResult`, the
+`PBSPlanner`, `PIBTPlanner`, `LaCAMPlanner` and `LaCAMPBSPlanner` (`make_planner`), `run_windowed` -> `PathsResult`, the
 independent `validate_paths` -> `Violation`, `DeadlockDetector`, and the
 geometry primitive `swept_conflict`.
 """
@@ -12,6 +12,7 @@ from .deadlock import DeadlockDetector
 from .geometry import step_conflict, swept_conflict
 from .lowlevel import UnreachableGoal, lower_bound
 from .pbs import PBSPlanner
+from .hybrid import LaCAMPBSPlanner
 from .lacam import LaCAMPlanner
 from .pibt import PIBTPlanner
 from .planner import Planner, make_planner
@@ -19,7 +20,7 @@ from .validator import Violation, validate_paths
 from .windowed import PathsResult, run_windowed
 
 __all__ = [
-    "PlanningAgent", "Planner", "CBSPlanner", "PBSPlanner", "PIBTPlanner", "LaCAMPlanner", "make_planner", "run_windowed", "PathsResult",
+    "PlanningAgent", "Planner", "CBSPlanner", "PBSPlanner", "PIBTPlanner", "LaCAMPlanner", "LaCAMPBSPlanner", "make_planner", "run_windowed", "PathsResult",
     "validate_paths", "Violation", "DeadlockDetector", "swept_conflict", "step_conflict", "lower_bound",
     "UnreachableGoal",
 ]

@@ -99,19 +99,21 @@ class FallbackChain:
         return self.record("pibt", self.pibt.plan(agents, window))
 
 
-PLANNER_NAMES = ("pbs", "cbs", "pibt", "lacam")
+PLANNER_NAMES = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs")
 
 
 def make_planner(name: str, **params) -> Planner:
-    """``"cbs"``, ``"pbs"``, ``"pibt"`` or ``"lacam"`` with that planner's keyword parameters."""
+    """``"cbs"``, ``"pbs"``, ``"pibt"``, ``"lacam"`` or ``"lacam+pbs"`` with that planner's keyword parameters."""
     from .cbs import CBSPlanner
+    from .hybrid import LaCAMPBSPlanner
     from .lacam import LaCAMPlanner
     from .pbs import PBSPlanner
 
     if name == "pibt":
         # PIBT has no search to budget: callers that pass every planner a time limit may.
         params.pop("time_limit_s", None)
-    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner}
+    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner,
+                "lacam+pbs": LaCAMPBSPlanner}
     if name not in planners:
         raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}")
     return planners[name](**params)

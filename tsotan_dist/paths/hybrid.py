@@ -1,0 +1,61 @@
+"""LaCAM's complete solution as the plan to fall back on, improved window by window by PBS.
+
+Every window PBS gets ``time_limit_s`` first: when it finds a priority order, its
+window plan (near-optimal, RHCR's quality) is taken. Otherwise the window follows
+LaCAM's one-shot solution from where the robots stand (`LaCAMPlanner`: its cached
+continuation while the robots follow it, a new search after PBS windows moved
+them elsewhere, PIBT if the search runs out of budget). In a crowd where PBS keeps
+failing its budget would be wasted every window, so after a failure PBS sits out
+1, 2, 4, ... (at most ``max_skip``) windows, back to every window once it succeeds.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Sequence
+
+import numpy as np
+
+from ..coords import Coord
+from .agent import PlanningAgent
+from .lacam import LaCAMPlanner
+from .pbs import priority_search
+
+
+class LaCAMPBSPlanner:
+    def __init__(self, time_limit_s: float = 1.0, rng: np.random.Generator | None = None,
+                 lacam_time_limit_s: float = 30.0, node_limit: int = 10_000, max_skip: int = 8) -> None:
+        if not time_limit_s > 0:
+            raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
+        self.time_limit_s = time_limit_s
+        self.node_limit = node_limit
+        self.max_skip = max_skip
+        self.lacam = LaCAMPlanner(lacam_time_limit_s, rng)
+        self.counts: dict[str, int] = {}
+        self.last_method: str | None = None
+        self._skip = 0       # windows PBS still sits out
+        self._backoff = 1    # how many it sits out after its next failure
+
+    @property
+    def plan_is_complete(self) -> bool:
+        return self.last_method == "lacam"
+
+    def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
+        if not agents:
+            return []
+        if self._skip:
+            self._skip -= 1
+        else:
+            paths = priority_search(agents, window, time.perf_counter() + self.time_limit_s, self.node_limit)
+            if paths is not None:
+                self._backoff = 1
+                return self._record("pbs", paths)
+            self._skip = self._backoff
+            self._backoff = min(2 * self._backoff, self.max_skip)
+        paths = self.lacam.plan(agents, window)
+        return self._record(self.lacam.last_method, paths)
+
+    def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
+        self.counts[method] = self.counts.get(method, 0) + 1
+        self.last_method = method
+        return paths
