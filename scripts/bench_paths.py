@@ -119,6 +119,11 @@ def run_one(grid, name, count, seed, planner_name, time_limit, radius, max_times
     }
 
 
+def print_header(text: str) -> None:
+    print(text)
+    print("-" * len(text))
+
+
 def percentile(values, q):
     return float(np.percentile(values, q)) if values else float("nan")
 
@@ -142,10 +147,8 @@ def main(argv=None) -> int:
     if args.quick:
         args.maps = [m for m in args.maps if m in ("random-50-50-20-generated", "random-32-32-20")]
         args.agents, args.seeds = [a for a in args.agents if a <= 25] or [6], args.seeds[:1]
-    header = (f"{'map':<26} {'N':>4} {'planner':<7} {'runs':>4} {'success':>7} {'win med ms':>10} "
-              f"{'win p95 ms':>10} {'mk/LB':>6} {'soc/LB':>6} {'fallbk':>6} {'viol':>4} {'wall s':>7}")
-    print(header)
-    print("-" * len(header))
+    print_header(f"{'map':<26} {'N':>4} {'planner':<7} {'runs':>4} {'success':>7} {'win med ms':>10} "
+                 f"{'win p95 ms':>10} {'mk/LB':>6} {'soc/LB':>6} {'fallbk':>6} {'viol':>4} {'wall s':>7}")
     total_violations = 0
     for name in args.maps:
         for count in args.agents:
@@ -176,10 +179,8 @@ def main(argv=None) -> int:
 
 
 def ladder(args) -> int:
-    header = (f"{'map':<16} {'K':>4} {'planner':<7} {'solved':>6} {'makespan':>8} {'mk/LB':>6} {'SOC':>7} "
-              f"{'soc/LB':>6} {'1st-visit SOC':>13} {'windows':>7} {'methods':<28} {'viol':>4} {'wall s':>7}")
-    print(header)
-    print("-" * len(header))
+    print_header(f"{'map':<16} {'K':>4} {'planner':<10} {'solved':>6} {'makespan':>8} {'mk/LB':>6} {'SOC':>7} "
+                 f"{'soc/LB':>6} {'1st-visit SOC':>13} {'windows':>7} {'methods':<28} {'viol':>4} {'wall s':>7}")
     total_violations = 0
     for name in args.maps:
         if name not in SCENARIOS:
@@ -206,7 +207,7 @@ def ladder(args) -> int:
                 violations = len(validate_paths(agents, result.paths, check_goals=result.completed))
                 total_violations += violations
                 methods = ",".join(f"{k}:{v}" for k, v in sorted(result.methods.items()))
-                print(f"{name:<16} {count:>4} {planner_name:<7} {'yes' if result.completed else 'no':>6} "
+                print(f"{name:<16} {count:>4} {planner_name:<10} {'yes' if result.completed else 'no':>6} "
                       f"{result.makespan:>8} {result.makespan / max(1, max(bounds)):>6.3f} {result.sum_of_costs:>7} "
                       f"{result.sum_of_costs / max(1, sum(bounds)):>6.3f} {result.first_visit_sum_of_costs:>13} "
                       f"{len(result.window_times_s):>7} {methods:<28} {violations:>4} {result.runtime_s:>7.2f}",
