@@ -48,6 +48,14 @@ def test_missions_complete_safely(method):
         assert path[min(task["completed_at"], len(path) - 1)] == task["cell"]
 
 
+@pytest.mark.parametrize("planner", ["pibt", "lacam", "lacam+pbs"])
+def test_missions_with_the_dense_crowd_planners_complete_safely(planner):
+    spec = spec_from_dict({**SMALL, "robots": {"count": 8}, "tsotan": {"planner": planner}})
+    result = mission_result(simulate(spec, seed=4))
+    assert result["completed"] and all(task["status"] == "completed" for task in result["tasks"])
+    assert executed_paths_are_valid(result) == []
+
+
 def test_same_seed_same_result():
     spec = spec_from_dict(SMALL)
     first, second = (without_runtimes(mission_result(simulate(spec, seed=9))) for _ in range(2))
