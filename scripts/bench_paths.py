@@ -180,7 +180,8 @@ def main(argv=None) -> int:
 
 def ladder(args) -> int:
     print_header(f"{'map':<16} {'K':>4} {'planner':<10} {'solved':>6} {'makespan':>8} {'mk/LB':>6} {'SOC':>7} "
-                 f"{'soc/LB':>6} {'1st-visit SOC':>13} {'windows':>7} {'methods':<28} {'viol':>4} {'wall s':>7}")
+                 f"{'soc/LB':>6} {'1st-visit SOC':>13} {'windows':>7} {'methods':<28} {'viol':>4} {'wall s':>7} "
+                 f"{'cpu s':>7}")
     total_violations = 0
     for name in args.maps:
         if name not in SCENARIOS:
@@ -202,15 +203,17 @@ def ladder(args) -> int:
                                            lacam_time_limit_s=args.lacam_time_limit)
                 else:
                     planner = make_planner(planner_name, time_limit_s=args.time_limit, rng=rng)
+                cpu = time.process_time()   # the machine is shared: CPU time is the steadier figure
                 result = run_windowed(agents, planner, window=10, horizon=5, max_timesteps=args.max_timesteps,
                                       deadlock=DeadlockDetector(patience_windows=2))
+                cpu = time.process_time() - cpu
                 violations = len(validate_paths(agents, result.paths, check_goals=result.completed))
                 total_violations += violations
                 methods = ",".join(f"{k}:{v}" for k, v in sorted(result.methods.items()))
                 print(f"{name:<16} {count:>4} {planner_name:<10} {'yes' if result.completed else 'no':>6} "
                       f"{result.makespan:>8} {result.makespan / max(1, max(bounds)):>6.3f} {result.sum_of_costs:>7} "
                       f"{result.sum_of_costs / max(1, sum(bounds)):>6.3f} {result.first_visit_sum_of_costs:>13} "
-                      f"{len(result.window_times_s):>7} {methods:<28} {violations:>4} {result.runtime_s:>7.2f}",
+                      f"{len(result.window_times_s):>7} {methods:<28} {violations:>4} {result.runtime_s:>7.2f} {cpu:>7.2f}",
                       flush=True)
     print(f"validator violations over all runs: {total_violations}")
     return 1 if total_violations else 0
