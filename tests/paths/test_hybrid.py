@@ -41,3 +41,21 @@ def test_where_pbs_fails_the_lacam_solution_is_followed_and_pbs_backs_off(monkey
     # Each failure makes PBS sit out the next window (one failure here: one window without an attempt).
     failures = attempts.count(False)
     assert failures >= 1 and len(attempts) == len(result.window_times_s) - failures
+
+
+def test_pbs_windows_that_make_no_progress_hand_over_to_lacam(monkeypatch):
+    graph = ascii_graph("""
+.....
+.....
+""")
+    agents = [agent("a", graph, (0, 0), (4, 1)), agent("b", graph, (4, 1), (0, 0))]
+
+    def standing_still(agents, window, deadline, node_limit):
+        return [[a.start] * (window + 1) for a in agents]   # collision-free, and no progress at all
+
+    monkeypatch.setattr(hybrid, "priority_search", standing_still)
+    result = run_windowed(agents, LaCAMPBSPlanner(rng=np.random.default_rng(0)), window=4, horizon=2,
+                          max_timesteps=100)
+    assert result.completed and validate_paths(agents, result.paths) == []
+    # One idle PBS window (the first), then its lack of progress benches PBS and LaCAM finishes.
+    assert result.methods["pbs"] == 1 and result.methods["lacam"] >= 1

@@ -7,6 +7,13 @@ continuation while the robots follow it, a new search after PBS windows moved
 them elsewhere, PIBT if the search runs out of budget). In a crowd where PBS keeps
 failing its budget would be wasted every window, so after a failure PBS sits out
 1, 2, 4, ... (at most ``max_skip``) windows, back to every window once it succeeds.
+
+PBS windows may also stop making progress (robots shuffling around a knot that
+only LaCAM untangles): a PBS window after which the robots' remaining work (the
+sum of their goal sequences' lower bounds) did not shrink counts as a failure
+that benches PBS for ``4 * max_skip`` windows, during which LaCAM's solution is
+followed. So the planner always gets there as LaCAM does, and says so with
+``plan_is_complete`` (a windowed run does not stop on its deadlock detector).
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .lacam import LaCAMPlanner
+from .lowlevel import lower_bound
 from .pbs import priority_search
 
 
@@ -35,14 +43,19 @@ class LaCAMPBSPlanner:
         self.last_method: str | None = None
         self._skip = 0       # windows PBS still sits out
         self._backoff = 1    # how many it sits out after its next failure
+        self._work: float | None = None   # remaining work when the latest plan was made
 
     @property
     def plan_is_complete(self) -> bool:
-        return self.last_method == "lacam"
+        return True
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        work = float(sum(lower_bound(agent) for agent in agents))
+        if self.last_method == "pbs" and self._work is not None and work >= self._work:
+            self._skip = 4 * self.max_skip    # PBS stalled: follow LaCAM for a while
+        self._work = work
         if self._skip:
             self._skip -= 1
         else:

@@ -21,6 +21,7 @@ succeeds (unless moves are forced, see ``forced``, as LaCAM's constraints do).
 from __future__ import annotations
 
 import math
+import sys
 from dataclasses import dataclass
 from typing import Mapping, Sequence
 
@@ -221,6 +222,8 @@ class PIBTStep:
         """Moves for everyone, agents taken in ``order``; ``forced`` fixes some agents' destinations
         (LaCAM's constraints), and None is returned when they cannot be honoured. Without ``forced``
         it always answers (collision-free whenever ``here`` is)."""
+        # A push chain is one Python frame per agent: a crowd in one long corridor may need them all.
+        sys.setrecursionlimit(max(sys.getrecursionlimit(), 2 * len(self.here) + 200))
         if forced:
             for i, dest in forced.items():
                 move = next((m for m in self.crowd.moves(i, self.here[i]) if m.dest == dest), None)
