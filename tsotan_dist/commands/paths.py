@@ -13,15 +13,16 @@ from ..paths.planner import PLANNER_NAMES
 def add_arguments(parser) -> None:
     parser.add_argument("instance", help="path-finding instance JSON (map rows, agents, window, horizon)")
     parser.add_argument("--planner", choices=PLANNER_NAMES, default="pbs", help="high-level search (default pbs)")
-    parser.add_argument("--time-limit", type=float, default=1.0, metavar="S",
-                        help="planning budget per window in seconds before falling back (default 1)")
+    parser.add_argument("--time-limit", type=float, default=None, metavar="S",
+                        help="planning budget in seconds before falling back: per window for pbs, cbs and "
+                             "lacam+pbs (default 1), per search for lacam (default 10)")
     parser.add_argument("--max-timesteps", type=int, default=10_000, help="stop after this many timesteps")
     parser.add_argument("--patience", type=int, default=2,
                         help="windows without progress before an agent is judged deadlocked (default 2)")
 
 
 def run(args) -> int:
-    if not args.time_limit > 0:
+    if args.time_limit is not None and not args.time_limit > 0:
         raise UserError("--time-limit must be positive")
     if args.max_timesteps < 1 or args.patience < 1:
         raise UserError("--max-timesteps and --patience must be positive")
@@ -36,7 +37,7 @@ def run(args) -> int:
         instance = parse_instance(data)
     except InstanceError as error:
         raise UserError(f"{args.instance}: {error}") from None
-    planner = make_planner(args.planner, time_limit_s=args.time_limit)
+    planner = make_planner(args.planner, **({} if args.time_limit is None else {"time_limit_s": args.time_limit}))
     result = run_windowed(instance.agents, planner, instance.window, instance.horizon,
                           max_timesteps=args.max_timesteps, deadlock=DeadlockDetector(args.patience))
     print(json.dumps({
