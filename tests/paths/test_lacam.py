@@ -84,3 +84,14 @@ def test_same_seed_same_solution(seed):
     first, second = solve(agents, seed), solve(agents, seed)
     assert first == second and first is not None
     assert validate_paths(agents, first) == []
+
+
+def test_a_robot_parked_on_another_robots_goal_is_moved_away_for_good():
+    graph = ascii_graph("""
+.....
+.....
+""")
+    agents = [agent("worker", graph, (0, 0), (2, 0)), agent("parked", graph, (2, 0))]
+    paths = solve(agents)
+    assert paths is not None and validate_paths(agents, paths) == []
+    assert paths[0][-1] == (2, 0) and paths[1][-1] != (2, 0)

@@ -12,8 +12,8 @@ tree is exhausted, that is once every combination of moves has been tried, so
 on a finite graph the search finds a solution whenever one exists (LaCAM's
 completeness), while PIBT's greedy steps make the first ones cheap.
 
-The goal: every agent has visited its targets in order and stands on its last
-one (a parked agent's only target is its own cell). Paths are collision-free at
+The goal: every agent with goals has visited them in order and stands on its
+last one; parked agents (no goals) head for their own cell but may end anywhere. Paths are collision-free at
 every step: each successor is one PIBT step (continuous-space checks).
 """
 
@@ -43,7 +43,10 @@ class _Node:
 
 
 def _is_goal(crowd: Crowd, cells: Sequence[int], visited: Sequence[int]) -> bool:
-    return all(v == len(t) and c == t[-1] for c, v, t in zip(cells, visited, crowd.targets))
+    # Parked agents head home but may end anywhere: a robot parked on another's goal cell must not
+    # make the instance unsolvable.
+    return all(v == len(t) and c == t[-1] or not a.goals
+               for c, v, t, a in zip(cells, visited, crowd.targets, crowd.agents))
 
 
 def lacam_search(crowd: Crowd, starts: Sequence[int], rng: np.random.Generator, deadline: float,
