@@ -59,3 +59,22 @@ def test_pbs_windows_that_make_no_progress_hand_over_to_lacam(monkeypatch):
     assert result.completed and validate_paths(agents, result.paths) == []
     # One idle PBS window (the first), then its lack of progress benches PBS and LaCAM finishes.
     assert result.methods["pbs"] == 1 and result.methods["lacam"] >= 1
+
+
+def test_goals_added_between_windows_do_not_count_as_a_stall(monkeypatch):
+    graph = ascii_graph("""
+.....
+.....
+""")
+
+    def standing_still(agents, window, deadline, node_limit):
+        return [[a.start] * (window + 1) for a in agents]
+
+    monkeypatch.setattr(hybrid, "priority_search", standing_still)
+    planner = LaCAMPBSPlanner(rng=np.random.default_rng(0))
+    planner.plan([agent("a", graph, (0, 0), (4, 1))], 4)
+    # A mission assigned robot a another task meanwhile: more work is not a stall of PBS.
+    planner.plan([agent("a", graph, (0, 0), (4, 1), (4, 0))], 4)
+    assert planner.last_method == "pbs"
+    planner.plan([agent("a", graph, (0, 0), (4, 1), (4, 0))], 4)
+    assert planner.last_method == "lacam"

@@ -10,9 +10,10 @@ failing its budget would be wasted every window, so after a failure PBS sits out
 
 PBS windows may also stop making progress (robots shuffling around a knot that
 only LaCAM untangles): a PBS window after which the robots' remaining work (the
-sum of their goal sequences' lower bounds) did not shrink counts as a failure
-that benches PBS for ``4 * max_skip`` windows, during which LaCAM's solution is
-followed. So the planner always gets there as LaCAM does, and says so with
+sum of their goal sequences' lower bounds, over the robots whose goals are what
+is left of the previous call's, so that tasks assigned meanwhile in a mission do
+not count) did not shrink counts as a failure that benches PBS for
+``4 * max_skip`` windows, during which LaCAM's solution is followed. So the planner always gets there as LaCAM does, and says so with
 ``plan_is_complete`` (a windowed run does not stop on its deadlock detector).
 """
 
@@ -43,7 +44,7 @@ class LaCAMPBSPlanner:
         self.last_method: str | None = None
         self._skip = 0       # windows PBS still sits out
         self._backoff = 1    # how many it sits out after its next failure
-        self._work: float | None = None   # remaining work when the latest plan was made
+        self._work: dict[str, tuple[tuple, int]] = {}   # per robot at the latest call: (goals, lower bound)
 
     @property
     def plan_is_complete(self) -> bool:
@@ -52,8 +53,8 @@ class LaCAMPBSPlanner:
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
-        work = float(sum(lower_bound(agent) for agent in agents))
-        if self.last_method == "pbs" and self._work is not None and work >= self._work:
+        work = {agent.id: (agent.goals, lower_bound(agent)) for agent in agents}
+        if self.last_method == "pbs" and not self._progressed(work):
             self._skip = 4 * self.max_skip    # PBS stalled: follow LaCAM for a while
         self._work = work
         if self._skip:
@@ -67,6 +68,17 @@ class LaCAMPBSPlanner:
             self._backoff = min(2 * self._backoff, self.max_skip)
         paths = self.lacam.plan(agents, window)
         return self._record(self.lacam.last_method, paths)
+
+    def _progressed(self, work: dict[str, tuple[tuple, int]]) -> bool:
+        """Whether the remaining work of the robots still on the previous call's goals shrank."""
+        before = after = 0
+        for name, (goals, bound) in work.items():
+            previous = self._work.get(name)
+            # Comparable when no goal was added: the goals are a suffix of the previous ones.
+            if previous is not None and (not goals or previous[0][len(previous[0]) - len(goals):] == goals):
+                before += previous[1]
+                after += bound
+        return after < before or before == 0
 
     def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
         self.counts[method] = self.counts.get(method, 0) + 1
