@@ -8,8 +8,7 @@ from tsotan_dist.paths import LaCAMPlanner, PlanningAgent, lower_bound, make_pla
 from tsotan_dist.paths.lacam import lacam_search
 from tsotan_dist.paths.pibt import Crowd
 
-from .helpers import agent, ascii_graph, movingai_map
-from .test_pibt import crowd_on
+from .helpers import agent, ascii_graph, crowd_on, movingai_map
 
 
 def solve(agents, seed=0, limit=10.0):

@@ -4,35 +4,10 @@ from hypothesis import strategies as st
 
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.maps import GridMap
-from tsotan_dist.paths import (CBSPlanner, PBSPlanner, PIBTPlanner, PlanningAgent, make_planner, run_windowed,
-                               validate_paths)
+from tsotan_dist.paths import CBSPlanner, PBSPlanner, PIBTPlanner, make_planner, run_windowed, validate_paths
 from tsotan_dist.paths.pibt import Crowd, PIBTStep, initial_priorities, pibt_step
 
-from .helpers import agent, ascii_graph, movingai_map
-
-
-def crowd_on(grid, count, rng, graphs, radii):
-    """``count`` agents on distinct, mutually collision-free free cells, with distinct random goals."""
-    free = grid.free_cells()
-    picks = rng.permutation(len(free))
-    agents, starts, goals = [], [], set()
-    for k in picks:
-        cell = free[int(k)]
-        graph = graphs[len(agents) % len(graphs)]
-        radius = radii[len(agents) % len(radii)]
-        # Keep starts apart enough for every radius: standing discs must not overlap.
-        if any(max(abs(cell[0] - s[0]), abs(cell[1] - s[1])) < 1 or
-               np.hypot(cell[0] - s[0], cell[1] - s[1]) < radius + r for s, r in starts):
-            continue
-        goal = free[int(rng.integers(len(free)))]
-        if graph.moves_between(cell, goal) == float("inf") or goal in goals:
-            continue
-        starts.append((cell, radius))
-        goals.add(goal)
-        agents.append(PlanningAgent(f"r{len(agents)}", graph, cell, (goal,), radius))
-        if len(agents) == count:
-            break
-    return agents
+from .helpers import agent, ascii_graph, crowd_on, movingai_map
 
 
 def simulate(agents, steps, seed):
