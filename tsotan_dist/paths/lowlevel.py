@@ -123,8 +123,8 @@ class UnreachableGoal(ValueError):
 
 def _leg_fields(agent: PlanningAgent):
     targets = agent.targets
-    fields = [f.ravel() for f in agent.graph.distance_fields(targets)]
     table = move_table(agent.graph)
+    fields = [table.flat_field(c) for c in targets]
     indices = [table.index(c) for c in targets]
     speed = agent.speed
     legs = []

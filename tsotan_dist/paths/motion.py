@@ -16,6 +16,8 @@ from __future__ import annotations
 import weakref
 from collections import deque
 
+import numpy as np
+
 from ..coords import Coord
 from ..graphs import RobotGraph
 
@@ -30,6 +32,8 @@ class MoveTable:
         self.speed = graph.speed
         self._steps: dict[int, list[Coord]] = {}
         self._moves: dict[int, list[tuple[int, tuple[Coord, ...], tuple[int, ...]]]] = {}
+        self._flat: dict[Coord, np.ndarray] = {}
+        self._hops: dict[Coord, dict[Coord, Coord]] = {}   # per goal: the next cell of shortest_path
 
     def index(self, cell: Coord) -> int:
         return cell[1] * self.width + cell[0]
@@ -74,15 +78,31 @@ class MoveTable:
             chain.append(next(n for n in self._neighbours(chain[-1]) if to_b.get(n) == left - 1))
         return tuple(chain)
 
+    def flat_field(self, goal: Coord) -> np.ndarray:
+        """Moves to ``goal`` from every cell index (``inf`` where unreachable), cached."""
+        found = self._flat.get(goal)
+        if found is None:
+            found = self.graph.distance_field(goal).ravel()
+            self._flat[goal] = found
+        return found
+
     def shortest_path(self, a: Coord, b: Coord) -> list[Coord]:
         """A shortest path of single moves a .. b along the goal's cached distance field
-        (the same choice rule as ``RobotGraph.path``: first neighbour one move closer)."""
-        field = self.graph.distance_field(b)
+        (the same choice rule as ``RobotGraph.path``: first neighbour one move closer).
+        Each cell's next step towards b is remembered: paths to one goal share their tails."""
+        hops = self._hops.setdefault(b, {})
+        field = None
         path = [a]
         while path[-1] != b:
-            x, y = path[-1]
-            left = field[y, x] - 1
-            path.append(next(n for n in self._neighbours(path[-1]) if field[n[1], n[0]] == left))
+            here = path[-1]
+            step = hops.get(here)
+            if step is None:
+                if field is None:
+                    field = self.graph.distance_field(b)
+                left = field[here[1], here[0]] - 1
+                step = next(n for n in self._neighbours(here) if field[n[1], n[0]] == left)
+                hops[here] = step
+            path.append(step)
         return path
 
     def moves_from(self, index: int) -> list[tuple[int, tuple[Coord, ...], tuple[int, ...]]]:

@@ -68,7 +68,7 @@ class Crowd:
         """Moves to agent i's ``goal``-th target from every cell (flat, ``inf`` where unreachable)."""
         found = self._fields[i][goal]
         if found is None:
-            found = self.agents[i].graph.distance_field(self.agents[i].targets[goal]).ravel()
+            found = self.tables[i].flat_field(self.agents[i].targets[goal])
             self._fields[i][goal] = found
         return found
 
