@@ -1,10 +1,12 @@
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.maps import GridMap
-from tsotan_dist.paths import CBSPlanner, PBSPlanner, PIBTPlanner, make_planner, run_windowed, validate_paths
+from tsotan_dist.paths import (CBSPlanner, PBSPlanner, PIBTPlanner, UnreachableGoal, make_planner, run_windowed,
+                               validate_paths)
 from tsotan_dist.paths.pibt import Crowd, PIBTStep, initial_priorities, pibt_step
 
 from .helpers import agent, ascii_graph, crowd_on, movingai_map
@@ -105,3 +107,10 @@ def test_same_seed_same_paths():
             for _ in range(2)]
     assert runs[0] == runs[1]
     assert validate_paths(agents, runs[0], check_goals=False) == []
+
+
+@pytest.mark.parametrize("name", ("pibt", "lacam", "lacam+pbs"))
+def test_an_unreachable_goal_is_refused_like_the_other_planners_do(name):
+    graph = ascii_graph("..@..")
+    with pytest.raises(UnreachableGoal):
+        make_planner(name).plan([agent("a", graph, (0, 0), (4, 0))], 4)

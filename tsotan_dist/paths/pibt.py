@@ -30,7 +30,7 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .geometry import step_conflict
-from .lowlevel import complete_path
+from .lowlevel import complete_path, lower_bound
 from .motion import move_table
 
 
@@ -47,6 +47,8 @@ class Crowd:
     """The fixed part of a set of agents: graphs, radii, targets and their distance fields (flat)."""
 
     def __init__(self, agents: Sequence[PlanningAgent]) -> None:
+        for agent in agents:
+            lower_bound(agent)   # raises UnreachableGoal, as the searches' low level does
         self.agents = list(agents)
         self.tables = [move_table(agent.graph) for agent in agents]
         self.radii = [float(agent.radius) for agent in agents]
