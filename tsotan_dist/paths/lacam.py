@@ -117,6 +117,7 @@ class LaCAMPlanner:
         self.last_method: str | None = None
         # (agents and their graph masks, paths, per agent and timestep the targets still to visit)
         self._solution: tuple[list[tuple], list[list[Coord]], list[list[tuple[Coord, ...]]]] | None = None
+        self._offset = 0     # where the latest continuation started
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
@@ -166,6 +167,7 @@ class LaCAMPlanner:
                 per_step.append(tuple(pending))
             remaining.append(per_step)
         self._solution = (self._setup(agents), paths, remaining)
+        self._offset = 0
 
     def _continuation(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]] | None:
         """The cached solution from the timestep at which the agents stand as it says, if any."""
@@ -175,9 +177,11 @@ class LaCAMPlanner:
         if not self._same_setup(setup, agents):
             return None
         length = len(paths[0])
-        for t in range(length):
+        # Windowed callers move forward along the solution: look from the latest match on first.
+        for t in [*range(self._offset, length), *range(self._offset)]:
             if all(path[t] == agent.start and self._same_targets(agent, pending[t], path[-1])
                    for agent, path, pending in zip(agents, paths, remaining)):
+                self._offset = t
                 return self._pad(paths, t, window)
         return None
 

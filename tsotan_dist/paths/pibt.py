@@ -47,6 +47,11 @@ class Crowd:
     """The fixed part of a set of agents: graphs, radii, targets and their distance fields (flat)."""
 
     def __init__(self, agents: Sequence[PlanningAgent]) -> None:
+        by_graph: dict[int, tuple] = {}
+        for agent in agents:
+            by_graph.setdefault(id(agent.graph), (agent.graph, []))[1].extend(agent.targets)
+        for graph, targets in by_graph.values():
+            graph.distance_fields(targets)   # one batched breadth-first search per graph, then cached
         for agent in agents:
             lower_bound(agent)   # raises UnreachableGoal, as the searches' low level does
         self.agents = list(agents)
