@@ -1,3 +1,5 @@
+import time
+
 import numpy as np
 import pytest
 
@@ -171,3 +173,28 @@ def test_same_input_same_output(name):
     runs = [run_windowed(agents, make_planner(name, rng=np.random.default_rng(3)), 10, 5).paths for _ in range(2)]
     assert runs[0] == runs[1]
     assert validate_paths(agents, runs[0]) == []
+
+
+def test_a_search_that_runs_out_of_time_sits_out_the_next_windows(monkeypatch):
+    from tsotan_dist.paths import cbs
+
+    graph = ascii_graph("""
+.....
+.....
+""")
+    agents = [agent("a", graph, (0, 0), (4, 1)), agent("b", graph, (4, 1), (0, 0))]
+    calls = []
+
+    def out_of_time(agents, window, deadline, node_limit):
+        calls.append(len(calls))
+        while time.perf_counter() < deadline:
+            pass
+        return None
+
+    monkeypatch.setattr(cbs, "conflict_search", out_of_time)
+    planner = CBSPlanner(time_limit_s=0.01)
+    for _ in range(7):
+        paths = planner.plan(agents, 6)
+        assert planner.last_method == "pbs" and validate_paths(agents, paths, upto=6) == []
+    # Tried in windows 1, 3 and 6: after each timeout it sits out 1, then 2 windows (then 4).
+    assert len(calls) == 3

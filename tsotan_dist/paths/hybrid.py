@@ -6,15 +6,17 @@ LaCAM's one-shot solution from where the robots stand (`LaCAMPlanner`: its cache
 continuation while the robots follow it, a new search after PBS windows moved
 them elsewhere, PIBT if the search runs out of budget). In a crowd where PBS keeps
 failing its budget would be wasted every window, so after a failure PBS sits out
-1, 2, 4, ... (at most ``max_skip``) windows, back to every window once it succeeds.
+1, 2, 4, ... (at most ``max_skip``) windows, back to every window once it succeeds
+(`planner.BackOff`).
 
 PBS windows may also stop making progress (robots shuffling around a knot that
 only LaCAM untangles): a PBS window after which the robots' remaining work (the
 sum of their goal sequences' lower bounds, over the robots whose goals are what
 is left of the previous call's, so that tasks assigned meanwhile in a mission do
 not count) did not shrink counts as a failure that benches PBS for
-``4 * max_skip`` windows, during which LaCAM's solution is followed. So the planner always gets there as LaCAM does, and says so with
-``plan_is_complete`` (a windowed run does not stop on its deadlock detector).
+``4 * max_skip`` windows, during which LaCAM's solution is followed. So the
+planner always gets there as LaCAM does, and says so with ``plan_is_complete``
+(a windowed run does not stop on its deadlock detector).
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from .agent import PlanningAgent
 from .lacam import LaCAMPlanner
 from .lowlevel import lower_bound
 from .pbs import priority_search
+from .planner import BackOff
 
 
 class LaCAMPBSPlanner:
@@ -42,8 +45,7 @@ class LaCAMPBSPlanner:
         self.lacam = LaCAMPlanner(lacam_time_limit_s, rng)
         self.counts: dict[str, int] = {}
         self.last_method: str | None = None
-        self._skip = 0       # windows PBS still sits out
-        self._backoff = 1    # how many it sits out after its next failure
+        self._backoff = BackOff(max_skip)
         self._work: dict[str, tuple[tuple, int]] = {}   # per robot at the latest call: (goals, lower bound)
 
     @property
@@ -55,17 +57,14 @@ class LaCAMPBSPlanner:
             return []
         work = {agent.id: (agent.goals, lower_bound(agent)) for agent in agents}
         if self.last_method == "pbs" and not self._progressed(work):
-            self._skip = 4 * self.max_skip    # PBS stalled: follow LaCAM for a while
+            self._backoff.skip = 4 * self.max_skip    # PBS stalled: follow LaCAM for a while
         self._work = work
-        if self._skip:
-            self._skip -= 1
-        else:
+        if self._backoff.ready():
             paths = priority_search(agents, window, time.perf_counter() + self.time_limit_s, self.node_limit)
             if paths is not None:
-                self._backoff = 1
+                self._backoff.succeeded()
                 return self._record("pbs", paths)
-            self._skip = self._backoff
-            self._backoff = min(2 * self._backoff, self.max_skip)
+            self._backoff.failed()
         paths = self.lacam.plan(agents, window)
         return self._record(self.lacam.last_method, paths)
 

@@ -54,9 +54,39 @@ def prioritized(agents: Sequence[PlanningAgent], window: int, order: Sequence[in
     return paths
 
 
+class BackOff:
+    """When a search that keeps failing sits out: 1, 2, 4, ... (at most ``max_skip``) calls after
+    consecutive failures, every call again after a success."""
+
+    def __init__(self, max_skip: int = 8) -> None:
+        self.max_skip = max_skip
+        self.skip = 0        # calls still to sit out
+        self.next_skip = 1   # how many after the next failure
+
+    def ready(self) -> bool:
+        """Whether to try the search in this call (counts a call sat out)."""
+        if self.skip:
+            self.skip -= 1
+            return False
+        return True
+
+    def failed(self) -> None:
+        self.skip = self.next_skip
+        self.next_skip = min(2 * self.next_skip, self.max_skip)
+
+    def succeeded(self) -> None:
+        self.next_skip = 1
+
+
 class FallbackChain:
     """What every planner shares: its searches tried in order, each with the full budget, then
-    prioritized planning (a few orders), then PIBT. Subclasses name their `searches`."""
+    prioritized planning (a few orders), then PIBT. Subclasses name their `searches`.
+
+    No wasted budgets: a search that ran out of time in a window sits out the next windows
+    (`BackOff`), so in a crowd where, say, CBS cannot finish, PBS or PIBT plan directly instead of
+    after a lost second every window. Failures within the budget (PBS finding no order) do not
+    back off: they are cheap, and planning stays deterministic for a seed.
+    """
 
     def __init__(self, time_limit_s: float, rng: np.random.Generator | None, node_limit: int,
                  attempts: int = 3) -> None:
@@ -67,6 +97,7 @@ class FallbackChain:
         self.counts: Counter[str] = Counter()
         self.last_method: str | None = None
         self.pibt = PIBTPlanner(self.rng)
+        self.backoff: dict[str, BackOff] = {}
 
     def searches(self) -> tuple[tuple[str, Callable], ...]:
         """``(name, search(agents, window, deadline, node_limit) -> paths | None)`` in the order to try."""
@@ -76,9 +107,16 @@ class FallbackChain:
         if not agents:
             return []
         for name, search in self.searches():
-            paths = search(agents, window, time.perf_counter() + self.time_limit_s, self.node_limit)
+            backoff = self.backoff.setdefault(name, BackOff())
+            if not backoff.ready():
+                continue
+            deadline = time.perf_counter() + self.time_limit_s
+            paths = search(agents, window, deadline, self.node_limit)
             if paths is not None:
+                backoff.succeeded()
                 return self.record(name, paths)
+            if time.perf_counter() >= deadline:
+                backoff.failed()
         return self.fallback(agents, window)
 
     def record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
@@ -87,15 +125,21 @@ class FallbackChain:
         return paths
 
     def fallback(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
-        """Prioritized planning in a few orders, then PIBT (which always answers)."""
-        deadline = time.perf_counter() + self.time_limit_s
-        # Agents with the longest way to go first: they are the hardest to fit in later.
-        order = sorted(range(len(agents)), key=lambda i: (-lower_bound(agents[i]), i))
-        for attempt in range(self.attempts):
-            paths = prioritized(agents, window, order, deadline)
-            if paths is not None and not ConflictFinder(agents, window).all(paths, first_only=True):
-                return self.record("prioritized", paths)
-            order = [int(i) for i in self.rng.permutation(len(agents))]
+        """Prioritized planning in a few orders (backing off like the searches), then PIBT (which
+        always answers)."""
+        backoff = self.backoff.setdefault("prioritized", BackOff())
+        if backoff.ready():
+            deadline = time.perf_counter() + self.time_limit_s
+            # Agents with the longest way to go first: they are the hardest to fit in later.
+            order = sorted(range(len(agents)), key=lambda i: (-lower_bound(agents[i]), i))
+            for attempt in range(self.attempts):
+                paths = prioritized(agents, window, order, deadline)
+                if paths is not None and not ConflictFinder(agents, window).all(paths, first_only=True):
+                    backoff.succeeded()
+                    return self.record("prioritized", paths)
+                order = [int(i) for i in self.rng.permutation(len(agents))]
+            if time.perf_counter() >= deadline:
+                backoff.failed()
         return self.record("pibt", self.pibt.plan(agents, window))
 
 
