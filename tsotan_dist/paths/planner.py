@@ -7,8 +7,9 @@ prioritized planning -> PIBT, or PBS -> CBS -> prioritized -> PIBT. PIBT
 (`pibt.py`) always answers, in time linear in the agents, with a window that is
 collision-free whenever the starts are and in which agents keep moving towards
 their targets, so no window is planned by "everybody waits". Each
-search method gets the planner's whole time budget. ``planner.counts`` says how many plans each
-method produced, ``planner.last_method`` which one produced the latest.
+search method gets the planner's whole time budget; one that ran out of it sits
+out the next 1, 2, 4 ... 8 windows (`BackOff`). ``planner.counts`` says how many
+plans each method produced, ``planner.last_method`` which one produced the latest.
 """
 
 from __future__ import annotations
