@@ -136,6 +136,8 @@ def main(argv=None) -> int:
     parser.add_argument("--planners", nargs="+", default=["cbs", "pbs"], choices=PLANNERS)
     parser.add_argument("--time-limit", type=float, default=1.0, help="per-window budget before falling back")
     parser.add_argument("--lacam-time-limit", type=float, default=60.0, help="LaCAM's budget for one search")
+    parser.add_argument("--lacam-refine", type=float, default=1.0,
+                        help="seconds LaCAM spends improving a solution it found (robots pushed off goals)")
     parser.add_argument("--ladder", action="store_true",
                         help="one-shot: the first K agents of each map's .scen file (random-32-32-20, ost003d)")
     parser.add_argument("--radius", type=float, default=0.3)
@@ -197,7 +199,8 @@ def ladder(args) -> int:
             for planner_name in args.planners:
                 rng = np.random.default_rng(args.seeds[0])
                 if planner_name == "lacam":
-                    planner = make_planner(planner_name, time_limit_s=args.lacam_time_limit, rng=rng)
+                    planner = make_planner(planner_name, time_limit_s=args.lacam_time_limit, rng=rng,
+                                           refine_s=args.lacam_refine)
                 elif planner_name == "lacam+pbs":
                     planner = make_planner(planner_name, time_limit_s=args.time_limit, rng=rng,
                                            lacam_time_limit_s=args.lacam_time_limit)

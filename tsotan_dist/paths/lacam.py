@@ -29,6 +29,7 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorities, priority_order
+from .refine import refine
 
 
 @dataclass(eq=False)
@@ -101,15 +102,19 @@ class LaCAMPlanner:
     agents follow it; a window it cannot solve within ``time_limit_s`` (or ``node_limit``
     configurations) is planned by PIBT, which always answers.
 
-    Windowed callers execute a prefix of each plan and call again: when the agents stand where the
+    The solution is then improved for up to ``refine_s`` seconds (`refine`: robots PIBT pushed off
+    goals they had reached). Windowed callers execute a prefix of each plan and call again: when the agents stand where the
     cached solution says they should, with the same remaining targets, its continuation is returned.
     """
 
     def __init__(self, time_limit_s: float = 10.0, rng: np.random.Generator | None = None,
-                 node_limit: int = 2_000_000) -> None:
+                 node_limit: int = 2_000_000, refine_s: float = 1.0) -> None:
         if not time_limit_s > 0:
             raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
+        if not refine_s >= 0:
+            raise ValueError(f"refine_s must be >= 0, got {refine_s!r}")
         self.time_limit_s = time_limit_s
+        self.refine_s = refine_s
         self.node_limit = node_limit
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.pibt = PIBTPlanner(self.rng)
@@ -126,11 +131,14 @@ class LaCAMPlanner:
         if paths is None:
             crowd = Crowd(agents)
             starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
-            found = lacam_search(crowd, starts, self.rng, time.perf_counter() + self.time_limit_s, self.node_limit)
+            deadline = time.perf_counter() + self.time_limit_s
+            found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
             if found is None:
                 self._solution = None
                 return self._record("pibt", self.pibt.plan(agents, window))
             paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
+            if self.refine_s:
+                paths = refine(agents, paths, min(deadline, time.perf_counter() + self.refine_s))
             self._remember(agents, paths)
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)
@@ -177,8 +185,10 @@ class LaCAMPlanner:
         if not self._same_setup(setup, agents):
             return None
         length = len(paths[0])
-        # Windowed callers move forward along the solution: look from the latest match on first.
-        for t in [*range(self._offset, length), *range(self._offset)]:
+        # Windowed callers move forward along the solution: look after the latest match first. (A
+        # configuration may recur in a refined solution; matching the earlier time again would replay
+        # the same stretch forever.)
+        for t in [*range(self._offset + 1, length), *range(self._offset + 1)]:
             if all(path[t] == agent.start and self._same_targets(agent, pending[t], path[-1])
                    for agent, path, pending in zip(agents, paths, remaining)):
                 self._offset = t
