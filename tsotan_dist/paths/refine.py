@@ -29,7 +29,7 @@ from .motion import chain_between, move_table
 # Extra timesteps a replanned robot may take beyond the solution's length.
 SLACK = 10
 # Neighbourhoods larger than this are not tried: replanning many robots rarely pays.
-MAX_BLOCKERS = 3
+MAX_BLOCKERS = 6
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -115,41 +115,56 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     finder = ConflictFinder(agents, horizon)
     trajectories = _Trajectories(agents, paths, horizon)
     costs = [classic_cost(agent, path) for agent, path in zip(agents, paths)]
-    displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first),
-                       key=lambda i: (costs[i][1] - costs[i][0], i))
-    for d in displaced:
-        if time.perf_counter() > deadline:
-            break
-        last, first = classic_cost(agents[d], paths[d])
-        if last == first:
-            continue
-        trial = list(paths)
-        trial[d] = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
-        blockers = sorted({c.b if c.a == d else c.a for c in finder.involving(trial, d, range(len(agents)))})
-        if len(blockers) > MAX_BLOCKERS:
-            continue
-        before = sum(costs[i][0] for i in (d, *blockers))
-        after = first
-        changed = [d]
-        trajectories.remove(d, paths[d])
-        trajectories.add(d, trial[d])
-        for j in blockers:
-            trajectories.remove(j, paths[j])
-            found = plan_single(agents[j], horizon, trajectories.for_robot(j))
-            if found is None or found.cost > horizon:
-                trajectories.add(j, paths[j])
-                after = None
+    improved = True
+    # Passes over the displaced robots, most costly first, until one changes nothing (or time is up).
+    while improved and time.perf_counter() <= deadline:
+        improved = False
+        displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first),
+                           key=lambda i: (costs[i][1] - costs[i][0], i))
+        for d in displaced:
+            if time.perf_counter() > deadline:
                 break
-            trial[j] = found.cells[:horizon + 1]
-            trajectories.add(j, trial[j])
-            changed.append(j)
-            after += classic_cost(agents[j], trial[j])[0]
-        if after is not None and after < before:
-            paths = trial
-            for i in changed:
-                costs[i] = classic_cost(agents[i], paths[i])
-        else:
-            for i in changed:   # put the neighbourhood back as it was
-                trajectories.remove(i, trial[i])
-                trajectories.add(i, paths[i])
+            if costs[d][0] == costs[d][1]:
+                continue   # home for good since an earlier change in this pass
+            trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs)
+            if trial is not None:
+                paths = trial
+                improved = True
     return paths
+
+
+def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, trajectories: _Trajectories,
+              costs: list[tuple[int, int]]) -> list[list[Coord]] | None:
+    """``paths`` with robot d staying on its last goal from its first completed arrival and the robots
+    in its way replanned, if that is complete and cheaper (``costs`` and ``trajectories`` updated);
+    None (nothing changed) otherwise."""
+    last, first = costs[d]
+    trial = list(paths)
+    trial[d] = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
+    blockers = sorted({c.b if c.a == d else c.a for c in finder.involving(trial, d, range(len(agents)))})
+    if len(blockers) > MAX_BLOCKERS:
+        return None
+    before = sum(costs[i][0] for i in (d, *blockers))
+    after = first
+    changed = [d]
+    trajectories.remove(d, paths[d])
+    trajectories.add(d, trial[d])
+    for j in blockers:
+        trajectories.remove(j, paths[j])
+        found = plan_single(agents[j], horizon, trajectories.for_robot(j))
+        if found is None or found.cost > horizon:
+            trajectories.add(j, paths[j])
+            after = None
+            break
+        trial[j] = found.cells[:horizon + 1]
+        trajectories.add(j, trial[j])
+        changed.append(j)
+        after += classic_cost(agents[j], trial[j])[0]
+    if after is not None and after < before:
+        for i in changed:
+            costs[i] = classic_cost(agents[i], trial[i])
+        return trial
+    for i in changed:   # put the neighbourhood back as it was
+        trajectories.remove(i, trial[i])
+        trajectories.add(i, paths[i])
+    return None
