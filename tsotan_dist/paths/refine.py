@@ -28,8 +28,8 @@ from .motion import chain_between, move_table
 
 # Extra timesteps a replanned robot may take beyond the solution's length.
 SLACK = 10
-# Neighbourhoods larger than this are not tried: replanning many robots rarely pays.
-MAX_BLOCKERS = 6
+# Robots in a displaced robot's way replanned at most, pass by pass: the cheap neighbourhoods first.
+BLOCKER_LIMITS = (3, 6)
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -115,26 +115,27 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     finder = ConflictFinder(agents, horizon)
     trajectories = _Trajectories(agents, paths, horizon)
     costs = [classic_cost(agent, path) for agent, path in zip(agents, paths)]
-    improved = True
-    # Passes over the displaced robots, most costly first, until one changes nothing (or time is up).
-    while improved and time.perf_counter() <= deadline:
-        improved = False
-        displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first),
-                           key=lambda i: (costs[i][1] - costs[i][0], i))
-        for d in displaced:
-            if time.perf_counter() > deadline:
-                break
-            if costs[d][0] == costs[d][1]:
-                continue   # home for good since an earlier change in this pass
-            trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs)
-            if trial is not None:
-                paths = trial
-                improved = True
+    for limit in BLOCKER_LIMITS:
+        improved = True
+        # Passes over the displaced robots, most costly first, until one changes nothing (or time is up).
+        while improved and time.perf_counter() <= deadline:
+            improved = False
+            displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first),
+                               key=lambda i: (costs[i][1] - costs[i][0], i))
+            for d in displaced:
+                if time.perf_counter() > deadline:
+                    break
+                if costs[d][0] == costs[d][1]:
+                    continue   # home for good since an earlier change in this pass
+                trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs, limit)
+                if trial is not None:
+                    paths = trial
+                    improved = True
     return paths
 
 
 def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, trajectories: _Trajectories,
-              costs: list[tuple[int, int]]) -> list[list[Coord]] | None:
+              costs: list[tuple[int, int]], limit: int) -> list[list[Coord]] | None:
     """``paths`` with robot d staying on its last goal from its first completed arrival and the robots
     in its way replanned, if that is complete and cheaper (``costs`` and ``trajectories`` updated);
     None (nothing changed) otherwise."""
@@ -142,7 +143,7 @@ def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, traje
     trial = list(paths)
     trial[d] = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
     blockers = sorted({c.b if c.a == d else c.a for c in finder.involving(trial, d, range(len(agents)))})
-    if len(blockers) > MAX_BLOCKERS:
+    if len(blockers) > limit:
         return None
     before = sum(costs[i][0] for i in (d, *blockers))
     after = first
