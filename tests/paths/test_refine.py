@@ -34,7 +34,7 @@ def test_refining_a_dense_lacam_solution_keeps_it_valid_and_never_costlier():
     refined = LaCAMPlanner(30.0, np.random.default_rng(0), refine_s=5.0).plan(agents, 10)
     assert validate_paths(agents, plain) == [] and validate_paths(agents, refined) == []
     cost = lambda paths: sum(classic_cost(a, p)[0] for a, p in zip(agents, paths))   # noqa: E731
-    assert cost(refined) < cost(plain)
+    assert cost(refined) <= cost(plain)   # strictly lower in practice; the budget is wall-clock
     assert all(p[-1] == a.goals[-1] for a, p in zip(agents, refined))
 
 
