@@ -19,7 +19,7 @@ def agents_of(instance):
                           tuple(tuple(g) for g in a["goals"]), a["radius"]) for i, a in enumerate(instance["agents"])]
 
 
-@pytest.mark.parametrize("planner", ("cbs", "pbs"))
+@pytest.mark.parametrize("planner", ("cbs", "pbs", "pibt", "lacam"))
 def test_example_instance_end_to_end(planner):
     done = subprocess.run([sys.executable, "-m", "tsotan_dist.cli", "paths", str(EXAMPLE), "--planner", planner],
                           capture_output=True, text=True, timeout=120)
@@ -30,6 +30,10 @@ def test_example_instance_end_to_end(planner):
     assert answer["completed"] and answer["deadlocked"] == []
     assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]]) == []
     assert answer["makespan"] == max(len(p) - 1 for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])
+    # Exit 0 means every agent ends on its last goal (classic semantics); first visits come no later.
+    assert all(p[-1] == a["goals"][-1] for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])
+    assert answer["first_visit_sum_of_costs"] <= answer["sum_of_costs"]
+    assert answer["first_visit_makespan"] <= answer["makespan"]
 
 
 BASE = {"map": {"rows": ["....", ".@..", "...."]},
@@ -90,3 +94,16 @@ def test_deadlock_example_reports_the_deadlocked_robots(capsys):
     instance = json.loads(example.read_text())
     assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]],
                           check_goals=False) == []
+
+
+@pytest.mark.parametrize("planner", ("lacam", "lacam+pbs"))
+def test_lacam_solves_the_example_pbs_deadlocks_on(capsys, planner):
+    example = EXAMPLE.with_name("paths-deadlock.json")
+    assert main(["paths", str(example), "--planner", planner]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    assert answer["completed"]
+    # PBS's windows jam both robots (judged, as with --planner pbs) before LaCAM's solution takes over.
+    assert answer["deadlocked"] == ([] if planner == "lacam" else ["east", "west"])
+    instance = json.loads(example.read_text())
+    assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]]) == []
+    assert all(p[-1] == a["goals"][-1] for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])

@@ -123,8 +123,8 @@ class UnreachableGoal(ValueError):
 
 def _leg_fields(agent: PlanningAgent):
     targets = agent.targets
-    fields = [f.ravel() for f in agent.graph.distance_fields(targets)]
     table = move_table(agent.graph)
+    fields = [table.flat_field(c) for c in targets]
     indices = [table.index(c) for c in targets]
     speed = agent.speed
     legs = []
@@ -235,12 +235,3 @@ def complete_path(agent: PlanningAgent, cells: list[Coord], visited: int, window
     while len(cells) < window + 1:
         cells.append(cells[-1])
     return cells
-
-
-def waiting_path(agent: PlanningAgent, window: int) -> list[Coord]:
-    """Stand still for the whole window, then go: collision-free in the window whenever the starts are."""
-    visited = 0
-    targets = agent.targets
-    while visited < len(targets) and targets[visited] == agent.start:
-        visited += 1
-    return complete_path(agent, [agent.start] * (window + 1), visited, window)
