@@ -31,7 +31,7 @@ def test_missions_with_the_dense_crowd_planners_complete_safely(planner):
     spec = spec_from_dict({**SMALL, "robots": {"count": 8}, "tsotan": {"planner": planner}})
     result = mission_result(simulate(spec, seed=4))
     assert result["completed"] and all(task["status"] == "completed" for task in result["tasks"])
-    assert executed_paths_are_valid(result) == []
+    assert executed_path_violations(result) == []
 
 
 def test_same_seed_same_result():
