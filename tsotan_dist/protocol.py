@@ -9,8 +9,8 @@ Numpy arrays travel as raw bytes with their dtype and shape.
 `decode` never raises anything but `ProtocolError`: a peer that sends garbage
 gets its message dropped with a reason, never a crash. No pickle anywhere.
 Task submissions (and shutdown) come from outside the project and may also be
-JSON (encoding ``application/json``); their ``v`` and ``type`` fields are then
-optional.
+JSON (encoding ``application/json``, or no encoding and bytes that open with
+``{``: `wire_format`); their ``v`` and ``type`` fields are then optional.
 """
 
 from __future__ import annotations
@@ -186,6 +186,29 @@ def _is_json(encoding: object) -> bool:
     return text.startswith(JSON) or text.startswith("text/json")
 
 
+# Encodings that say nothing about the bytes: what a plain `session.get(key, payload=...)` sends
+# (zenoh/bytes), or a generic text label.
+_UNLABELLED = frozenset({"", "zenoh/bytes", "zenoh/string", "text/plain", "application/octet-stream"})
+
+
+def wire_format(data: Any, encoding: object = None) -> str:
+    """`JSON` or `MSGPACK`: what a payload from outside is written in.
+
+    The encoding header decides when it names a format; an unlabelled payload
+    is JSON when it opens with ``{`` (after blanks). That cannot misread a
+    msgpack message: a msgpack map opens with a byte in 0x80-0x8f or
+    0xde-0xdf, and ``{`` or a blank would be a bare msgpack integer.
+    """
+    if _is_json(encoding):
+        return JSON
+    if str(encoding or "").split(";")[0] not in _UNLABELLED:
+        return MSGPACK
+    if isinstance(data, memoryview):
+        data = data.tobytes()
+    opening = bytes(data[:64]).lstrip() if isinstance(data, (bytes, bytearray)) else b""
+    return JSON if opening.startswith(b"{") else MSGPACK
+
+
 def _reject_ext(code: int, data: bytes) -> None:
     raise ProtocolError(f"msgpack extension type {code} is not allowed")
 
@@ -199,7 +222,7 @@ def _load(data: Any, encoding: object, allow_json: bool) -> dict[str, Any]:
         raise ProtocolError(f"payload of {len(data)} bytes is larger than {MAX_PAYLOAD_BYTES}")
     if not data:
         raise ProtocolError("empty payload")
-    if _is_json(encoding):
+    if _is_json(encoding) or (allow_json and wire_format(data, encoding) == JSON):
         if not allow_json:
             raise ProtocolError("JSON is only accepted for messages from outside the project")
         try:

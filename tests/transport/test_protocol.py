@@ -8,9 +8,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tsotan_dist.cost_source import CostRequest, RouteStart
-from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, ClockTick,
-                                  CostQuery, CostReply, MissionStatus, OccupiedCells, Plan, ProtocolError,
-                                  RobotHello, RobotState, Shutdown, TaskEvent, TaskReply, TaskSubmit, decode_message)
+from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
+                                  ClockTick, CostQuery, CostReply, MissionStatus, OccupiedCells, Plan, ProtocolError,
+                                  RobotHello, RobotState, Shutdown, TaskEvent, TaskReply, TaskSubmit, decode_message,
+                                  wire_format)
 
 REQUEST = CostRequest(7, [(1, 2), (3, 4)], {"r0": RouteStart((0, 0)),
                                             "r1": RouteStart((5, 1), 2.5, True, standing=(4, 1))}, [(9, 9)])
@@ -67,6 +68,32 @@ def test_outside_messages_accept_json_without_version_or_type():
     reply = TaskReply.accept("t1", (3, 4))
     assert TaskReply.decode(reply.encode(JSON), JSON) == reply
 
+
+
+@pytest.mark.parametrize("encoding", [None, "zenoh/bytes", "text/plain", "zenoh/string"])
+def test_an_unlabelled_submission_is_read_as_json_by_its_bytes(encoding):
+    assert wire_format(b' \n{"x": 3, "y": 4}', encoding) == JSON
+    assert TaskSubmit.decode(b' {"x": 3, "y": 4}', encoding) == TaskSubmit(3, 4)
+    assert wire_format(TaskSubmit(3, 4).encode(), encoding) == MSGPACK
+    assert TaskSubmit.decode(TaskSubmit(3, 4).encode(), encoding) == TaskSubmit(3, 4)
+
+
+def test_an_encoding_header_that_names_a_format_wins_over_the_bytes():
+    assert wire_format(b'{"x": 3, "y": 4}', MSGPACK) == MSGPACK
+    assert wire_format(TaskSubmit(3, 4).encode(), "text/json") == JSON
+    assert wire_format(b"{}", "application/json;charset=utf-8") == JSON
+    with pytest.raises(ProtocolError, match="malformed msgpack"):
+        TaskSubmit.decode(b'{"x": 3, "y": 4}', MSGPACK)
+
+
+def test_json_bytes_without_a_header_stay_refused_for_messages_from_inside():
+    with pytest.raises(ProtocolError, match="malformed msgpack"):
+        ClockTick.decode(b'{"v": 1, "type": "clock", "t": 1}')
+
+
+@given(st.sampled_from(EXAMPLES))
+def test_no_msgpack_message_is_mistaken_for_json(message):
+    assert wire_format(message.encode()) == MSGPACK
 
 def _body(message) -> dict:
     return msgpack.unpackb(message.encode())

@@ -127,6 +127,36 @@ def test_every_rejection_reason_reaches_the_submitter_over_the_bus(hub, client, 
     service.close()
 
 
+def _third_party_config(endpoint: str) -> zenoh.Config:
+    """What a generic Zenoh tool writes: nothing from this project."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
+@pytest.mark.zenoh
+@pytest.mark.timeout(30)
+def test_a_third_party_json_query_without_an_encoding_reads_a_json_reply(hub, endpoint, keys):
+    service = _service().serve(hub, keys)
+    with zenoh.open(_third_party_config(endpoint)) as outsider:
+        def ask(payload):
+            replies = list(outsider.get(keys.tasks_submit, payload=payload, timeout=5))
+            assert len(replies) == 1 and replies[0].ok is not None
+            return replies[0].ok
+
+        accepted = ask(json.dumps({"x": 9, "y": 4}))
+        assert str(accepted.encoding).startswith(JSON)
+        assert json.loads(accepted.payload.to_string()) == {"v": 1, "type": "task_reply", "status": "accepted",
+                                                            "id": "sub0", "cell": [9, 4]}
+        broken = json.loads(ask('{"x": 9, "y": ').payload.to_string())
+        assert broken["status"] == "rejected" and "malformed JSON" in broken["reason"]
+        packed = ask(TaskSubmit(0, 4, "m1").encode())
+        assert str(packed.encoding).startswith(MSGPACK)
+        assert TaskReply.decode(packed.payload.to_bytes()) == TaskReply.accept("m1", (0, 4))
+    service.close()
+
 @pytest.mark.zenoh
 @pytest.mark.timeout(30)
 def test_a_put_is_taken_like_a_query_without_a_reply(hub, client, keys):

@@ -3,8 +3,9 @@
 Task generators either *query* the key (and get a `TaskReply`: accepted with
 the task id, or rejected with a reason) or *put* on it (fire and forget; the
 outcome still shows up on ``tasks/events``). Payloads are msgpack or JSON
-(encoding ``application/json``); a query is answered in the encoding it came
-in, so a plain JSON tool reads a JSON reply.
+(encoding ``application/json``, or no encoding and JSON bytes); a query is
+answered in the format it came in (`wire_format`), so a plain JSON tool reads
+a JSON reply even when it sets no encoding.
 
 A submission is accepted when its cell is inside the map, not an obstacle, and
 reachable by at least one robot; the mission supplies the reachability check,
@@ -36,7 +37,7 @@ import zenoh
 from ..coords import Coord
 from ..keys import MissionKeys
 from ..maps import TERRAIN, GridMap
-from ..protocol import JSON, MSGPACK, ProtocolError, TaskEvent, TaskReply, TaskSubmit
+from ..protocol import MSGPACK, ProtocolError, TaskEvent, TaskReply, TaskSubmit, wire_format
 
 log = logging.getLogger(__name__)
 
@@ -180,7 +181,7 @@ class SubmissionService:
             payload = query.payload.to_bytes() if query.payload is not None else b""
             encoding = query.encoding if query.payload is not None else None
             reply = self.handle(payload, encoding)
-            answer_encoding = JSON if str(encoding or "").startswith(JSON) else MSGPACK
+            answer_encoding = wire_format(payload, encoding)
             query.reply(self._keys.tasks_submit, reply.encode(answer_encoding),
                         encoding=zenoh.Encoding(answer_encoding))
             self._publish(reply)
