@@ -29,7 +29,7 @@ from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.protocol import Plan
+from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, Presence, SessionOptions, SubmissionService,
                                    ZenohCostSource, hub_config, open_session)
@@ -78,6 +78,13 @@ class StaticReach:
                        for start, graph in self._graphs)
 
 
+def mission_info(setup: MissionSetup) -> MissionInfo:
+    """The map and parameters a live display needs, as the coordinator puts them on the bus."""
+    params = setup.params
+    return MissionInfo(setup.name, setup.grid.rows, params.gamma, params.method, params.planning_window,
+                       params.execution_horizon, setup.mission.tick_s)
+
+
 def progress_line(snapshot: dict) -> str:
     return (f"t={snapshot['t']:>4}  done {snapshot['done']}  pending {snapshot['pending']}  "
             f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}")
@@ -120,6 +127,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
     with open_session(hub_config(options.listen, options.session)) as session:
         presence = Presence(session, keys)
         bus = CoordinatorBus(session, keys)
+        bus.serve_mission_info(mission_info(setup))
         clock = {"t": 0}
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
                               ZenohCostSource(session, keys, presence, options.gather_timeout_s))

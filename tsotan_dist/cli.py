@@ -20,6 +20,7 @@ COMMANDS = {
     "coordinator": "run the coordinator process",
     "submit": "submit one task to a running mission",
     "render": "draw a finished mission as a GIF or PNG",
+    "view": "watch a mission in a web browser, live or replayed from its result",
 }
 
 

@@ -78,6 +78,10 @@ class MissionKeys:
     def control(self) -> str:
         return f"{self.prefix}/control"
 
+    @property
+    def mission_info(self) -> str:
+        return f"{self.prefix}/mission"
+
     # -- per robot ---------------------------------------------------------------
     def _agent(self, robot_id: str, leaf: str) -> str:
         return f"{self.prefix}/agents/{check_chunk(robot_id, 'robot id')}/{leaf}"
@@ -105,6 +109,10 @@ class MissionKeys:
     @property
     def all_states(self) -> str:
         return f"{self.prefix}/agents/*/state"
+
+    @property
+    def all_plans(self) -> str:
+        return f"{self.prefix}/agents/*/plan"
 
     @property
     def all_hellos(self) -> str:

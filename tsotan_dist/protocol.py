@@ -30,8 +30,9 @@ from .keys import KeyNameError, check_chunk
 if TYPE_CHECKING:
     from .cost_source import CostRequest
 
-# The same letters as maps.TERRAIN; not imported from there so that a submitter does not load scipy.
+# The same letters as maps.TERRAIN and maps.KNOWN; not imported from there so that a submitter does not load scipy.
 TERRAIN = frozenset("SW")
+MAP_LETTERS = frozenset(".G@OTSW")
 
 PROTOCOL_VERSION = 1
 MSGPACK = "application/msgpack"
@@ -705,6 +706,58 @@ class MissionStatus(Message):
 
 
 @dataclass(frozen=True)
+class MissionInfo(Message):
+    """What a display needs to draw a mission and that no other message says: its map and parameters."""
+
+    TYPE: ClassVar[str] = "mission_info"
+
+    mission: str
+    rows: tuple[str, ...]        # MovingAI letters, rows[y][x]
+    gamma: float
+    method: str
+    planning_window: int
+    execution_horizon: int
+    tick_s: float = 0.0
+
+    def __post_init__(self) -> None:
+        _set(self, "mission", _chunk(self.mission, "mission"))
+        rows = self.rows
+        if not isinstance(rows, (list, tuple)) or not 1 <= len(rows) <= MAX_COORD + 1:
+            raise ProtocolError(f"rows must be a list of 1 to {MAX_COORD + 1} strings")
+        width = len(rows[0]) if isinstance(rows[0], str) else 0
+        for y, row in enumerate(rows):
+            if not isinstance(row, str) or len(row) != width or not 1 <= width <= MAX_COORD + 1:
+                raise ProtocolError(f"rows[{y}] must be a string of {width or 'at least 1'} map letters")
+            if not MAP_LETTERS.issuperset(row):
+                raise ProtocolError(f"rows[{y}] has letters outside {''.join(sorted(MAP_LETTERS))!r}")
+        _set(self, "rows", tuple(rows))
+        _set(self, "gamma", _float(self.gamma, "gamma", 1.0))
+        _set(self, "method", _text(self.method, "method", 32))
+        _set(self, "planning_window", _int(self.planning_window, "planning_window", 1))
+        _set(self, "execution_horizon", _int(self.execution_horizon, "execution_horizon", 1))
+        _set(self, "tick_s", _float(self.tick_s, "tick_s"))
+
+    @property
+    def width(self) -> int:
+        return len(self.rows[0])
+
+    @property
+    def height(self) -> int:
+        return len(self.rows)
+
+    def _fields(self) -> dict[str, Any]:
+        return {"mission": self.mission, "rows": list(self.rows), "gamma": self.gamma, "method": self.method,
+                "planning_window": self.planning_window, "execution_horizon": self.execution_horizon,
+                "tick_s": self.tick_s}
+
+    @classmethod
+    def _from_body(cls, body: _Body) -> MissionInfo:
+        return cls(body.required("mission"), body.required("rows"), body.required("gamma"), body.required("method"),
+                   body.required("planning_window"), body.required("execution_horizon"),
+                   body.optional("tick_s", 0.0))
+
+
+@dataclass(frozen=True)
 class Shutdown(Message):
     """Every agent of the mission exits (on ``control``)."""
 
@@ -726,7 +779,7 @@ class Shutdown(Message):
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = {cls.TYPE: cls for cls in (
     RobotHello, CostQuery, CostReply, Plan, ClockTick, RobotState, OccupiedCells,
-    TaskSubmit, TaskReply, TaskEvent, MissionStatus, Shutdown)}
+    TaskSubmit, TaskReply, TaskEvent, MissionStatus, MissionInfo, Shutdown)}
 
 
 def decode_message(data: Any, encoding: object = None) -> Message:

@@ -198,6 +198,7 @@ def mission_result(outcome: MissionOutcome) -> dict:
     return {
         "schema": RESULT_SCHEMA,
         "method": setup.params.method,
+        "gamma": setup.params.gamma,
         "seed": setup.seed,
         "mission": setup.name,
         "map": {"width": setup.grid.width, "height": setup.grid.height, "rows": setup.grid.plain_rows()},

@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
-                                  ClockTick, CostQuery, CostReply, MissionStatus, OccupiedCells, Plan, ProtocolError,
+                                  ClockTick, CostQuery, CostReply, MissionInfo, MissionStatus, OccupiedCells, Plan, ProtocolError,
                                   RobotHello, RobotState, Shutdown, TaskEvent, TaskReply, TaskSubmit, decode_message,
                                   wire_format)
 
@@ -33,6 +33,7 @@ EXAMPLES = [
     TaskEvent("rejected", "t4", (0, 0), 9, reason="unreachable"),
     MissionStatus(30, 4, 6, 1, 57.0, 41.0),
     MissionStatus(0, 0, 10, 0, math.inf, None),
+    MissionInfo("m-1", ("..@", "S.W"), 1.5, "tsotan", 10, 5, 0.1),
     Shutdown("done"),
 ]
 
@@ -160,6 +161,10 @@ REJECTIONS = {
     "reason too long": (Shutdown, _with(Shutdown(), reason="x" * 1000)),
     "status count negative": (MissionStatus, _with(EXAMPLES[13], done=-1)),
     "status bound NaN": (MissionStatus, _with(EXAMPLES[13], omega=math.nan)),
+    "map rows ragged": (MissionInfo, _with(EXAMPLES[15], rows=["...", ".."])),
+    "map letter unknown": (MissionInfo, _with(EXAMPLES[15], rows=["..x"])),
+    "map without rows": (MissionInfo, _with(EXAMPLES[15], rows=[])),
+    "gamma below one": (MissionInfo, _with(EXAMPLES[15], gamma=0.5)),
     "not a map": (ClockTick, msgpack.packb([1, 2, 3])),
     "extension type": (ClockTick, msgpack.packb({"v": 1, "type": "clock", "t": msgpack.ExtType(5, b"x")})),
     "truncated msgpack": (ClockTick, ClockTick(1).encode()[:-1]),

@@ -25,9 +25,11 @@ import argparse
 import ctypes
 import json
 import os
+import select
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -42,12 +44,16 @@ DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 SHUTDOWN_GRACE_S = 10.0
 PR_SET_PDEATHSIG = 1
 CLOCK_CONNECT_TIMEOUT_MS = 1000
+VIEW_CONNECT_TIMEOUT_MS = 30000
+VIEW_START_TIMEOUT_S = 60.0
 COORDINATOR_RESTARTS = 5             # a coordinator killed more often than this is given up on
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_mission_arguments(parser)
     parser.add_argument("--agent-wait", type=float, default=60.0, help="seconds to wait for every robot (default 60)")
+    parser.add_argument("--view", type=int, metavar="PORT",
+                        help="also serve the live web view on http://127.0.0.1:PORT/ (tsotan view); prints the URL")
     for action, what in (("kill", "SIGKILL robot ROBOT's agent"), ("hang", "SIGSTOP (hang) robot ROBOT's agent"),
                          ("resume", "SIGCONT a hung robot's agent (it rejoins)")):
         parser.add_argument(f"--{action}", action="append", default=[], metavar="ROBOT@T",
@@ -147,6 +153,36 @@ class ClockWatcher:
             self.session = None
 
 
+def _start_view(name: str, endpoint: str, port: int, lease_ms: int) -> tuple[subprocess.Popen, str]:
+    """Start `tsotan view` on the mission and wait until it listens to the bus and serves its page.
+
+    It is started before the agents, so it hears the whole mission from its first tick."""
+    command = [sys.executable, "-m", "tsotan_dist", "view", "--mission", name, "--connect", endpoint,
+               "--port", str(port), "--lease-ms", str(lease_ms), "--connect-timeout-ms", str(VIEW_CONNECT_TIMEOUT_MS)]
+    view = _spawn(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + VIEW_START_TIMEOUT_S
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([view.stdout], [], [], 0.1)
+        if ready:
+            line = view.stdout.readline()
+            if line.startswith("tsotan view: http"):
+                # Its later output (Zenoh warnings, errors) still reaches the terminal.
+                for stream, target in ((view.stdout, sys.stdout), (view.stderr, sys.stderr)):
+                    threading.Thread(target=_copy_lines, args=(stream, target), daemon=True).start()
+                return view, line.split()[2]
+            if not line and view.poll() is not None:
+                break
+    _stop_all([view], 0.0)
+    error = (view.stderr.read() or "").strip().splitlines()
+    raise UserError(f"the live view did not start: {error[-1] if error else f'no page after {VIEW_START_TIMEOUT_S:g} s'}")
+
+
+def _copy_lines(stream, target) -> None:
+    for line in stream:
+        target.write(line)
+        target.flush()
+
+
 def _add_faults_to_result(out: Path, records: list[dict]) -> None:
     if not out.is_file():
         return
@@ -194,6 +230,14 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = _spawn(coordinator)
+    view = None
+    if args.view is not None:
+        try:
+            view, url = _start_view(name, connect[0], args.view, args.lease_ms)
+        except UserError:
+            _stop_all([hub], 0.0)
+            raise
+        print(f"tsotan launch: live view at {url}", flush=True)
     pids: dict[str, int] = {}
     injector = FaultInjector(injections, pids,
                              report=lambda line: print(f"tsotan launch: {line}", file=sys.stderr, flush=True))
@@ -229,6 +273,9 @@ def run(args: argparse.Namespace) -> int:
         _stop_all([hub], SHUTDOWN_GRACE_S)
         _kill_hung(agents, injector.hung)
         _stop_all(list(agents.values()), 5.0)
+        if view is not None:
+            view.terminate()
+            _stop_all([view], 5.0)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     if injections:

@@ -1,7 +1,7 @@
 """The coordinator's side of the bus, apart from cost gathering and submissions.
 
-It publishes plans, clock ticks, occupied cells, task events, mission status
-and shutdown, all reliably (``CongestionControl.BLOCK``: the default DROP
+It publishes plans, clock ticks, occupied cells, task events, mission status,
+the mission's map and parameters (also answered to late askers) and shutdown, all reliably (``CongestionControl.BLOCK``: the default DROP
 loses messages under load) and with one QoS, so an agent sees them in the
 order they were published. It collects the robots' state reports and hellos.
 
@@ -21,8 +21,8 @@ import zenoh
 
 from ..coords import Coord
 from ..keys import MissionKeys
-from ..protocol import (MSGPACK, ClockTick, Message, MissionStatus, OccupiedCells, Plan, ProtocolError,
-                        RobotHello, RobotState, Shutdown, TaskEvent)
+from ..protocol import (MSGPACK, ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan,
+                        ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +69,19 @@ class CoordinatorBus:
 
     def publish_status(self, status: MissionStatus) -> None:
         self._put(self.keys.status, status)
+
+    def serve_mission_info(self, info: MissionInfo) -> None:
+        """Put the mission's map and parameters once, and answer every later get on the same key
+        (a display that connects mid-mission asks)."""
+        payload = info.encode()
+
+        def answer(query: zenoh.Query) -> None:
+            with query:
+                if not self._closed:
+                    query.reply(self.keys.mission_info, payload, encoding=zenoh.Encoding(MSGPACK))
+
+        self._subscribers.append(self.session.declare_queryable(self.keys.mission_info, answer))
+        self._put(self.keys.mission_info, info)
 
     def shutdown(self, reason: str = "mission over") -> None:
         self._put(self.keys.control, Shutdown(reason))

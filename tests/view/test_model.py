@@ -1,0 +1,87 @@
+"""The view's model: what the page is told, from the bus's messages alone (no Zenoh)."""
+
+import math
+
+from tsotan_dist.protocol import (ClockTick, MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello, RobotState,
+                                  Shutdown, TaskEvent)
+from tsotan_view.model import MissionView, natural_key
+
+
+def _view(*robots: str) -> MissionView:
+    view = MissionView("m")
+    view.apply(MissionInfo("m", ("....", "...."), 1.5, "tsotan", 10, 5))
+    for index, robot_id in enumerate(robots):
+        view.apply(RobotHello(robot_id, (index, 0), (index, 0), 0.4))
+        view.set_alive(robot_id, True)
+    return view
+
+
+def _robots(view: MissionView) -> dict:
+    return {robot["id"]: robot for robot in view.frame()["robots"]}
+
+
+def test_robot_states_are_read_off_tokens_occupied_cells_and_task_events():
+    view = _view("r0", "r1", "r2", "r3")
+    view.apply(TaskEvent("assigned", "t0", (3, 1), 0, robot="r0"))
+    view.apply(OccupiedCells(2, [(1, 0)]))     # r1 stands there: parked as an obstacle by the coordinator
+    view.set_alive("r2", False)
+    states = {robot_id: robot["state"] for robot_id, robot in _robots(view).items()}
+    assert states == {"r0": "moving", "r1": "deadlocked", "r2": "failed", "r3": "parked"}
+    view.apply(TaskEvent("completed", "t0", (3, 1), 4, robot="r0"))
+    assert _robots(view)["r0"]["state"] == "parked"
+
+
+def test_robots_are_listed_in_natural_order_with_their_radius_and_reported_cell():
+    view = _view("r10", "r2", "r1")
+    view.apply(RobotState("r2", 1, (2, 1)))
+    robots = view.frame()["robots"]
+    assert [r["id"] for r in robots] == ["r1", "r2", "r10"] == sorted(["r10", "r2", "r1"], key=natural_key)
+    assert robots[1]["cell"] == [2, 1] and robots[1]["radius"] == 0.4
+
+
+def test_a_plan_is_shown_from_the_current_timestep_and_an_older_round_never_replaces_it():
+    view = _view("r0")
+    view.apply(Plan("r0", 2, 3, [(0, 0), (1, 0), (2, 0), (3, 0)]))
+    view.apply(Plan("r0", 1, 3, [(0, 0), (0, 1)]))
+    view.apply(ClockTick(4))
+    assert _robots(view)["r0"]["plan"] == [[1, 0], [2, 0], [3, 0]]
+    view.apply(ClockTick(9))
+    assert _robots(view)["r0"]["plan"] == []
+
+
+def test_a_task_goes_pending_assigned_done_and_done_is_final():
+    view = _view("r0")
+    view.apply(TaskEvent("accepted", "t0", (2, 1), 0))
+    assert view.frame()["tasks"] == [{"id": "t0", "cell": [2, 1], "state": "pending", "robot": None}]
+    view.apply(TaskEvent("assigned", "t0", (2, 1), 0, robot="r0"))
+    view.apply(TaskEvent("completed", "t0", (2, 1), 3, robot="r0"))
+    view.apply(TaskEvent("assigned", "t0", (2, 1), 2, robot="r0"))   # arrived late
+    assert view.frame()["tasks"][0] == {"id": "t0", "cell": [2, 1], "state": "done", "robot": "r0"}
+
+
+def test_the_chart_history_has_one_point_per_status_timestep_and_no_infinity():
+    view = _view("r0")
+    view.apply(MissionStatus(0, 0, 3, 0, math.inf, 4.0))
+    view.apply(MissionStatus(5, 1, 2, 0, 9.0, 6.0))
+    view.apply(MissionStatus(5, 1, 2, 0, 8.0, 6.0))
+    assert view.history == [{"t": 0, "J": None, "omega": 4.0}, {"t": 5, "J": 8.0, "omega": 6.0}]
+    assert view.frame()["status"]["J"] == 8.0 and view.t == 5
+
+
+def test_agents_leaving_after_the_shutdown_are_not_failures():
+    view = _view("r0", "r1")
+    view.set_alive("r1", False)
+    view.apply(Shutdown("mission over"))
+    view.set_alive("r0", False)
+    frame = view.frame()
+    assert frame["over"] == "mission over"
+    assert {r["id"]: r["state"] for r in frame["robots"]} == {"r0": "parked", "r1": "failed"}
+
+
+def test_every_change_moves_the_version_so_a_server_knows_to_send():
+    view = MissionView("m")
+    versions = [view.version]
+    for message in (ClockTick(1), RobotState("r0", 1, (0, 0)), OccupiedCells(1, [])):
+        view.apply(message)
+        versions.append(view.version)
+    assert versions == sorted(set(versions))

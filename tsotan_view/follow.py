@@ -1,0 +1,87 @@
+"""Feed a `MissionView` from a mission's Zenoh keys: subscriptions and two gets, nothing written.
+
+Everything arrives on the asyncio loop through `AioBridge`, in arrival order.
+A viewer that connects mid-mission asks once for what is not repeated on the
+bus: the mission's map and parameters (``mission``) and each robot's hello;
+robots' cells come with the next tick, plans with the next window, and a
+task shows once its next event (assigned, completed) is published.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import Callable
+
+import zenoh
+
+from tsotan_dist.keys import MissionKeys
+from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan, ProtocolError,
+                                  RobotHello, RobotState, Shutdown, TaskEvent)
+from tsotan_dist.transport.aio import AioBridge
+
+from .model import MissionView
+
+log = logging.getLogger(__name__)
+
+ASK_TIMEOUT_S = 2.0
+
+
+class BusFollower:
+    """Keeps `view` up to date with mission `keys` on `session`; calls `changed()` after each update."""
+
+    def __init__(self, session: zenoh.Session, keys: MissionKeys, view: MissionView,
+                 changed: Callable[[], None] = lambda: None) -> None:
+        self.session = session
+        self.keys = keys
+        self.view = view
+        self.changed = changed
+        self.bridge: AioBridge | None = None
+
+    async def start(self) -> None:
+        keys = self.keys
+        self.bridge = bridge = AioBridge(self.session)
+        for key, kind in ((keys.mission_info, MissionInfo), (keys.all_hellos, RobotHello),
+                          (keys.all_states, RobotState), (keys.all_plans, Plan),
+                          (keys.clock, ClockTick), (keys.occupied, OccupiedCells), (keys.tasks_events, TaskEvent),
+                          (keys.status, MissionStatus), (keys.control, Shutdown)):
+            bridge.subscribe(key, self._handler(kind))
+        bridge.subscribe_liveliness(keys.all_alive, self._liveliness, history=True)
+        await asyncio.gather(self._ask(keys.mission_info, MissionInfo), self._ask(keys.all_hellos, RobotHello))
+
+    async def _ask(self, selector: str, kind: type[Message]) -> None:
+        """What was put before this viewer listened: one get, every answer applied like a sample."""
+        replies = await self.bridge.get(selector, timeout=ASK_TIMEOUT_S, target=zenoh.QueryTarget.ALL,
+                                        consolidation=zenoh.ConsolidationMode.NONE)
+        for reply in replies:
+            if reply.ok is not None:
+                self._take(reply.ok, kind)
+
+    def _handler(self, kind: type[Message]):
+        def handle(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._take(sample, kind)
+        return handle
+
+    def _take(self, sample: zenoh.Sample, kind: type[Message]) -> None:
+        try:
+            message = kind.decode(sample.payload.to_bytes(), sample.encoding)
+        except ProtocolError as error:
+            log.warning("dropped a message on %s: %s", sample.key_expr, error.reason)
+            return
+        robot_id = getattr(message, "robot_id", None)
+        if robot_id is not None and self.keys.robot_of(sample.key_expr) != robot_id:
+            log.warning("dropped %s from %s on %s", kind.TYPE, robot_id, sample.key_expr)
+            return
+        self.view.apply(message)
+        self.changed()
+
+    def _liveliness(self, sample: zenoh.Sample) -> None:
+        robot_id = self.keys.robot_of(sample.key_expr)
+        if robot_id is not None:
+            self.view.set_alive(robot_id, sample.kind == zenoh.SampleKind.PUT)
+            self.changed()
+
+    def close(self) -> None:
+        if self.bridge is not None:
+            self.bridge.close()
