@@ -2,12 +2,18 @@
 """Reproduce the paper's experiments: Fig. 4 (three maps x queued-task counts x three methods)
 and the Fig. 5 ablation (gamma in {1, 1.5, 5} on the random map).
 
+The default grid is the paper's (Section V): 6 robots, 10 initial tasks, 4, 8, 12, 16 and 20
+queued tasks released with probability 0.25 per timestep, on office, forest and random 50x50
+maps, gamma = 1.5, so that our table reads beside theirs. --extended runs 10, 20, 30 and 40
+queued tasks instead (longer missions, where every method's makespan is set by the last
+release). --full runs the paper's 50 simulations per point (default 10).
+
 Writes a CSV of every simulation, PNG plots like the paper's panels and a markdown table
-with the paper's reported averages beside ours. The default size finishes in about
-20 minutes on 2 cores; --full runs the paper's 50 simulations per point.
+with the paper's reported figures beside ours, ratios included.
 
     python scripts/reproduce_paper.py --out docs/paper
     python scripts/reproduce_paper.py --full --out results/paper-full
+    python scripts/reproduce_paper.py --extended --out docs/paper/extended
 """
 
 from __future__ import annotations
@@ -23,8 +29,15 @@ from pathlib import Path
 METHODS = ("tsotan", "complete", "greedy")
 MAPS = ("office", "forest", "random")
 GAMMAS = (1.0, 1.5, 5.0)
-# What the paper reports in its text (Thorne & Lopez, section VI): mean computation time per mission.
-PAPER_RUNTIME_S = {"tsotan": 33.39, "complete": 115.41}
+PAPER_QUEUED = (4, 8, 12, 16, 20)
+EXTENDED_QUEUED = (10, 20, 30, 40)
+# What the paper reports in its text (Thorne & Lopez, section VI), over all maps and queued counts:
+# mean makespan, mean computation per mission after the initial solve, timeouts at 600 s per map.
+PAPER_MAKESPAN = {"tsotan": 93.09, "complete": 90.56, "greedy": 123.33}
+PAPER_RUNTIME_S = {"tsotan": 33.39, "complete": 115.41, "greedy": 0.74}
+PAPER_TIMEOUTS = {"tsotan": "office 2 %, forest 3 %, random 2.5 %", "complete": "12 %, 22 %, 22.5 %", "greedy": "none"}
+# Fig. 5 (random 50x50, 25 simulations per queued count): mean makespan and computation per gamma.
+PAPER_GAMMA = {1.0: (98.7, 91.32), 1.5: (100.48, 44.55), 5.0: (107.95, 12.48)}
 
 
 def mission_spec(family: str, queued: int, method: str, gamma: float, cutoff_s: float, solve_limit_s: float):
@@ -138,6 +151,37 @@ def write_plots(rows: list[dict], out: Path, queued: list[int]) -> list[Path]:
     return written
 
 
+def paper_comparison(fig4: list[dict], fig5: list[dict]) -> list[str]:
+    """The paper's reported figures beside ours, with the two ratios that compare methods."""
+    ours = {m: (mean([r for r in fig4 if r["method"] == m], "makespan"),
+                mean([r for r in fig4 if r["method"] == m], "runtime_s"),
+                sum(1 for r in fig4 if r["method"] == m and r["timed_out"]),
+                sum(1 for r in fig4 if r["method"] == m)) for m in METHODS}
+    lines = ["", "## Beside the paper (all maps and queued counts)", "",
+             "| method | makespan: paper | makespan: ours | computation per mission (s): paper | ours | "
+             "timeouts: paper | ours |", "|---|---|---|---|---|---|---|"]
+    for method in METHODS:
+        makespan, runtime, timeouts, count = ours[method]
+        lines.append(f"| {method} | {PAPER_MAKESPAN[method]:.2f} | {makespan:.2f} | {PAPER_RUNTIME_S[method]:.2f} | "
+                     f"{runtime:.3f} | {PAPER_TIMEOUTS[method]} | {timeouts}/{count} |")
+    lines += ["", "| ratio | paper | ours |", "|---|---|---|"]
+    for label, top, bottom in (("TSOTAN / complete makespan", "tsotan", "complete"),
+                               ("greedy / TSOTAN makespan", "greedy", "tsotan"),
+                               ("TSOTAN / complete computation", "tsotan", "complete")):
+        paper = (PAPER_RUNTIME_S if "computation" in label else PAPER_MAKESPAN)
+        index = 1 if "computation" in label else 0
+        lines.append(f"| {label} | {paper[top] / paper[bottom]:.3f} | {ours[top][index] / ours[bottom][index]:.3f} |")
+    if fig5:
+        lines += ["", "| gamma (random 50x50) | makespan: paper | ours | computation (s): paper | ours |",
+                  "|---|---|---|---|---|"]
+        for gamma in GAMMAS:
+            cell = [r for r in fig5 if r["gamma"] == gamma]
+            paper_makespan, paper_runtime = PAPER_GAMMA[gamma]
+            lines.append(f"| {gamma:g} | {paper_makespan:.2f} | {mean(cell, 'makespan'):.2f} | "
+                         f"{paper_runtime:.2f} | {mean(cell, 'runtime_s'):.3f} |")
+    return lines
+
+
 def write_table(rows: list[dict], out: Path, args, wall_s: float) -> Path:
     fig4 = [r for r in rows if r["experiment"] == "fig4"]
     lines = [f"# Paper reproduction ({args.sims} simulations per point, cutoff {args.cutoff:g} s)", "",
@@ -155,6 +199,7 @@ def write_table(rows: list[dict], out: Path, args, wall_s: float) -> Path:
                              f"{mean(cell, 'runtime_s'):.3f} | {max(float(r['runtime_s']) for r in cell):.3f} | "
                              f"{mean(cell, 'partial'):.1f} | {mean(cell, 'complete'):.1f} | "
                              f"{sum(1 for r in cell if r['timed_out'])} |")
+    lines += paper_comparison(fig4, [r for r in rows if r["experiment"] == "fig5"])
     lines += ["", "## Overall (all maps and queued counts)", "",
               "| method | mean makespan | vs TSOTAN | mean runtime (s) | vs complete | paper's mean runtime (s) | timeouts |",
               "|---|---|---|---|---|---|---|"]
@@ -185,7 +230,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, default=Path("results/paper"), help="output folder")
     parser.add_argument("--sims", type=int, default=None, help="simulations per point (default 10; --full: 50)")
-    parser.add_argument("--queued", type=int, nargs="+", default=[10, 20, 30, 40], help="queued-task counts")
+    parser.add_argument("--queued", type=int, nargs="+", default=None,
+                        help=f"queued-task counts (default the paper's {' '.join(map(str, PAPER_QUEUED))})")
+    parser.add_argument("--extended", action="store_true",
+                        help=f"queued {' '.join(map(str, EXTENDED_QUEUED))} instead of the paper's grid")
     parser.add_argument("--maps", nargs="+", choices=MAPS, default=list(MAPS))
     parser.add_argument("--cutoff", type=float, default=600.0, help="per-mission computation cutoff (s)")
     parser.add_argument("--solve-time-limit", type=float, default=10.0, help="budget of one assignment solve (s)")
@@ -193,6 +241,9 @@ def main(argv=None) -> int:
     parser.add_argument("--full", action="store_true", help="the paper's 50 simulations per point")
     args = parser.parse_args(argv)
     args.sims = args.sims or (50 if args.full else 10)
+    if args.queued and args.extended:
+        parser.error("--queued and --extended cannot go together")
+    args.queued = args.queued or list(EXTENDED_QUEUED if args.extended else PAPER_QUEUED)
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = jobs_for(args)
     print(f"{len(jobs)} simulations ({args.sims} per point) with {args.workers} workers -> {args.out}", file=sys.stderr)

@@ -90,12 +90,15 @@ def _seen(page) -> dict:
     })""")
 
 
-def _wait(page, condition, timeout_s: float, what: str) -> dict:
+def _wait(page, process, condition, timeout_s: float, what: str) -> dict:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         seen = _seen(page)
         if condition(seen):
             return seen
+        if process.poll() is not None and process.returncode != 0:
+            stderr = process.stderr_path.read_text().strip().splitlines()
+            raise AssertionError(f"the mission failed before the page showed {what}: {stderr[-1:]}")
         page.wait_for_timeout(100)
     raise AssertionError(f"the page never showed {what}; it shows {_seen(page)}")
 
@@ -121,8 +124,8 @@ def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, sid
             errors = []
             page.on("pageerror", lambda error: errors.append(str(error)))
             page.goto(url)
-            _wait(page, lambda s: len(s["robots"]) == robots, 300, f"{robots} robots")
-            first = _wait(page, lambda s: s["t"] >= 1 and s["points"] >= 1, 300, "the mission under way")
+            _wait(page, process, lambda s: len(s["robots"]) == robots, 300, f"{robots} robots")
+            first = _wait(page, process, lambda s: s["t"] >= 1 and s["points"] >= 1, 300, "the mission under way")
             page.screenshot(path=str(ARTEFACTS / f"{name}-first.png"))
             cpu_start, wall_start = _cpu_seconds(viewer), time.monotonic()
             lags = []
@@ -133,7 +136,7 @@ def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, sid
             cpu = (_cpu_seconds(viewer) - cpu_start) / (time.monotonic() - wall_start)
             second = _seen(page)
             page.screenshot(path=str(ARTEFACTS / f"{name}-second.png"))
-            later = _wait(page, lambda s: s["done"] > first["done"] and s["points"] > first["points"], 300,
+            later = _wait(page, process, lambda s: s["done"] > first["done"] and s["points"] > first["points"], 300,
                           "a task turning done and the chart growing")
             page.screenshot(path=str(ARTEFACTS / f"{name}-midway.png"))
         finally:
