@@ -1,0 +1,51 @@
+"""`tsotan view` and `tsotan launch --view` from the command line."""
+
+import json
+import re
+import subprocess
+import urllib.request
+
+import pytest
+
+from launching import REPO, TSOTAN, python_env, wait_for_line
+
+
+def _view(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
+    return subprocess.run([*TSOTAN, "view", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO,
+                          env=python_env())
+
+
+def _get(url: str) -> dict:
+    with urllib.request.urlopen(url, timeout=10) as response:
+        return json.loads(response.read())
+
+
+@pytest.mark.parametrize("args, words", [((), "give --mission NAME"),
+                                         (("missing.json",), "no such file: missing.json"),
+                                         (("x.json", "--mission", "m"), "not both"),
+                                         (("--mission", "a/b"), "may only contain"),
+                                         (("--mission", "m", "--port", "70000"), "--port must be in")])
+def test_bad_input_is_one_line_and_exit_code_2(args, words):
+    result = _view(*args)
+    assert result.returncode == 2 and result.stderr.count("\n") == 1 and words in result.stderr, result.stderr
+
+
+def test_an_unreadable_result_is_refused_with_the_reason(tmp_path):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps({"schema": "other"}))
+    result = _view(str(path))
+    assert result.returncode == 2 and "schema" in result.stderr
+
+
+def test_a_replay_serves_every_timestep_of_the_result(tmp_path):
+    example = REPO / "examples" / "result-small.json"
+    process = subprocess.Popen([*TSOTAN, "view", str(example), "--port", "0"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, cwd=REPO, env=python_env())
+    try:
+        url = re.search(r"(http://\S+)", wait_for_line(process.stdout, "tsotan view: http", 30)[-1]).group(1)
+        state = _get(f"{url}api/state")
+        assert state["info"]["mode"] == "replay" and len(state["frames"]) == json.loads(example.read_text())["makespan"] + 1
+    finally:
+        process.terminate()
+        process.communicate(timeout=10)
+    assert process.returncode == 0   # SIGTERM is a clean stop
