@@ -737,14 +737,6 @@ class MissionInfo(Message):
         _set(self, "execution_horizon", _int(self.execution_horizon, "execution_horizon", 1))
         _set(self, "tick_s", _float(self.tick_s, "tick_s"))
 
-    @property
-    def width(self) -> int:
-        return len(self.rows[0])
-
-    @property
-    def height(self) -> int:
-        return len(self.rows)
-
     def _fields(self) -> dict[str, Any]:
         return {"mission": self.mission, "rows": list(self.rows), "gamma": self.gamma, "method": self.method,
                 "planning_window": self.planning_window, "execution_horizon": self.execution_horizon,

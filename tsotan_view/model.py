@@ -41,7 +41,7 @@ def finite_or_none(value: float | None) -> float | None:
 
 
 def info_json(info: MissionInfo, mode: str) -> dict:
-    return {"mode": mode, "mission": info.mission, "width": info.width, "height": info.height,
+    return {"mode": mode, "mission": info.mission, "width": len(info.rows[0]), "height": len(info.rows),
             "rows": list(info.rows), "gamma": info.gamma, "method": info.method,
             "planning_window": info.planning_window, "execution_horizon": info.execution_horizon,
             "tick_s": info.tick_s}
