@@ -49,3 +49,26 @@ def test_a_replay_serves_every_timestep_of_the_result(tmp_path):
         process.terminate()
         process.communicate(timeout=10)
     assert process.returncode == 0   # SIGTERM is a clean stop
+
+
+@pytest.mark.zenoh
+@pytest.mark.timeout(60)
+def test_the_viewer_connects_with_a_zenoh_config_file_of_its_own(hub, endpoint, keys, tmp_path):
+    from tsotan_dist.protocol import MissionInfo
+    from tsotan_dist.transport.mission_bus import CoordinatorBus
+
+    bus = CoordinatorBus(hub, keys)
+    bus.serve_mission_info(MissionInfo(keys.mission, ("..", ".."), 1.5, "tsotan", 10, 5))
+    config = tmp_path / "viewer.json5"
+    # What a read-only credential would come in: everything but mode and --connect is the file's.
+    config.write_text('{ scouting: { multicast: { enabled: false } }, transport: { link: { tx: { lease: 1000 } } } }')
+    process = subprocess.Popen([*TSOTAN, "view", "--mission", keys.mission, "--connect", endpoint, "--config",
+                                str(config), "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               cwd=REPO, env=python_env())
+    try:
+        url = re.search(r"(http://\S+)", wait_for_line(process.stdout, "tsotan view: http", 30)[-1]).group(1)
+        assert _get(f"{url}api/state")["info"]["rows"] == ["..", ".."]
+    finally:
+        process.terminate()
+        process.communicate(timeout=10)
+        bus.close()
