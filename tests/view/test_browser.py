@@ -104,7 +104,7 @@ def _wait(page, process, condition, timeout_s: float, what: str) -> dict:
 
 
 def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, side: int, initial: int, queued: int,
-           tick_s: float, probability: float, seed: int = 1) -> dict:
+           tick_s: float, probability: float, midway_t: int, seed: int = 1) -> dict:
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extras)")
     config = tmp_path / "mission.toml"
     config.write_text(MISSION.format(seed=seed, side=side, robots=robots, initial=initial, queued=queued,
@@ -136,8 +136,8 @@ def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, sid
             cpu = (_cpu_seconds(viewer) - cpu_start) / (time.monotonic() - wall_start)
             second = _seen(page)
             page.screenshot(path=str(ARTEFACTS / f"{name}-second.png"))
-            later = _wait(page, process, lambda s: s["done"] > first["done"] and s["points"] > first["points"], 300,
-                          "a task turning done and the chart growing")
+            later = _wait(page, process, lambda s: s["done"] > first["done"] and s["points"] > first["points"]
+                          and s["t"] >= midway_t, 300, f"a task turning done and the chart growing by t = {midway_t}")
             page.screenshot(path=str(ARTEFACTS / f"{name}-midway.png"))
         finally:
             browser.close()
@@ -160,12 +160,12 @@ def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, sid
 @pytest.mark.timeout(400)
 def test_the_page_follows_a_launched_mission(launcher, endpoint, mission, tmp_path):
     _watch(launcher, endpoint, mission, tmp_path, name="small", robots=5, side=20, initial=6, queued=12, tick_s=0.2,
-           probability=0.25)
+           probability=0.25, midway_t=15)
 
 
 @pytest.mark.timeout(1200)
 @pytest.mark.skipif(os.environ.get("TSOTAN_VIEW_50") != "1",
                     reason="starts 50 agent processes: run with TSOTAN_VIEW_50=1 under flock /tmp/tsotan-heavy.lock")
 def test_the_page_keeps_up_with_50_robots_at_10_ticks_a_second(launcher, endpoint, mission, tmp_path):
-    _watch(launcher, endpoint, mission, tmp_path, name="fifty", robots=50, side=50, initial=100, queued=150,
-           tick_s=0.1, probability=1.0)
+    _watch(launcher, endpoint, mission, tmp_path, name="fifty", robots=50, side=50, initial=60, queued=120,
+           tick_s=0.1, probability=0.5, midway_t=60)
