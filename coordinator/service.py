@@ -29,7 +29,7 @@ from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.protocol import Plan
+from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
@@ -77,6 +77,13 @@ class StaticReach:
         with self._lock:
             return any(graph.is_traversable(cell) and np.isfinite(graph.moves_between(start, cell))
                        for start, graph in self._graphs)
+
+
+def mission_info(setup: MissionSetup) -> MissionInfo:
+    """The map and parameters a live display needs, as the coordinator puts them on the bus."""
+    params = setup.params
+    return MissionInfo(setup.name, setup.grid.rows, params.gamma, params.method, params.planning_window,
+                       params.execution_horizon, setup.mission.tick_s)
 
 
 def progress_line(snapshot: dict) -> str:
@@ -132,6 +139,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
     with open_session(hub_config(options.listen, options.session)) as session:
         presence = Presence(session, keys)
         bus = CoordinatorBus(session, keys)
+        bus.serve_mission_info(mission_info(setup))
         clock = {"t": 0}
         budget = GatherBudget(base_s=options.gather_timeout_s, cells=setup.grid.width * setup.grid.height)
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
