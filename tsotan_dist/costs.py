@@ -6,8 +6,10 @@ graph Gⁱ; column 0 is zero because routes are open (nobody returns to the
 depot). Unreachable entries are ``inf``.
 
 Graphs are undirected, so the whole matrix is read off the tasks' distance
-fields alone (dist(start, j) = field_j[start]); those fields are cached by the
-graph, and a robot that moves only pays for the tasks that are new.
+fields alone (dist(start, j) = field_j[start]). Those fields are shared by
+every graph of the same shape in the process, and so is the task-to-task block
+of one cost round (`Topology.travel_block`): each robot adds only its row 0,
+and a new task costs one search, the rest is read from cached fields.
 """
 
 from __future__ import annotations
@@ -18,19 +20,22 @@ from typing import Sequence
 
 import numpy as np
 
-from .coords import Coord
+from .coords import Coord, as_coord
+from .fields import to_travel_time
 from .graphs import RobotGraph
 
 
 def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> np.ndarray:
     """The complete matrix for a robot with no assignment, standing at ``start``."""
-    cells = [start, *tasks]
-    xs = np.array([c[0] for c in cells], dtype=np.int64)
-    ys = np.array([c[1] for c in cells], dtype=np.int64)
-    moves = np.empty((len(cells), len(cells)))
-    for k, field in enumerate(graph.distance_fields(tasks), start=1):
-        moves[:, k] = field[ys, xs]
-    matrix = graph.travel_time(moves)
+    topology = graph.topology
+    cells = tuple(topology.flat(as_coord(c)) for c in tasks)
+    stack, _ = topology.moves_block(cells)
+    here = topology.flat(as_coord(start))
+    if here < 0:
+        raise ValueError(f"route start {list(start)} is outside the {graph.grid.width}x{graph.grid.height} map")
+    matrix = np.empty((len(cells) + 1, len(cells) + 1))
+    matrix[1:, 1:] = topology.travel_block(cells, graph.speed)
+    matrix[0, 1:] = to_travel_time(stack[:, here], topology.unreachable, graph.speed)
     matrix[:, 0] = 0.0
     # A robot standing on a blocked cell (e.g. marked occupied) can still leave it only
     # if it is traversable; otherwise nothing is reachable from it.

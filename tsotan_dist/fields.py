@@ -1,0 +1,346 @@
+"""Distance fields shared by every graph of one shape in a process, stored compactly.
+
+A robot's move counts depend on the map, its terrain, its connectivity and the
+cells marked occupied, never on its speed or radius. Every `RobotGraph` with
+the same four shares one `Topology` (looked up in a process-wide registry that
+holds topologies only while some graph uses them), so a breadth-first search
+from a task cell runs once per process however many robots ask for it: in the
+simulator, the policy's planning graphs and the cost source's graphs all share.
+
+A field is a flat array over the map's cells (``y * width + x``) in the
+smallest unsigned integer dtype that holds the topology's longest possible
+distance; the dtype's largest value marks an unreachable cell. Fields are
+kept in one least-recently-used cache with a byte budget for the whole
+process (`set_budget`, from ``tsotan.field_cache_mib``): fields of finished
+tasks are no longer asked for, so they are the first to go.
+
+Occupied cells changing makes a new topology. When cells are only added to
+the occupied set, the old topology's fields that no blocked cell lies on a
+needed shortest path of are carried over (`Topology.adopt`), so a robot failing
+costs a search only for the fields it really changes.
+"""
+
+from __future__ import annotations
+
+import threading
+import weakref
+from collections import OrderedDict
+from typing import Sequence
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import breadth_first_order
+
+from .coords import Coord
+from .maps import GridMap
+
+STRAIGHT = ((1, 0), (-1, 0), (0, 1), (0, -1))
+DIAGONAL = ((1, 1), (1, -1), (-1, 1), (-1, -1))
+DEFAULT_BUDGET_MIB = 512.0
+# Fields computed per breadth-first batch: bounds the transient (sources x cells) arrays.
+BATCH_CELLS = 4_000_000
+
+# One lock for the registry, the cache and every topology's fields: submissions are
+# checked on Zenoh's threads while the mission loop computes costs.
+_LOCK = threading.RLock()
+
+
+def compact_dtype(cells: int) -> np.dtype:
+    """The smallest unsigned dtype whose largest value (the unreachable mark) exceeds any
+    distance on a graph of ``cells`` traversable cells (distances are at most cells - 1)."""
+    for dtype in (np.uint8, np.uint16, np.uint32):
+        if cells <= np.iinfo(dtype).max:
+            return np.dtype(dtype)
+    return np.dtype(np.uint64)
+
+
+def moves_for(connectivity: int) -> tuple[tuple[int, int], ...]:
+    return STRAIGHT + DIAGONAL if connectivity == 8 else STRAIGHT
+
+
+def _shifted(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``out[y, x] = mask[y+dy, x+dx]``, False outside the grid."""
+    height, width = mask.shape
+    out = np.zeros_like(mask)
+    out[max(0, -dy):height - max(0, dy), max(0, -dx):width - max(0, dx)] = \
+        mask[max(0, dy):height + min(0, dy) or None, max(0, dx):width + min(0, dx) or None]
+    return out
+
+
+class FieldCache:
+    """The process's fields in least-recently-used order, evicted beyond a byte budget."""
+
+    def __init__(self, budget_bytes: int) -> None:
+        self.budget_bytes = int(budget_bytes)
+        self.bytes = 0
+        self.evicted = 0
+        self._order: OrderedDict[tuple[int, int], int] = OrderedDict()
+        self._owners: weakref.WeakValueDictionary[int, Topology] = weakref.WeakValueDictionary()
+
+    def touch(self, topology: Topology, source: int) -> None:
+        self._order.move_to_end((id(topology), source))
+
+    def added(self, topology: Topology, source: int, nbytes: int) -> None:
+        self._owners[id(topology)] = topology
+        self._order[(id(topology), source)] = nbytes
+        self.bytes += nbytes
+        self._evict(keep=(id(topology), source))
+
+    def forget(self, owner: int, sources: Sequence[int]) -> None:
+        """A topology went away: its fields no longer count."""
+        for source in sources:
+            self.bytes -= self._order.pop((owner, source), 0)
+
+    def set_budget(self, budget_bytes: int) -> None:
+        self.budget_bytes = int(budget_bytes)
+        self._evict(keep=None)
+
+    def _evict(self, keep: tuple[int, int] | None) -> None:
+        while self.bytes > self.budget_bytes and self._order:
+            key, nbytes = next(iter(self._order.items()))
+            if key == keep:
+                break   # the field just computed stays: its caller is about to read it
+            self._order.popitem(last=False)
+            self.bytes -= nbytes
+            self.evicted += 1
+            owner = self._owners.get(key[0])
+            if owner is not None:
+                owner._fields.pop(key[1], None)
+
+
+CACHE = FieldCache(int(DEFAULT_BUDGET_MIB * 2**20))
+
+
+def set_budget(mib: float) -> None:
+    """Bound the memory of this process's cached distance fields to ``mib`` MiB."""
+    if not (isinstance(mib, (int, float)) and mib > 0):
+        raise ValueError(f"the field cache budget must be > 0 MiB, got {mib!r}")
+    with _LOCK:
+        CACHE.set_budget(int(mib * 2**20))
+
+
+def _discard(owner: int, sources: list[int]) -> None:
+    with _LOCK:
+        CACHE.forget(owner, sources)
+
+
+class Topology:
+    """One graph shape: the traversable cells, the moves between them and their cached fields."""
+
+    def __init__(self, grid: GridMap, connectivity: int, terrain: frozenset[str], occupied: frozenset[Coord]) -> None:
+        self.width, self.height = grid.width, grid.height
+        self.connectivity = connectivity
+        self.occupied = occupied
+        mask = grid.passable(terrain)
+        for x, y in occupied:
+            mask[y, x] = False
+        mask.setflags(write=False)
+        self.mask = mask
+        self.cells = int(mask.sum())
+        self.dtype = compact_dtype(max(self.cells, 1))
+        self.unreachable = int(np.iinfo(self.dtype).max)
+        size = self.width * self.height
+        flat = np.arange(size).reshape(mask.shape)
+        rows, cols = [], []
+        for dx, dy in moves_for(connectivity):
+            # Cells whose neighbour (x+dx, y+dy) is inside the grid and traversable.
+            src = mask & _shifted(mask, dx, dy)
+            if dx and dy:
+                # No corner cutting: both orthogonal neighbours must be free too.
+                src &= _shifted(mask, dx, 0) & _shifted(mask, 0, dy)
+            sy, sx = np.nonzero(src)
+            rows.append(flat[sy, sx])
+            cols.append(flat[sy + dy, sx + dx])
+        rows_a = np.concatenate(rows)
+        cols_a = np.concatenate(cols)
+        # Nodes are all the map's cells (blocked ones have no edges), so every topology of
+        # one map numbers cells alike and fields carry over between them.
+        self.csr = csr_matrix((np.ones(len(rows_a), dtype=np.int8), (rows_a, cols_a)), shape=(size, size))
+        self._fields: dict[int, np.ndarray] = {}
+        self._views: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
+        self._memo: tuple[tuple[int, ...], np.ndarray, np.ndarray, dict[int, np.ndarray]] | None = None
+        self._nx = None
+        weakref.finalize(self, _discard, id(self), self._fields)
+
+    # -- cells ------------------------------------------------------------------------
+    def flat(self, cell: Coord) -> int:
+        """The cell's index ``y * width + x``, or -1 off the map."""
+        x, y = cell
+        if 0 <= x < self.width and 0 <= y < self.height:
+            return y * self.width + x
+        return -1
+
+    def traversable(self, index: int) -> bool:
+        return index >= 0 and bool(self.mask.flat[index])
+
+    # -- fields -----------------------------------------------------------------------
+    def fields(self, sources: Sequence[int]) -> list[np.ndarray]:
+        """Compact read-only fields (flat, ``unreachable`` where nothing leads) from each source index."""
+        with _LOCK:
+            missing = list(dict.fromkeys(s for s in sources if s not in self._fields))
+            step = max(1, BATCH_CELLS // max(1, self.width * self.height))
+            for begin in range(0, len(missing), step):
+                for source, field in zip(missing[begin:begin + step], self._search(missing[begin:begin + step])):
+                    field.setflags(write=False)
+                    self._fields[source] = field
+                    CACHE.added(self, source, field.nbytes)
+            found = []
+            for source in sources:
+                field = self._fields.get(source)
+                if field is None:   # evicted by a later field of this same call (a tiny budget)
+                    field = self._search([source])[0]
+                    field.setflags(write=False)
+                else:
+                    CACHE.touch(self, source)
+                found.append(field)
+            return found
+
+    def _search(self, sources: list[int]) -> list[np.ndarray]:
+        """Breadth-first move counts from each source.
+
+        scipy's breadth-first order lists the cells level by level with each cell's
+        parent earlier in the list, and parents' positions never decrease along it;
+        so level L+1 ends where the first cell whose parent lies beyond level L
+        begins, and all sources' levels are found together by one `searchsorted`
+        per level on their concatenated parent positions.
+        """
+        size = self.width * self.height
+        out = np.full((len(sources), size), self.unreachable, dtype=self.dtype)
+        orders, parents, offsets, ends, rows = [], [], [], [], []
+        offset = 0
+        for row, source in enumerate(sources):
+            if not self.traversable(source):
+                continue   # from a blocked cell nothing is reachable, not even itself
+            order, pred = breadth_first_order(self.csr, source, directed=True, return_predecessors=True)
+            position = np.empty(size, dtype=np.int64)
+            position[order] = np.arange(len(order))
+            parent = np.empty(len(order), dtype=np.int64)
+            parent[0] = offset - 1
+            parent[1:] = position[pred[order[1:]]] + offset
+            orders.append(order + row * size)
+            parents.append(parent)
+            offsets.append(offset)
+            ends.append(offset + len(order))
+            rows.append(row)
+            offset += len(order)
+        if not orders:
+            return list(out)
+        parent_all = np.concatenate(parents)
+        end = np.array(ends)
+        bound = np.array(offsets)
+        bounds = [bound]
+        while True:
+            bound = np.minimum(np.searchsorted(parent_all, bound), end)
+            bounds.append(bound)
+            if np.array_equal(bound, end):
+                break
+        widths = np.diff(np.stack(bounds), axis=0)      # (levels, sources): cells per level
+        levels = np.tile(np.arange(widths.shape[0], dtype=self.dtype), len(orders))
+        out.ravel()[np.concatenate(orders)] = np.repeat(levels, widths.T.ravel())
+        return list(out)
+
+    def view(self, source: int) -> np.ndarray:
+        """The float ``[y, x]`` field of ``source`` (``inf`` unreachable), shared while someone holds it."""
+        with _LOCK:
+            found = self._views.get(source)
+            if found is None:
+                field = self.fields([source])[0]
+                found = np.where(field == self.unreachable, np.inf, field.astype(float)).reshape(self.height, self.width)
+                found.setflags(write=False)
+                self._views[source] = found
+            return found
+
+    def moves_block(self, cells: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+        """``(stack, block)`` for task cells: ``stack[k]`` is task k's field, ``block[j, k]`` the moves
+        from task j to task k read from k's field. Kept for the last task tuple: every robot of this
+        shape asked in one cost round reads the same one."""
+        with _LOCK:
+            if self._memo is not None and self._memo[0] == cells:
+                return self._memo[1], self._memo[2]
+            fields = self.fields(cells)
+            stack = np.stack(fields) if fields else np.zeros((0, self.width * self.height), self.dtype)
+            index = np.array(cells, dtype=np.int64)
+            inside = index >= 0
+            block = np.full((len(cells), len(cells)), self.unreachable, dtype=self.dtype)
+            block[inside] = stack[:, index[inside]].T
+            self._memo = (cells, stack, block, {})
+            return stack, block
+
+    def travel_block(self, cells: tuple[int, ...], speed: int) -> np.ndarray:
+        """`moves_block` in timesteps at ``speed`` (float, ``inf`` unreachable), kept with it."""
+        with _LOCK:
+            _, block = self.moves_block(cells)
+            times = self._memo[3]
+            if speed not in times:
+                times[speed] = to_travel_time(block, self.unreachable, speed)
+            return times[speed]
+
+    # -- occupied cells changing ----------------------------------------------------------
+    def adopt(self, older: Topology) -> int:
+        """Take over ``older``'s fields that blocking this topology's extra occupied cells leaves
+        unchanged; returns how many. Only for ``older.occupied`` a subset of ``self.occupied``.
+
+        Distances only grow when cells are blocked. A cell keeps its distance exactly when it
+        still has a neighbour one move closer that kept its own; only cells that lost a
+        neighbour (next to a newly blocked cell) can fail that, so checking them suffices.
+        """
+        blocked = self.occupied - older.occupied
+        if not older.occupied <= self.occupied or older.connectivity != self.connectivity:
+            return 0
+        with _LOCK:
+            if not older._fields:
+                return 0
+            gone = np.array([self.flat(c) for c in blocked if self.flat(c) >= 0], dtype=np.int64)
+            touched = sorted({self.flat((x + dx, y + dy)) for x, y in blocked
+                              for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+                              if self.flat((x + dx, y + dy)) >= 0 and self.traversable(self.flat((x + dx, y + dy)))})
+            sources = list(older._fields)
+            neighbours = {cell: self.csr.indices[self.csr.indptr[cell]:self.csr.indptr[cell + 1]] for cell in touched}
+            columns = np.array(sorted(set(touched).union(*map(set, neighbours.values()))), dtype=np.int64)
+            column = {int(c): i for i, c in enumerate(columns)}
+            near = np.stack([older._fields[s][columns] for s in sources]).astype(np.int64)
+            keep = ~np.isin(np.array(sources), gone)
+            for cell in touched:
+                here = near[:, column[cell]]
+                around = [column[int(c)] for c in neighbours[cell]]
+                closer = (near[:, around] == (here - 1)[:, None]).any(axis=1)
+                needs_parent = (here > 0) & (here != older.unreachable)
+                keep &= ~needs_parent | closer
+            adopted = 0
+            for source, kept in zip(sources, keep):
+                if not kept or source in self._fields:
+                    continue
+                old = older._fields[source]
+                field = old.astype(self.dtype)
+                field[old == older.unreachable] = self.unreachable
+                field[gone] = self.unreachable
+                field.setflags(write=False)
+                self._fields[source] = field
+                CACHE.added(self, source, field.nbytes)
+                adopted += 1
+            return adopted
+
+
+def to_travel_time(moves: np.ndarray, unreachable: int, speed: int) -> np.ndarray:
+    """Timesteps for compact move counts at ``speed``: ceil(moves / speed), ``inf`` where unreachable."""
+    times = np.ceil(moves.astype(float) / speed)
+    times[moves == unreachable] = np.inf
+    return times
+
+
+_REGISTRY: weakref.WeakValueDictionary[tuple, Topology] = weakref.WeakValueDictionary()
+
+
+def topology(grid: GridMap, connectivity: int, terrain: frozenset[str], occupied: frozenset[Coord],
+             previous: Topology | None = None) -> Topology:
+    """The process's shared topology for this shape, built on first use (adopting ``previous``'s
+    still-valid fields when only occupied cells were added to it)."""
+    key = (grid, connectivity, terrain, occupied)
+    with _LOCK:
+        found = _REGISTRY.get(key)
+        if found is None:
+            found = Topology(grid, connectivity, terrain, occupied)
+            _REGISTRY[key] = found
+            if previous is not None and previous.occupied <= occupied:
+                found.adopt(previous)
+        return found
