@@ -24,6 +24,7 @@ from typing import Callable
 
 import numpy as np
 
+from tsotan_dist import fields
 from tsotan_dist.coords import Coord
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.keys import MissionKeys
@@ -117,6 +118,7 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
 def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | None,
            announce: Callable[[str], None]) -> dict:
     keys = MissionKeys(setup.name)
+    fields.set_budget(setup.params.field_cache_mib)
     with open_session(hub_config(options.listen, options.session)) as session:
         presence = Presence(session, keys)
         bus = CoordinatorBus(session, keys)

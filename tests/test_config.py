@@ -47,6 +47,8 @@ def test_explicit_lists_are_read():
     ({"tasks": {"probability": 0}}, "tasks.probability"),
     ({"tsotan": {"gamma": 0.5}}, "tsotan.gamma"),
     ({"tsotan": {"method": "magic"}}, "tsotan.method"),
+    ({"tsotan": {"field_cache_mib": 0}}, "tsotan.field_cache_mib"),
+    ({"tsotan": {"field_cache_mib": "big"}}, "tsotan.field_cache_mib"),
     ({"tsotan": {"execution_horizon": 11, "planning_window": 10}}, "planning_window"),
     ({"tasks": {"list": [{"cell": [1]}]}}, "cell"),
     ({"robots": {"list": [{"id": "a"}, {"id": "a"}]}}, "duplicate"),

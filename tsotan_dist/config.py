@@ -155,6 +155,7 @@ class TsotanParams:
     planner: str = "pbs"
     planner_time_limit_s: float = 1.0    # budget for one window of path finding
     deadlock_patience: int = 2           # windows without progress before a robot counts as deadlocked
+    field_cache_mib: float = 512.0       # memory for cached distance fields per process (least recently used go)
 
     def __post_init__(self) -> None:
         _check(self.method in METHODS, f"tsotan.method must be one of {', '.join(METHODS)}, got {self.method!r}")
@@ -169,6 +170,8 @@ class TsotanParams:
         _check(self.planner in PLANNERS, f"tsotan.planner must be one of {', '.join(PLANNERS)}, got {self.planner!r}")
         _check(_number(self.planner_time_limit_s) and self.planner_time_limit_s > 0, "tsotan.planner_time_limit_s must be > 0")
         _check(_integer(self.deadlock_patience) and self.deadlock_patience >= 1, "tsotan.deadlock_patience must be >= 1")
+        _check(_number(self.field_cache_mib) and self.field_cache_mib > 0,
+               f"tsotan.field_cache_mib must be > 0, got {self.field_cache_mib!r}")
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 
+from . import fields
 from .config import MissionSpec
 from .coords import Coord
 from .cost_source import LocalCostSource
@@ -53,6 +54,8 @@ class SimulatedWorld:
 
 def simulate(spec: MissionSpec, seed: int | None = None, on_progress: ProgressHook | None = None) -> MissionOutcome:
     setup = build_mission(spec, seed)
+    fields.set_budget(setup.params.field_cache_mib)
+    # The cost source's graphs and the policy's share topologies, hence fields: one search per task cell.
     graphs = {robot.id: RobotGraph.for_robot(setup.grid, robot) for robot in setup.robots}
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs))
     return run_mission(setup, policy, SimulatedWorld(setup), on_progress)
