@@ -198,3 +198,11 @@ def test_the_cache_budget_evicts_least_recently_used_fields(small_budget):
     assert graph.topology.flat(cells[0]) not in graph.topology._fields
     with pytest.raises(ValueError, match="budget"):
         fields.set_budget(0)
+
+
+def test_float_views_of_wide_dtypes_mark_unreachable_cells_inf():
+    rows = ["." * 260] * 259 + ["." * 259 + "@"]    # 67,599 free cells: uint32 fields
+    graph = RobotGraph(GridMap(tuple(rows)))
+    assert graph.unreachable == np.iinfo(np.uint32).max
+    view = graph.distance_field((0, 0))
+    assert view[258, 259] == 517 and math.isinf(view[259, 259]) and view.dtype == float

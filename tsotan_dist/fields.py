@@ -39,6 +39,8 @@ DIAGONAL = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 DEFAULT_BUDGET_MIB = 512.0
 # Fields computed per breadth-first batch: bounds the transient (sources x cells) arrays.
 BATCH_CELLS = 4_000_000
+# Compact dtypes up to uint16 turn into floats through a lookup table (512 KiB at most).
+LUT_LIMIT = 2**16 - 1
 
 # One lock for the registry, the cache and every topology's fields: submissions are
 # checked on Zenoh's threads while the mission loop computes costs.
@@ -158,8 +160,9 @@ class Topology:
         self.csr = csr_matrix((np.ones(len(rows_a), dtype=np.int8), (rows_a, cols_a)), shape=(size, size))
         self._fields: dict[int, np.ndarray] = {}
         self._views: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
-        self._memo: tuple[tuple[int, ...], np.ndarray, np.ndarray, dict[int, np.ndarray]] | None = None
+        self._memo: tuple[tuple[Coord, ...], np.ndarray, np.ndarray, dict[int, np.ndarray]] | None = None
         self._nx = None
+        self._lut: np.ndarray | None = None
         weakref.finalize(self, _discard, id(self), self._fields)
 
     # -- cells ------------------------------------------------------------------------
@@ -239,37 +242,48 @@ class Topology:
         out.ravel()[np.concatenate(orders)] = np.repeat(levels, widths.T.ravel())
         return list(out)
 
+    def _floats(self) -> np.ndarray:
+        """Compact value -> float move count (``inf`` for the unreachable mark): one gather per view."""
+        if self._lut is None:
+            self._lut = np.arange(self.unreachable + 1, dtype=float)
+            self._lut[self.unreachable] = np.inf
+        return self._lut
+
     def view(self, source: int) -> np.ndarray:
         """The float ``[y, x]`` field of ``source`` (``inf`` unreachable), shared while someone holds it."""
         with _LOCK:
             found = self._views.get(source)
             if found is None:
                 field = self.fields([source])[0]
-                found = np.where(field == self.unreachable, np.inf, field.astype(float)).reshape(self.height, self.width)
+                if self.unreachable <= LUT_LIMIT:
+                    found = self._floats()[field]
+                else:
+                    found = np.where(field == self.unreachable, np.inf, field.astype(float))
+                found = found.reshape(self.height, self.width)
                 found.setflags(write=False)
                 self._views[source] = found
             return found
 
-    def moves_block(self, cells: tuple[int, ...]) -> tuple[np.ndarray, np.ndarray]:
+    def moves_block(self, tasks: tuple[Coord, ...]) -> tuple[np.ndarray, np.ndarray]:
         """``(stack, block)`` for task cells: ``stack[k]`` is task k's field, ``block[j, k]`` the moves
         from task j to task k read from k's field. Kept for the last task tuple: every robot of this
         shape asked in one cost round reads the same one."""
         with _LOCK:
-            if self._memo is not None and self._memo[0] == cells:
+            if self._memo is not None and self._memo[0] == tasks:
                 return self._memo[1], self._memo[2]
-            fields = self.fields(cells)
+            index = np.array([self.flat(c) for c in tasks], dtype=np.int64)
+            fields = self.fields(index.tolist())
             stack = np.stack(fields) if fields else np.zeros((0, self.width * self.height), self.dtype)
-            index = np.array(cells, dtype=np.int64)
             inside = index >= 0
-            block = np.full((len(cells), len(cells)), self.unreachable, dtype=self.dtype)
+            block = np.full((len(tasks), len(tasks)), self.unreachable, dtype=self.dtype)
             block[inside] = stack[:, index[inside]].T
-            self._memo = (cells, stack, block, {})
+            self._memo = (tasks, stack, block, {})
             return stack, block
 
-    def travel_block(self, cells: tuple[int, ...], speed: int) -> np.ndarray:
+    def travel_block(self, tasks: tuple[Coord, ...], speed: int) -> np.ndarray:
         """`moves_block` in timesteps at ``speed`` (float, ``inf`` unreachable), kept with it."""
         with _LOCK:
-            _, block = self.moves_block(cells)
+            _, block = self.moves_block(tasks)
             times = self._memo[3]
             if speed not in times:
                 times[speed] = to_travel_time(block, self.unreachable, speed)
