@@ -29,13 +29,14 @@ def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> 
     """The complete matrix for a robot with no assignment, standing at ``start``."""
     topology = graph.topology
     tasks = tuple(tasks)
-    stack, _ = topology.moves_block(tasks)
+    fields, _ = topology.moves_block(tasks)
     here = topology.flat(as_coord(start))
     if here < 0:
         raise ValueError(f"route start {list(start)} is outside the {graph.grid.width}x{graph.grid.height} map")
     matrix = np.empty((len(tasks) + 1, len(tasks) + 1))
     matrix[1:, 1:] = topology.travel_block(tasks, graph.speed)
-    matrix[0, 1:] = to_travel_time(stack[:, here], topology.unreachable, graph.speed)
+    row = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
+    matrix[0, 1:] = to_travel_time(row, topology.unreachable, graph.speed)
     matrix[:, 0] = 0.0
     # A robot standing on a blocked cell (e.g. marked occupied) can still leave it only
     # if it is traversable; otherwise nothing is reachable from it.

@@ -38,7 +38,7 @@ STRAIGHT = ((1, 0), (-1, 0), (0, 1), (0, -1))
 DIAGONAL = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 DEFAULT_BUDGET_MIB = 512.0
 # Fields computed per breadth-first batch: bounds the transient (sources x cells) arrays.
-BATCH_CELLS = 4_000_000
+BATCH_CELLS = 1_000_000
 # Compact dtypes up to uint16 turn into floats through a lookup table (512 KiB at most).
 LUT_LIMIT = 2**16 - 1
 
@@ -160,7 +160,7 @@ class Topology:
         self.csr = csr_matrix((np.ones(len(rows_a), dtype=np.int8), (rows_a, cols_a)), shape=(size, size))
         self._fields: dict[int, np.ndarray] = {}
         self._views: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
-        self._memo: tuple[tuple[Coord, ...], np.ndarray, np.ndarray, dict[int, np.ndarray]] | None = None
+        self._memo: tuple[tuple[Coord, ...], list[np.ndarray], np.ndarray, dict[int, np.ndarray]] | None = None
         self._nx = None
         self._lut: np.ndarray | None = None
         weakref.finalize(self, _discard, id(self), self._fields)
@@ -264,8 +264,8 @@ class Topology:
                 self._views[source] = found
             return found
 
-    def moves_block(self, tasks: tuple[Coord, ...]) -> tuple[np.ndarray, np.ndarray]:
-        """``(stack, block)`` for task cells: ``stack[k]`` is task k's field, ``block[j, k]`` the moves
+    def moves_block(self, tasks: tuple[Coord, ...]) -> tuple[list[np.ndarray], np.ndarray]:
+        """``(fields, block)`` for task cells: ``fields[k]`` is task k's field, ``block[j, k]`` the moves
         from task j to task k read from k's field. Kept for the last task tuple: every robot of this
         shape asked in one cost round reads the same one."""
         with _LOCK:
@@ -273,12 +273,12 @@ class Topology:
                 return self._memo[1], self._memo[2]
             index = np.array([self.flat(c) for c in tasks], dtype=np.int64)
             fields = self.fields(index.tolist())
-            stack = np.stack(fields) if fields else np.zeros((0, self.width * self.height), self.dtype)
-            inside = index >= 0
             block = np.full((len(tasks), len(tasks)), self.unreachable, dtype=self.dtype)
-            block[inside] = stack[:, index[inside]].T
-            self._memo = (tasks, stack, block, {})
-            return stack, block
+            inside = np.flatnonzero(index >= 0)
+            for k, field in enumerate(fields):
+                block[inside, k] = field[index[inside]]
+            self._memo = (tasks, fields, block, {})
+            return fields, block
 
     def travel_block(self, tasks: tuple[Coord, ...], speed: int) -> np.ndarray:
         """`moves_block` in timesteps at ``speed`` (float, ``inf`` unreachable), kept with it."""

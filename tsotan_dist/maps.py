@@ -10,7 +10,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import ndimage
 
 from .coords import Coord
 
@@ -142,6 +141,7 @@ def write_map(grid: GridMap, path: str | Path) -> None:
 
 def largest_component(free: np.ndarray, connectivity: int = 4) -> np.ndarray:
     """The largest connected region of a boolean ``[y, x]`` mask (ties: the first in row-major order)."""
+    from scipy import ndimage   # here, not at the top: an agent reading a .map file never needs it
     structure = ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2)
     labels, count = ndimage.label(free, structure=structure)
     if count == 0:
