@@ -18,6 +18,7 @@ import logging
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -39,6 +40,7 @@ from .journal import Journal, JournalError, Restored
 from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
+PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
 
 
 class CoordinatorError(RuntimeError):
@@ -77,6 +79,22 @@ class StaticReach:
         with self._lock:
             return any(graph.is_traversable(cell) and np.isfinite(graph.moves_between(start, cell))
                        for start, graph in self._graphs)
+
+
+def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
+                     announce: Callable[[str], None]) -> bool:
+    """Wait for every robot, with a progress line each second while a large fleet comes up."""
+    deadline = time.monotonic() + timeout_s
+    wanted = set(robot_ids)
+    shown = -1
+    while not presence.wait_for(robot_ids, min(PROGRESS_S, max(0.0, deadline - time.monotonic()))):
+        if time.monotonic() >= deadline:
+            return False
+        up = len(wanted & presence.alive)
+        if up != shown:
+            announce(f"robots up: {up}/{len(wanted)}")
+            shown = up
+    return True
 
 
 def progress_line(snapshot: dict) -> str:
@@ -153,7 +171,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             resume = None
             if restored is None:
                 robot_ids = [robot.id for robot in setup.robots]
-                if not presence.wait_for(robot_ids, options.agent_wait_s):
+                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce):
                     missing = sorted(set(robot_ids) - presence.alive)
                     raise CoordinatorError(f"robots {', '.join(missing)} did not connect within "
                                            f"{options.agent_wait_s:g} s")
