@@ -206,3 +206,39 @@ def test_float_views_of_wide_dtypes_mark_unreachable_cells_inf():
     assert graph.unreachable == np.iinfo(np.uint32).max
     view = graph.distance_field((0, 0))
     assert view[258, 259] == 517 and math.isinf(view[259, 259]) and view.dtype == float
+
+
+def previous_neighbours(grid, connectivity, terrain, occupied):
+    """Neighbour lists as the replaced implementation ordered them: CSR rows of a matrix built move by move."""
+    mask = grid.passable(terrain)
+    for x, y in occupied:
+        mask[y, x] = False
+    index = np.full(mask.shape, -1)
+    ys, xs = np.nonzero(mask)
+    index[ys, xs] = np.arange(len(ys))
+    shifted = fields._shifted
+    rows, cols = [], []
+    for dx, dy in fields.moves_for(connectivity):
+        src = mask & shifted(mask, dx, dy)
+        if dx and dy:
+            src &= shifted(mask, dx, 0) & shifted(mask, 0, dy)
+        sy, sx = np.nonzero(src)
+        rows.append(index[sy, sx])
+        cols.append(index[sy + dy, sx + dx])
+    rows, cols = np.concatenate(rows), np.concatenate(cols)
+    graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(ys), len(ys)))
+    return {(int(xs[n]), int(ys[n])): [(int(xs[m]), int(ys[m])) for m in graph.indices[graph.indptr[n]:graph.indptr[n + 1]]]
+            for n in range(len(ys))}
+
+
+@settings(max_examples=60, deadline=None)
+@given(missions())
+def test_neighbours_come_in_the_previous_order(case):
+    """`RobotGraph.path` and the planners' tie-breaks follow neighbour order: it must not change."""
+    grid, connectivity, _, terrain, occupied, _, _ = case
+    graph = RobotGraph(grid, connectivity, terrain=terrain)
+    graph.set_occupied(occupied)
+    expected = previous_neighbours(grid, connectivity, terrain, occupied)
+    for y in range(grid.height):
+        for x in range(grid.width):
+            assert graph.neighbors((x, y)) == expected.get((x, y), [])

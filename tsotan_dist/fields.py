@@ -28,8 +28,6 @@ from collections import OrderedDict
 from typing import Sequence
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import breadth_first_order
 
 from .coords import Coord
 from .maps import GridMap
@@ -37,8 +35,9 @@ from .maps import GridMap
 STRAIGHT = ((1, 0), (-1, 0), (0, 1), (0, -1))
 DIAGONAL = ((1, 1), (1, -1), (-1, 1), (-1, -1))
 DEFAULT_BUDGET_MIB = 512.0
-# Fields computed per breadth-first batch: bounds the transient (sources x cells) arrays.
-BATCH_CELLS = 1_000_000
+# Fields computed per breadth-first batch: bounds the transient (sources x cells) array, and
+# amortises numpy's per-call cost over many sources (about 160 fields of a 200x120 map).
+BATCH_CELLS = 4_000_000
 # Compact dtypes up to uint16 turn into floats through a lookup table (512 KiB at most).
 LUT_LIMIT = 2**16 - 1
 
@@ -141,23 +140,17 @@ class Topology:
         self.cells = int(mask.sum())
         self.dtype = compact_dtype(max(self.cells, 1))
         self.unreachable = int(np.iinfo(self.dtype).max)
-        size = self.width * self.height
-        flat = np.arange(size).reshape(mask.shape)
-        rows, cols = [], []
+        # Cells are numbered y * width + x over the whole map (blocked ones have no moves), so
+        # every topology of one map numbers cells alike and fields carry over between them.
+        # A move is a flat offset and the mask of cells it may leave from.
+        self.steps: list[tuple[int, np.ndarray]] = []
         for dx, dy in moves_for(connectivity):
             # Cells whose neighbour (x+dx, y+dy) is inside the grid and traversable.
             src = mask & _shifted(mask, dx, dy)
             if dx and dy:
                 # No corner cutting: both orthogonal neighbours must be free too.
                 src &= _shifted(mask, dx, 0) & _shifted(mask, 0, dy)
-            sy, sx = np.nonzero(src)
-            rows.append(flat[sy, sx])
-            cols.append(flat[sy + dy, sx + dx])
-        rows_a = np.concatenate(rows)
-        cols_a = np.concatenate(cols)
-        # Nodes are all the map's cells (blocked ones have no edges), so every topology of
-        # one map numbers cells alike and fields carry over between them.
-        self.csr = csr_matrix((np.ones(len(rows_a), dtype=np.int8), (rows_a, cols_a)), shape=(size, size))
+            self.steps.append((dy * self.width + dx, src.ravel()))
         self._fields: dict[int, np.ndarray] = {}
         self._views: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()
         self._memo: tuple[tuple[Coord, ...], list[np.ndarray], np.ndarray, dict[int, np.ndarray]] | None = None
@@ -198,49 +191,37 @@ class Topology:
                 found.append(field)
             return found
 
-    def _search(self, sources: list[int]) -> list[np.ndarray]:
-        """Breadth-first move counts from each source.
+    def neighbours(self, index: int) -> list[int]:
+        """Cell indices one move from ``index``, ascending (row-major order)."""
+        return sorted(index + offset for offset, allowed in self.steps if allowed[index])
 
-        scipy's breadth-first order lists the cells level by level with each cell's
-        parent earlier in the list, and parents' positions never decrease along it;
-        so level L+1 ends where the first cell whose parent lies beyond level L
-        begins, and all sources' levels are found together by one `searchsorted`
-        per level on their concatenated parent positions.
+    def _search(self, sources: list[int]) -> list[np.ndarray]:
+        """Breadth-first move counts from each source, all sources expanded together.
+
+        One flat array holds every source's distances side by side; each level
+        moves the whole frontier by each step's offset where that step is
+        allowed, and keeps the cells not reached yet. A cell reached by two
+        steps in one level is kept once: the first step marks it reached.
         """
         size = self.width * self.height
-        out = np.full((len(sources), size), self.unreachable, dtype=self.dtype)
-        orders, parents, offsets, ends, rows = [], [], [], [], []
-        offset = 0
-        for row, source in enumerate(sources):
-            if not self.traversable(source):
-                continue   # from a blocked cell nothing is reachable, not even itself
-            order, pred = breadth_first_order(self.csr, source, directed=True, return_predecessors=True)
-            position = np.empty(size, dtype=np.int64)
-            position[order] = np.arange(len(order))
-            parent = np.empty(len(order), dtype=np.int64)
-            parent[0] = offset - 1
-            parent[1:] = position[pred[order[1:]]] + offset
-            orders.append(order + row * size)
-            parents.append(parent)
-            offsets.append(offset)
-            ends.append(offset + len(order))
-            rows.append(row)
-            offset += len(order)
-        if not orders:
-            return list(out)
-        parent_all = np.concatenate(parents)
-        end = np.array(ends)
-        bound = np.array(offsets)
-        bounds = [bound]
-        while True:
-            bound = np.minimum(np.searchsorted(parent_all, bound), end)
-            bounds.append(bound)
-            if np.array_equal(bound, end):
-                break
-        widths = np.diff(np.stack(bounds), axis=0)      # (levels, sources): cells per level
-        levels = np.tile(np.arange(widths.shape[0], dtype=self.dtype), len(orders))
-        out.ravel()[np.concatenate(orders)] = np.repeat(levels, widths.T.ravel())
-        return list(out)
+        dist = np.full(len(sources) * size, self.unreachable, dtype=self.dtype)
+        # From a blocked cell nothing is reachable, not even itself.
+        frontier = np.array([row * size + source for row, source in enumerate(sources) if self.traversable(source)],
+                            dtype=np.int64)
+        dist[frontier] = 0
+        level = 0
+        while frontier.size:
+            level += 1
+            cells = frontier % size
+            reached = []
+            for offset, allowed in self.steps:
+                step = frontier[allowed[cells]] + offset
+                step = step[dist[step] == self.unreachable]
+                dist[step] = level
+                reached.append(step)
+            frontier = np.concatenate(reached)
+        # Copies, so that evicting one field frees its memory whatever happens to the others.
+        return [row.copy() for row in dist.reshape(len(sources), size)]
 
     def _floats(self) -> np.ndarray:
         """Compact value -> float move count (``inf`` for the unreachable mark): one gather per view."""
@@ -309,7 +290,7 @@ class Topology:
                               for dx in (-1, 0, 1) for dy in (-1, 0, 1)
                               if self.flat((x + dx, y + dy)) >= 0 and self.traversable(self.flat((x + dx, y + dy)))})
             sources = list(older._fields)
-            neighbours = {cell: self.csr.indices[self.csr.indptr[cell]:self.csr.indptr[cell + 1]] for cell in touched}
+            neighbours = {cell: self.neighbours(cell) for cell in touched}
             columns = np.array(sorted(set(touched).union(*map(set, neighbours.values()))), dtype=np.int64)
             column = {int(c): i for i, c in enumerate(columns)}
             near = np.stack([older._fields[s][columns] for s in sources]).astype(np.int64)

@@ -108,8 +108,8 @@ class RobotGraph:
         node = self.topology.flat(cell)
         if node < 0:
             return []
-        csr, width = self.topology.csr, self.grid.width
-        return [(int(i) % width, int(i) // width) for i in csr.indices[csr.indptr[node]:csr.indptr[node + 1]]]
+        width = self.grid.width
+        return [(i % width, i // width) for i in self.topology.neighbours(node)]
 
     @property
     def nx_graph(self) -> nx.Graph:
@@ -122,9 +122,10 @@ class RobotGraph:
             graph = nx.Graph()
             ys, xs = np.nonzero(topology.mask)
             graph.add_nodes_from(zip(xs.tolist(), ys.tolist()))
-            coo = topology.csr.tocoo()
-            graph.add_edges_from(((int(a) % width, int(a) // width), (int(b) % width, int(b) // width))
-                                 for a, b in zip(coo.row, coo.col) if a < b)
+            for offset, allowed in topology.steps:
+                for a in np.flatnonzero(allowed).tolist():
+                    if offset > 0:   # each undirected edge once
+                        graph.add_edge((a % width, a // width), ((a + offset) % width, (a + offset) // width))
             topology._nx = graph
         return topology._nx
 
