@@ -14,7 +14,7 @@ from tsotan_dist.cost_source import CostRequest, LocalCostSource, RouteStart
 from tsotan_dist.costs import complete_matrix, modified_matrix
 from tsotan_dist.fields import Topology, compact_dtype
 from tsotan_dist.graphs import RobotGraph
-from tsotan_dist.maps import GridMap
+from tsotan_dist.maps import GridMap, shifted
 
 
 def previous_fields(grid, connectivity, terrain, occupied, sources):
@@ -216,7 +216,6 @@ def previous_neighbours(grid, connectivity, terrain, occupied):
     index = np.full(mask.shape, -1)
     ys, xs = np.nonzero(mask)
     index[ys, xs] = np.arange(len(ys))
-    shifted = fields._shifted
     rows, cols = [], []
     for dx, dy in fields.moves_for(connectivity):
         src = mask & shifted(mask, dx, dy)

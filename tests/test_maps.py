@@ -2,6 +2,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.maps import GridMap, MapError, largest_component, parse_movingai, read_map, to_movingai, write_map
 
@@ -125,6 +126,19 @@ def test_largest_component_keeps_the_biggest_region_for_the_connectivity():
     # Diagonal contact joins all three regions under 8-connectivity.
     assert largest_component(free, connectivity=8).sum() == free.sum()
     assert not largest_component(np.zeros((2, 2), bool)).any()
+
+
+@settings(max_examples=80, deadline=None)
+@given(st.integers(1, 12), st.integers(1, 12), st.sampled_from([0.2, 0.45, 0.6]), st.integers(0, 2**32 - 1),
+       st.sampled_from([4, 8]))
+def test_largest_component_equals_scipy_labelling(width, height, density, seed, connectivity):
+    """The numpy flood fill picks what ndimage.label + argmax picked before (ties: first in row-major order)."""
+    from scipy import ndimage
+
+    free = np.random.default_rng(seed).random((height, width)) >= density
+    labels, count = ndimage.label(free, structure=ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2))
+    expected = np.zeros_like(free) if count == 0 else labels == int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
+    assert np.array_equal(largest_component(free, connectivity), expected)
 
 
 @pytest.mark.parametrize("name, free_cells", [

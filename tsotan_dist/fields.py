@@ -30,7 +30,7 @@ from typing import Sequence
 import numpy as np
 
 from .coords import Coord
-from .maps import GridMap
+from .maps import GridMap, shifted
 
 STRAIGHT = ((1, 0), (-1, 0), (0, 1), (0, -1))
 DIAGONAL = ((1, 1), (1, -1), (-1, 1), (-1, -1))
@@ -57,15 +57,6 @@ def compact_dtype(cells: int) -> np.dtype:
 
 def moves_for(connectivity: int) -> tuple[tuple[int, int], ...]:
     return STRAIGHT + DIAGONAL if connectivity == 8 else STRAIGHT
-
-
-def _shifted(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
-    """``out[y, x] = mask[y+dy, x+dx]``, False outside the grid."""
-    height, width = mask.shape
-    out = np.zeros_like(mask)
-    out[max(0, -dy):height - max(0, dy), max(0, -dx):width - max(0, dx)] = \
-        mask[max(0, dy):height + min(0, dy) or None, max(0, dx):width + min(0, dx) or None]
-    return out
 
 
 class FieldCache:
@@ -146,10 +137,10 @@ class Topology:
         self.steps: list[tuple[int, np.ndarray]] = []
         for dx, dy in moves_for(connectivity):
             # Cells whose neighbour (x+dx, y+dy) is inside the grid and traversable.
-            src = mask & _shifted(mask, dx, dy)
+            src = mask & shifted(mask, dx, dy)
             if dx and dy:
                 # No corner cutting: both orthogonal neighbours must be free too.
-                src &= _shifted(mask, dx, 0) & _shifted(mask, 0, dy)
+                src &= shifted(mask, dx, 0) & shifted(mask, 0, dy)
             self.steps.append((dy * self.width + dx, src.ravel()))
         self._fields: dict[int, np.ndarray] = {}
         self._views: weakref.WeakValueDictionary[int, np.ndarray] = weakref.WeakValueDictionary()

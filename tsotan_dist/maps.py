@@ -139,12 +139,47 @@ def write_map(grid: GridMap, path: str | Path) -> None:
     Path(path).write_text(to_movingai(grid), encoding="ascii")
 
 
+def shifted(mask: np.ndarray, dx: int, dy: int) -> np.ndarray:
+    """``out[y, x] = mask[y+dy, x+dx]``, False outside the grid."""
+    height, width = mask.shape
+    out = np.zeros_like(mask)
+    out[max(0, -dy):height - max(0, dy), max(0, -dx):width - max(0, dx)] = \
+        mask[max(0, dy):height + min(0, dy) or None, max(0, dx):width + min(0, dx) or None]
+    return out
+
+
 def largest_component(free: np.ndarray, connectivity: int = 4) -> np.ndarray:
-    """The largest connected region of a boolean ``[y, x]`` mask (ties: the first in row-major order)."""
-    from scipy import ndimage   # here, not at the top: an agent reading a .map file never needs it
-    structure = ndimage.generate_binary_structure(2, 1 if connectivity == 4 else 2)
-    labels, count = ndimage.label(free, structure=structure)
-    if count == 0:
-        return np.zeros_like(free, dtype=bool)
-    sizes = np.bincount(labels.ravel())[1:]
-    return labels == (int(np.argmax(sizes)) + 1)
+    """The largest connected region of a boolean ``[y, x]`` mask (ties: the first in row-major order).
+
+    Regions are flooded one at a time from their first cell in row-major order
+    (numpy only: agents generating their map need no scipy). With 8-connectivity
+    diagonal neighbours touch, corners or not, like ``scipy.ndimage.label``'s full structure.
+    """
+    free = np.asarray(free, dtype=bool)
+    width = free.shape[1]
+    around = [(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)
+              if (dx or dy) and (connectivity == 8 or not (dx and dy))]
+    steps = [(dy * width + dx, (free & shifted(free, dx, dy)).ravel()) for dx, dy in around]
+    unlabeled = free.ravel().copy()
+    left = int(unlabeled.sum())
+    best, best_size, start = np.zeros(free.size, dtype=bool), 0, 0
+    while left > best_size:   # a region after this point can only tie or lose
+        first = start + int(np.flatnonzero(unlabeled[start:])[0])
+        region = np.zeros(free.size, dtype=bool)
+        region[first] = True
+        frontier = np.array([first])
+        while frontier.size:
+            reached = []
+            for offset, allowed in steps:
+                step = frontier[allowed[frontier]] + offset
+                step = step[~region[step]]
+                region[step] = True
+                reached.append(step)
+            frontier = np.concatenate(reached)
+        size = int(region.sum())
+        unlabeled &= ~region
+        left -= size
+        if size > best_size:
+            best, best_size = region, size
+        start = first + 1
+    return best.reshape(free.shape)
