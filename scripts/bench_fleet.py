@@ -81,6 +81,9 @@ def summarize(result: dict) -> dict:
             "initial_s": round(result["initial_runtime_s"], 2),
             "largest_window_s": round(max((b["runtime_s"] for b in windows if "runtime_s" in b), default=0.0), 2),
             "median_gather_ms": round(1000 * statistics.median(gathers), 1) if gathers else None,
+            # Where the computation went, summed over every decision (initial one included).
+            "split_s": {part: round(sum(b["split"].get(part, 0.0) for b in bounds if "split" in b), 2)
+                        for part in ("gather", "solve", "plan")},
             "violations": len(executed_path_violations(result))}
 
 
