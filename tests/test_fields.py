@@ -241,3 +241,17 @@ def test_neighbours_come_in_the_previous_order(case):
     for y in range(grid.height):
         for x in range(grid.width):
             assert graph.neighbors((x, y)) == expected.get((x, y), [])
+
+
+@settings(max_examples=60, deadline=None)
+@given(missions(), st.lists(st.lists(st.integers(0, 80), max_size=8), min_size=2, max_size=5))
+def test_rounds_that_keep_some_tasks_reuse_the_block_exactly(case, rounds):
+    """Round after round (tasks kept, reordered, dropped, repeated, new), matrices equal the previous code's."""
+    grid, connectivity, speed, terrain, occupied, start, _ = case
+    graph = RobotGraph(grid, connectivity, speed, terrain)
+    graph.set_occupied(occupied)
+    cells = [(x, y) for y in range(grid.height) for x in range(grid.width)]
+    for picks in rounds:
+        tasks = [cells[i % len(cells)] for i in picks]
+        expected = previous_complete_matrix(grid, connectivity, speed, terrain, occupied, start, tasks)
+        assert np.array_equal(complete_matrix(graph, start, tasks), expected)

@@ -238,17 +238,31 @@ class Topology:
 
     def moves_block(self, tasks: tuple[Coord, ...]) -> tuple[list[np.ndarray], np.ndarray]:
         """``(fields, block)`` for task cells: ``fields[k]`` is task k's field, ``block[j, k]`` the moves
-        from task j to task k read from k's field. Kept for the last task tuple: every robot of this
-        shape asked in one cost round reads the same one."""
+        from task j to task k read from k's field.
+
+        Kept for the last task tuple, so every robot of this shape asked in one
+        cost round reads the same one; a new tuple keeps the entries between
+        tasks it shares with the last one and reads only the new tasks' rows and
+        columns from their fields (the graph is undirected: row j is task j's
+        own field read at the task cells).
+        """
         with _LOCK:
-            if self._memo is not None and self._memo[0] == tasks:
-                return self._memo[1], self._memo[2]
+            memo = self._memo
+            if memo is not None and memo[0] == tasks:
+                return memo[1], memo[2]
             index = np.array([self.flat(c) for c in tasks], dtype=np.int64)
             fields = self.fields(index.tolist())
-            block = np.full((len(tasks), len(tasks)), self.unreachable, dtype=self.dtype)
-            inside = np.flatnonzero(index >= 0)
-            for k, field in enumerate(fields):
-                block[inside, k] = field[index[inside]]
+            inside = index >= 0
+            at = np.where(inside, index, 0)
+            block = np.empty((len(tasks), len(tasks)), dtype=self.dtype)
+            before = {cell: k for k, cell in enumerate(memo[0])} if memo is not None else {}
+            old = np.array([before.get(cell, -1) for cell in tasks], dtype=np.int64)
+            kept = np.flatnonzero(old >= 0)
+            block[np.ix_(kept, kept)] = memo[2][np.ix_(old[kept], old[kept])] if len(kept) else 0
+            for k in np.flatnonzero(old < 0):
+                read = np.where(inside, fields[k][at], self.unreachable)
+                block[:, k] = read
+                block[k, :] = read
             self._memo = (tasks, fields, block, {})
             return fields, block
 
