@@ -18,12 +18,14 @@ import logging
 import signal
 import sys
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from tsotan_dist import fields
 from tsotan_dist.coords import Coord
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.keys import MissionKeys
@@ -39,6 +41,7 @@ from .journal import Journal, JournalError, Restored
 from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
+PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
 
 
 class CoordinatorError(RuntimeError):
@@ -84,6 +87,22 @@ def mission_info(setup: MissionSetup) -> MissionInfo:
     params = setup.params
     return MissionInfo(setup.name, setup.grid.rows, params.gamma, params.method, params.planning_window,
                        params.execution_horizon, setup.mission.tick_s)
+
+
+def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
+                     announce: Callable[[str], None]) -> bool:
+    """Wait for every robot, with a progress line each second while a large fleet comes up."""
+    deadline = time.monotonic() + timeout_s
+    wanted = set(robot_ids)
+    shown = -1
+    while not presence.wait_for(robot_ids, min(PROGRESS_S, max(0.0, deadline - time.monotonic()))):
+        if time.monotonic() >= deadline:
+            return False
+        up = len(wanted & presence.alive)
+        if up != shown:
+            announce(f"robots up: {up}/{len(wanted)}")
+            shown = up
+    return True
 
 
 def progress_line(snapshot: dict) -> str:
@@ -136,6 +155,7 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
 def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | None,
            announce: Callable[[str], None]) -> dict:
     keys = MissionKeys(setup.name)
+    fields.set_budget(setup.params.field_cache_mib)
     with open_session(hub_config(options.listen, options.session)) as session:
         presence = Presence(session, keys)
         bus = CoordinatorBus(session, keys)
@@ -171,7 +191,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             resume = None
             if restored is None:
                 robot_ids = [robot.id for robot in setup.robots]
-                if not presence.wait_for(robot_ids, options.agent_wait_s):
+                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce):
                     missing = sorted(set(robot_ids) - presence.alive)
                     raise CoordinatorError(f"robots {', '.join(missing)} did not connect within "
                                            f"{options.agent_wait_s:g} s")
