@@ -13,6 +13,13 @@ simulator computes). `run_agent` puts it on the bus:
   cell for that timestep and reports ``agents/<id>/state``;
 * ``occupied`` broadcasts change its graph; ``control`` shutdown ends it.
 
+Whatever the transport lets through, the robot only acts on what can be true
+(`RobotAgent`): messages of its own mission run (``instance``), a clock that
+moves forward by at most `MAX_CLOCK_JUMP` ticks (a bigger jump, as after a
+hang, is taken only once the next tick confirms it; a tick that goes back is
+ignored), a plan round at most `MAX_ROUNDS_PER_TICK` per elapsed tick ahead of
+the last one, and a shutdown that names its instance.
+
 It exits cleanly on shutdown, SIGTERM or SIGINT. Its session is a client that
 reconnects by itself when the hub goes away; if the hub is not up when it
 starts, it keeps trying to open the session until it is stopped.
@@ -39,8 +46,8 @@ from tsotan_dist.cost_source import CostRequest, robot_matrix
 from tsotan_dist.graphs import RobotGraph, RobotSpec
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
-from tsotan_dist.protocol import (MSGPACK, ClockTick, CostQuery, CostReply, OccupiedCells, Plan, ProtocolError,
-                                  RobotHello, RobotState, Shutdown)
+from tsotan_dist.protocol import (MAX_ROBOTS, MSGPACK, ClockTick, CostQuery, CostReply, OccupiedCells, Plan,
+                                  ProtocolError, RobotHello, RobotState, Shutdown)
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.liveliness import declare_presence
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session, open_guarded
@@ -48,12 +55,17 @@ from tsotan_dist.transport.sessions import SessionOptions, client_config, close_
 log = logging.getLogger("agents.robot")
 
 OPEN_RETRY_S = 0.5
+MAX_CLOCK_JUMP = 10          # ticks the clock may skip at once without being confirmed by the next tick
+# The coordinator publishes at most one plan per robot per timestep (plus one or two per robot on a
+# resume), and a fleet has at most MAX_ROBOTS robots: rounds cannot grow faster than this.
+MAX_ROUNDS_PER_TICK = MAX_ROBOTS
+ROUND_SLACK_TICKS = 4
 
 
 class RobotAgent:
     """A robot's own view: its graph, its cell, its plan, the occupied cells it was told about."""
 
-    def __init__(self, spec: RobotSpec, grid: GridMap) -> None:
+    def __init__(self, spec: RobotSpec, grid: GridMap, instance: str | None = None) -> None:
         self.spec = spec
         self.graph = RobotGraph.for_robot(grid, spec)
         if not self.graph.is_traversable(spec.start):
@@ -61,10 +73,48 @@ class RobotAgent:
         self.cell: Coord = spec.start
         self.t = -1
         self.plan: Plan | None = None
+        self.round = 0                          # the round of the last plan taken (kept when a plan is dropped)
+        self.round_t = -1                       # the clock when it was taken
         self.occupied: frozenset[Coord] = frozenset()
+        self.instance = instance                # None: bound to the first run it hears from (see `ours`)
+        self._jump: int | None = None           # a far-ahead tick waiting for the next one to confirm it
 
     def hello(self) -> RobotHello:
-        return RobotHello.from_spec(self.spec, self.cell)
+        return RobotHello.from_spec(self.spec, self.cell, self.instance)
+
+    def ours(self, instance: str | None, bind: bool = True) -> bool:
+        """Whether a message of mission run ``instance`` is for this robot.
+
+        An agent started without an instance id binds itself to the first run
+        that sends it a plan, a tick or a cost request (``bind``; never to a
+        shutdown); from then on, as an agent started with one, it ignores
+        every other run and every message that names none."""
+        if instance is None:
+            return False
+        if self.instance is None and bind:
+            self.instance = instance
+            log.info("robot %s: bound to mission run %s", self.spec.id, instance)
+        return instance == self.instance
+
+    def clock_ok(self, t: int) -> bool:
+        """Whether tick ``t`` is believable: forward, and either close to the last tick or confirmed.
+
+        A tick far ahead (a hung robot that missed ticks, or a forged one) is
+        held; it is taken when the next tick follows it closely, and dropped
+        when a tick close to the last one comes first."""
+        if t <= self.t:
+            return False
+        reference = max(self.t, 0)
+        if t <= reference + MAX_CLOCK_JUMP:
+            self._jump = None
+            return True
+        if self._jump is not None and self._jump < t <= self._jump + MAX_CLOCK_JUMP:
+            self._jump = None
+            return True
+        log.warning("robot %s: tick %d is %d ahead of the last (%d): held until the next tick confirms it",
+                    self.spec.id, t, t - reference, self.t)
+        self._jump = t
+        return False
 
     def answer(self, request: CostRequest) -> CostReply | None:
         """This robot's matrix for ``request``, or None if it was not asked.
@@ -80,10 +130,20 @@ class RobotAgent:
         return CostReply(self.spec.id, request.round, robot_matrix(self.graph, request, self.spec.id))
 
     def take_plan(self, plan: Plan) -> bool:
-        """Adopt ``plan`` unless it is older than the current one (plans may be re-sent)."""
-        if plan.robot_id != self.spec.id or (self.plan is not None and plan.round < self.plan.round):
+        """Adopt ``plan`` unless it is older than the current one (plans may be re-sent) or its round is
+        further ahead than the clock allows (one forged round far ahead would lock out every real plan)."""
+        if plan.robot_id != self.spec.id:
+            return False
+        if plan.round < self.round:
+            return False
+        elapsed = max(self.t, 0) - max(self.round_t, 0)
+        limit = self.round + MAX_ROUNDS_PER_TICK * (elapsed + ROUND_SLACK_TICKS)
+        if plan.round > limit:
+            log.warning("robot %s: plan round %d is beyond %d (last %d at t=%d): ignored", self.spec.id,
+                        plan.round, limit, self.round, self.round_t)
             return False
         self.plan = plan
+        self.round, self.round_t = plan.round, self.t
         return True
 
     def take_occupied(self, message: OccupiedCells) -> None:
@@ -91,10 +151,11 @@ class RobotAgent:
         self.graph.set_occupied(c for c in self.occupied if c != self.cell)
 
     def step(self, t: int) -> RobotState | None:
-        """Move to the planned cell for timestep ``t`` (stay without a plan); None for a tick already done.
+        """Move to the planned cell for timestep ``t`` (stay without a plan); None for a tick already done
+        or one not believed (`clock_ok`).
 
         After a gap in the ticks the plan is dropped and the robot stays until it gets a new one."""
-        if t <= self.t:
+        if not self.clock_ok(t):
             return None
         if self.t >= 0 and t > self.t + 1:
             # Ticks were missed (the process hung, or its link was down): the coordinator has
@@ -108,7 +169,7 @@ class RobotAgent:
                 log.warning("robot %s: planned cell %s at t=%d is not free for it; staying", self.spec.id,
                             list(planned), t)
         self.t = t
-        return RobotState(self.spec.id, t, self.cell)
+        return RobotState(self.spec.id, t, self.cell, self.instance)
 
 
 @dataclass(frozen=True)
@@ -120,6 +181,7 @@ class AgentConfig:
     grid: GridMap
     connect: tuple[str, ...]
     options: SessionOptions = SessionOptions()
+    instance: str | None = None        # the mission run to serve; None: the first one heard from
 
     def __post_init__(self) -> None:
         MissionKeys(self.mission).alive(self.spec.id)   # validates both names as key chunks
@@ -146,7 +208,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
     """Run one robot until shutdown, SIGTERM/SIGINT, or ``stop`` is set; returns the exit code."""
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
-    robot = RobotAgent(config.spec, config.grid)
+    robot = RobotAgent(config.spec, config.grid, config.instance)
     keys = MissionKeys(config.mission)
     robot_id = config.spec.id
     signals = []
@@ -168,8 +230,10 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         def on_cost(query: zenoh.Query) -> None:
             try:
                 payload = query.payload.to_bytes() if query.payload is not None else b""
-                request = CostQuery.decode_for(payload, robot_id).request
-                reply = robot.answer(request)
+                query_message = CostQuery.decode_for(payload, robot_id)
+                if not robot.ours(query_message.instance):
+                    return   # another mission run's coordinator: not ours to answer
+                reply = robot.answer(query_message.request)
             except ProtocolError as error:
                 log.warning("robot %s: bad cost request: %s", robot_id, error.reason)
                 query.reply_err(error.reason.encode())
@@ -195,23 +259,25 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
 
         def on_plan(sample: zenoh.Sample) -> None:
             plan = decoded(sample, Plan)
-            if plan is not None:
+            if plan is not None and robot.ours(plan.instance):
                 robot.take_plan(plan)
 
         def on_tick(sample: zenoh.Sample) -> None:
             tick = decoded(sample, ClockTick)
-            state = robot.step(tick.t) if tick is not None else None
+            state = robot.step(tick.t) if tick is not None and robot.ours(tick.instance) else None
             if state is not None:
                 state_out.put(state.encode())
 
         def on_occupied(sample: zenoh.Sample) -> None:
             message = decoded(sample, OccupiedCells)
-            if message is not None:
+            if message is not None and robot.ours(message.instance):
                 robot.take_occupied(message)
 
         def on_control(sample: zenoh.Sample) -> None:
             message = decoded(sample, Shutdown)
-            if message is not None:
+            if message is not None and not robot.ours(message.instance, bind=False):
+                log.warning("robot %s: ignored a shutdown for mission run %s", robot_id, message.instance)
+            elif message is not None:
                 log.info("robot %s: shutdown (%s)", robot_id, message.reason)
                 stop.set()
 
@@ -236,7 +302,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
 
 
 def agent_command(mission: str, spec: RobotSpec, connect: Sequence[str], *, map_file: str | None = None,
-                  generator: Mapping[str, object] | None = None, extra: Sequence[str] = ()) -> list[str]:
+                  generator: Mapping[str, object] | None = None, instance: str | None = None,
+                  extra: Sequence[str] = ()) -> list[str]:
     """The command line that starts one agent process (for ``subprocess``; never fork once Zenoh is loaded).
 
     Give the map as ``map_file`` (a ``.map`` path) or as ``generator``:
@@ -257,6 +324,8 @@ def agent_command(mission: str, spec: RobotSpec, connect: Sequence[str], *, map_
         command += ["--terrain", "".join(sorted(spec.terrain))]
     for endpoint in connect:
         command += ["--connect", endpoint]
+    if instance is not None:
+        command += ["--instance", instance]
     return [*command, *extra]
 
 

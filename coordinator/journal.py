@@ -121,7 +121,7 @@ class JournalCosts:
 class Journal:
     """One mission's journal file. Thread-safe: submissions are recorded from Zenoh's threads."""
 
-    def __init__(self, path: Path, setup: MissionSetup, *, fresh: bool) -> None:
+    def __init__(self, path: Path, setup: MissionSetup, *, fresh: bool, instance: str | None = None) -> None:
         self.path = Path(path)
         self.setup = setup
         self.plan_round = lambda: 0           # set by the coordinator: the world's last plan round
@@ -149,6 +149,8 @@ class Journal:
                 db.executemany("INSERT INTO meta VALUES (?, ?)", [
                     ("schema", JOURNAL_SCHEMA), ("mission", setup.name), ("seed", str(setup.seed)),
                     ("fingerprint", fingerprint), ("created", str(time.time()))])
+                if instance is not None:
+                    db.execute("INSERT INTO meta VALUES ('instance', ?)", (instance,))
         else:
             meta = self.meta()
             if meta.get("schema") != JOURNAL_SCHEMA:
@@ -160,9 +162,9 @@ class Journal:
                 raise JournalError(f"the mission in {self.path} already finished ({meta['finished']})")
 
     @classmethod
-    def create(cls, path: Path, setup: MissionSetup) -> Journal:
-        """A new journal for a mission that starts now (an old file at `path` is replaced)."""
-        return cls(path, setup, fresh=True)
+    def create(cls, path: Path, setup: MissionSetup, instance: str | None = None) -> Journal:
+        """A new journal for mission run `instance` that starts now (an old file at `path` is replaced)."""
+        return cls(path, setup, fresh=True, instance=instance)
 
     @classmethod
     def open(cls, path: Path, setup: MissionSetup) -> Journal:
@@ -176,6 +178,11 @@ class Journal:
     def meta(self) -> dict[str, str]:
         with self._lock:
             return dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+
+    @property
+    def instance(self) -> str | None:
+        """The id of the mission run this journal records (None in a journal from before run ids)."""
+        return self.meta().get("instance")
 
     # -- writing ----------------------------------------------------------------------------
     @contextlib.contextmanager

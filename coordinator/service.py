@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import secrets
 import signal
 import sys
 import threading
@@ -35,6 +36,7 @@ from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, Presence, S
                                    ZenohCostSource, hub_config, open_session)
 
 from .journal import Journal, JournalError, Restored
+from .reports import ReportCheck
 from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
@@ -55,10 +57,18 @@ class CoordinatorOptions:
     journal: Path | None = None         # journal the mission here (SQLite), for --resume after a crash
     resume: bool = False                # continue the interrupted mission journaled at `journal`
     hello_timeout_s: float = 2.0        # asking the agents where they stand, on resume
+    instance: str | None = None         # this mission run's id (default: a new random one; a resume keeps its own)
 
     def __post_init__(self) -> None:
         if self.resume and self.journal is None:
             raise ValueError("resuming a mission needs its journal")
+        if self.instance is not None:
+            MissionKeys(self.instance)   # a key chunk, as on the wire
+
+
+def new_instance() -> str:
+    """A fresh mission-run id: random, so no two runs share one."""
+    return secrets.token_hex(8)
 
 
 class StaticReach:
@@ -87,6 +97,8 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
                     out: Path | None = None, announce: Callable[[str], None] | None = None) -> dict:
     """Run one mission to its end over Zenoh (or resume it) and return the result (also written to `out`)."""
     announce = announce or (lambda line: print(line, flush=True))
+    if options.instance is None:
+        options = dataclasses.replace(options, instance=new_instance())
     journal = None
     if options.journal is not None:
         resume = options.resume and Path(options.journal).is_file()
@@ -95,13 +107,17 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
             log.warning("no journal at %s yet: starting the mission from the beginning", options.journal)
             options = dataclasses.replace(options, resume=False)
         try:
-            journal = (Journal.open if resume else Journal.create)(options.journal, setup)
+            journal = Journal.open(options.journal, setup) if resume else \
+                Journal.create(options.journal, setup, options.instance)
         except JournalError as error:
             raise CoordinatorError(str(error)) from None
+        if resume:
+            # The agents of the run being resumed only listen to its instance id.
+            options = dataclasses.replace(options, instance=journal.instance or options.instance)
         if resume and not journal.has_checkpoint():
             log.warning("the journal holds no checkpoint yet (no robot has moved): starting the mission over")
             journal.close()
-            journal = Journal.create(options.journal, setup)
+            journal = Journal.create(options.journal, setup, options.instance)
             options = dataclasses.replace(options, resume=False)
     try:
         result = _serve(setup, options, journal, announce)
@@ -119,11 +135,15 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
     keys = MissionKeys(setup.name)
     with open_session(hub_config(options.listen, options.session)) as session:
         presence = Presence(session, keys)
-        bus = CoordinatorBus(session, keys)
+        reports = ReportCheck(setup.grid, setup.robots)
+        bus = CoordinatorBus(session, keys, instance=options.instance, check=reports)
         clock = {"t": 0}
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
-                              ZenohCostSource(session, keys, presence, options.gather_timeout_s))
+                              ZenohCostSource(session, keys, presence, options.gather_timeout_s, options.instance))
         restored = journal.restore(policy) if options.resume else None
+        if restored is not None:
+            for robot in policy.robots.values():
+                reports.anchor(robot.id, restored.last_t, robot.cell)
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
                                         on_accept=journal.record_submission if journal is not None else None)
         for release in setup.releases:
@@ -145,7 +165,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             journal.plan_round = lambda: world.plan_round
         previous = _install_signal_handlers(world)
         try:
-            announce(f"mission {setup.name} on {', '.join(options.listen)}: waiting for "
+            announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): waiting for "
                      f"{len(setup.robots)} robots (submit tasks with: tsotan submit --mission {setup.name} X Y)")
             resume = None
             if restored is None:

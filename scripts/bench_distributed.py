@@ -126,7 +126,7 @@ def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: in
                 if not presence.wait_for(ids, 120):
                     raise RuntimeError(f"only {len(presence.alive)} of {count} agents came up")
                 startup = time.perf_counter() - began
-                source = ZenohCostSource(hub, keys, presence, timeout_s=2.0)
+                source = ZenohCostSource(hub, keys, presence, timeout_s=2.0, instance="bench")
                 tasks = [free[i] for i in rng.choice(len(free), task_count, replace=False)]
                 for warm in range(5):
                     source.gather(CostRequest(warm, tasks, {r: RouteStart(s) for r, s in zip(ids, starts)}))

@@ -9,8 +9,13 @@ Numpy arrays travel as raw bytes with their dtype and shape.
 `decode` never raises anything but `ProtocolError`: a peer that sends garbage
 gets its message dropped with a reason, never a crash. No pickle anywhere.
 Task submissions (and shutdown) come from outside the project and may also be
-JSON (encoding ``application/json``); their ``v`` and ``type`` fields are then
-optional.
+JSON (encoding ``application/json``); a submission's ``v`` and ``type`` fields
+are then optional (a shutdown's never are).
+
+Messages between the coordinator and its robots carry the mission run's
+``instance`` id (random, new for every run, kept across a ``--resume``): an
+agent of one run never acts on another run's messages, and the coordinator
+never takes another run's robots for its own.
 """
 
 from __future__ import annotations
@@ -176,6 +181,17 @@ def _matrix_from_wire(value: Any, name: str) -> np.ndarray:
     return np.frombuffer(bytes(data), dtype=dtype).reshape(rows, cols)
 
 
+def _instance(value: Any) -> str | None:
+    """A mission run's instance id (a key chunk), or None for a message that names none."""
+    return None if value is None else _chunk(value, "instance")
+
+
+def _with_instance(fields: dict[str, Any], instance: str | None) -> dict[str, Any]:
+    if instance is not None:
+        fields["instance"] = instance
+    return fields
+
+
 def _set(message: object, name: str, value: Any) -> None:
     object.__setattr__(message, name, value)
 
@@ -240,6 +256,7 @@ class Message:
 
     TYPE: ClassVar[str]
     ACCEPTS_JSON: ClassVar[bool] = False
+    LENIENT: ClassVar[bool] = False      # outside tools may leave out "v" and "type"
 
     def _fields(self) -> dict[str, Any]:
         raise NotImplementedError
@@ -267,7 +284,7 @@ class Message:
     @classmethod
     def _decode(cls, data: Any, encoding: object, **options: Any) -> Self:
         body = _load(data, encoding, cls.ACCEPTS_JSON)
-        lenient = cls.ACCEPTS_JSON   # outside tools may leave out "v" and "type"
+        lenient = cls.LENIENT
         version = body.get("v", PROTOCOL_VERSION if lenient else None)
         if isinstance(version, bool) or version != PROTOCOL_VERSION:
             raise ProtocolError(f"unsupported protocol version {version!r} (expected {PROTOCOL_VERSION})")
@@ -296,9 +313,11 @@ class RobotHello(Message):
     speed: int = 1
     connectivity: int = 4
     terrain: frozenset[str] = frozenset()
+    instance: str | None = None     # the mission run the agent belongs to (None: it has not learnt it yet)
 
     def __post_init__(self) -> None:
         _set(self, "robot_id", _chunk(self.robot_id, "robot_id"))
+        _set(self, "instance", _instance(self.instance))
         _set(self, "start", _cell(self.start, "start"))
         _set(self, "cell", _cell(self.cell, "cell"))
         _set(self, "radius", _float(self.radius, "radius", 0.0, MAX_RADIUS))
@@ -317,17 +336,18 @@ class RobotHello(Message):
         _set(self, "terrain", frozenset(terrain))
 
     @classmethod
-    def from_spec(cls, spec, cell: Coord | None = None) -> RobotHello:
+    def from_spec(cls, spec, cell: Coord | None = None, instance: str | None = None) -> RobotHello:
         return cls(spec.id, spec.start, spec.start if cell is None else cell, spec.radius, spec.speed,
-                   spec.connectivity, spec.terrain)
+                   spec.connectivity, spec.terrain, instance)
 
     def spec(self):
         from .graphs import RobotSpec   # graphs pulls in scipy/networkx; submitters never need it
         return RobotSpec(self.robot_id, self.start, self.radius, self.speed, self.connectivity, self.terrain)
 
     def _fields(self) -> dict[str, Any]:
-        return {"id": self.robot_id, "start": list(self.start), "cell": list(self.cell), "radius": self.radius,
-                "speed": self.speed, "connectivity": self.connectivity, "terrain": "".join(sorted(self.terrain))}
+        return _with_instance({"id": self.robot_id, "start": list(self.start), "cell": list(self.cell),
+                               "radius": self.radius, "speed": self.speed, "connectivity": self.connectivity,
+                               "terrain": "".join(sorted(self.terrain))}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> RobotHello:
@@ -335,7 +355,8 @@ class RobotHello(Message):
         if not isinstance(terrain, str):
             raise ProtocolError("terrain must be a string of terrain letters")
         return cls(body.required("id"), body.required("start"), body.required("cell"), body.optional("radius", 0.3),
-                   body.optional("speed", 1), body.optional("connectivity", 4), frozenset(terrain))
+                   body.optional("speed", 1), body.optional("connectivity", 4), frozenset(terrain),
+                   body.optional("instance"))
 
 
 @dataclass(frozen=True)
@@ -345,9 +366,11 @@ class CostQuery(Message):
     TYPE: ClassVar[str] = "cost_request"
 
     request: CostRequest
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         from .cost_source import CostRequest   # cost generation pulls in scipy: only the cost path pays
+        _set(self, "instance", _instance(self.instance))
         request = self.request
         if not isinstance(request, CostRequest):
             raise ProtocolError(f"request must be a CostRequest, got {type(request).__name__}")
@@ -364,9 +387,10 @@ class CostQuery(Message):
 
     def _fields(self) -> dict[str, Any]:
         r = self.request
-        return {"round": r.round, "tasks": [list(c) for c in r.tasks], "occupied": [list(c) for c in r.occupied],
-                "starts": {rid: {"cell": list(s.cell), "standing": list(s.standing), "remaining": s.remaining_cost,
-                                 "modified": s.modified} for rid, s in r.starts.items()}}
+        return _with_instance({
+            "round": r.round, "tasks": [list(c) for c in r.tasks], "occupied": [list(c) for c in r.occupied],
+            "starts": {rid: {"cell": list(s.cell), "standing": list(s.standing), "remaining": s.remaining_cost,
+                             "modified": s.modified} for rid, s in r.starts.items()}}, self.instance)
 
     @classmethod
     def decode_for(cls, data: Any, robot_id: str) -> CostQuery:
@@ -401,7 +425,7 @@ class CostQuery(Message):
         request = CostRequest(round=_int(body.required("round"), "round"),
                               tasks=_cells(body.required("tasks"), "tasks", MAX_TASKS),
                               starts=starts, occupied=_cells(body.optional("occupied", []), "occupied"))
-        return cls(request)
+        return cls(request, body.optional("instance"))
 
 
 @dataclass(frozen=True, eq=False)
@@ -441,9 +465,11 @@ class Plan(Message):
     round: int
     start_t: int
     cells: tuple[Coord, ...]
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         _set(self, "robot_id", _chunk(self.robot_id, "robot_id"))
+        _set(self, "instance", _instance(self.instance))
         _set(self, "round", _int(self.round, "round"))
         _set(self, "start_t", _int(self.start_t, "start_t"))
         _set(self, "cells", _cells(self.cells, "cells"))
@@ -455,12 +481,13 @@ class Plan(Message):
         return self.cells[min(t - self.start_t, len(self.cells) - 1)]
 
     def _fields(self) -> dict[str, Any]:
-        return {"id": self.robot_id, "round": self.round, "start_t": self.start_t,
-                "cells": [list(c) for c in self.cells]}
+        return _with_instance({"id": self.robot_id, "round": self.round, "start_t": self.start_t,
+                               "cells": [list(c) for c in self.cells]}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> Plan:
-        return cls(body.required("id"), body.required("round"), body.required("start_t"), body.required("cells"))
+        return cls(body.required("id"), body.required("round"), body.required("start_t"), body.required("cells"),
+                   body.optional("instance"))
 
 
 @dataclass(frozen=True)
@@ -470,16 +497,18 @@ class ClockTick(Message):
     TYPE: ClassVar[str] = "clock"
 
     t: int
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         _set(self, "t", _int(self.t, "t"))
+        _set(self, "instance", _instance(self.instance))
 
     def _fields(self) -> dict[str, Any]:
-        return {"t": self.t}
+        return _with_instance({"t": self.t}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> ClockTick:
-        return cls(body.required("t"))
+        return cls(body.required("t"), body.optional("instance"))
 
 
 @dataclass(frozen=True)
@@ -491,18 +520,20 @@ class RobotState(Message):
     robot_id: str
     t: int
     cell: Coord
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         _set(self, "robot_id", _chunk(self.robot_id, "robot_id"))
         _set(self, "t", _int(self.t, "t"))
         _set(self, "cell", _cell(self.cell, "cell"))
+        _set(self, "instance", _instance(self.instance))
 
     def _fields(self) -> dict[str, Any]:
-        return {"id": self.robot_id, "t": self.t, "cell": list(self.cell)}
+        return _with_instance({"id": self.robot_id, "t": self.t, "cell": list(self.cell)}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> RobotState:
-        return cls(body.required("id"), body.required("t"), body.required("cell"))
+        return cls(body.required("id"), body.required("t"), body.required("cell"), body.optional("instance"))
 
 
 @dataclass(frozen=True)
@@ -513,17 +544,19 @@ class OccupiedCells(Message):
 
     t: int
     cells: tuple[Coord, ...]
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         _set(self, "t", _int(self.t, "t"))
         _set(self, "cells", tuple(sorted(set(_cells(self.cells, "cells")))))
+        _set(self, "instance", _instance(self.instance))
 
     def _fields(self) -> dict[str, Any]:
-        return {"t": self.t, "cells": [list(c) for c in self.cells]}
+        return _with_instance({"t": self.t, "cells": [list(c) for c in self.cells]}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> OccupiedCells:
-        return cls(body.required("t"), body.required("cells"))
+        return cls(body.required("t"), body.required("cells"), body.optional("instance"))
 
 
 # -- tasks -----------------------------------------------------------------------------------------
@@ -533,6 +566,7 @@ class TaskSubmit(Message):
 
     TYPE: ClassVar[str] = "task_submit"
     ACCEPTS_JSON: ClassVar[bool] = True
+    LENIENT: ClassVar[bool] = True
 
     x: int
     y: int
@@ -562,6 +596,7 @@ class TaskReply(Message):
 
     TYPE: ClassVar[str] = "task_reply"
     ACCEPTS_JSON: ClassVar[bool] = True
+    LENIENT: ClassVar[bool] = True
 
     status: str
     task_id: str | None = None
@@ -683,22 +718,27 @@ class MissionStatus(Message):
 
 @dataclass(frozen=True)
 class Shutdown(Message):
-    """Every agent of the mission exits (on ``control``)."""
+    """Every agent of the mission run ``instance`` exits (on ``control``).
+
+    Strict: ``v`` and ``type`` are required even in JSON (any map must not read
+    as a shutdown), and an agent only obeys one that names its own instance."""
 
     TYPE: ClassVar[str] = "shutdown"
     ACCEPTS_JSON: ClassVar[bool] = True
 
     reason: str = "mission over"
+    instance: str | None = None
 
     def __post_init__(self) -> None:
         _set(self, "reason", _text(self.reason, "reason"))
+        _set(self, "instance", _instance(self.instance))
 
     def _fields(self) -> dict[str, Any]:
-        return {"reason": self.reason}
+        return _with_instance({"reason": self.reason}, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> Shutdown:
-        return cls(body.optional("reason", "mission over"))
+        return cls(body.optional("reason", "mission over"), body.optional("instance"))
 
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = {cls.TYPE: cls for cls in (

@@ -5,11 +5,12 @@ import time
 
 import numpy as np
 import pytest
+import zenoh
 
-from agents.robot import RobotAgent
+from agents.robot import MAX_CLOCK_JUMP, MAX_ROUNDS_PER_TICK, ROUND_SLACK_TICKS, RobotAgent
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
 from tsotan_dist.graphs import RobotGraph, RobotSpec
-from tsotan_dist.protocol import OccupiedCells, Plan, RobotHello, RobotState
+from tsotan_dist.protocol import JSON, MSGPACK, OccupiedCells, Plan, RobotHello, RobotState, Shutdown
 from tsotan_dist.transport.liveliness import Presence
 from tsotan_dist.transport.mission_bus import CoordinatorBus
 from tsotan_dist.transport.sessions import hub_config, open_session
@@ -55,6 +56,45 @@ def test_step_follows_the_plan_and_ignores_older_plans_and_repeated_ticks():
     assert agent.step(5).cell == (2, 0)   # past the plan's end: stays on its last cell
 
 
+def test_a_tick_far_ahead_is_held_until_the_next_tick_confirms_it():
+    agent = _agent()
+    assert agent.step(1).t == 1
+    assert agent.step(2**40) is None and agent.t == 1          # a forged jump freezes nothing
+    assert agent.step(2).t == 2                                 # the real clock goes on and drops it
+    assert agent.step(2**40 + 1) is None and agent.t == 2       # a single far tick again: still held
+    jump = 2 + MAX_CLOCK_JUMP
+    assert agent.step(jump).t == jump                           # close enough: taken at once
+    # A robot that missed many ticks (it hung): the far tick is taken once the next one follows it.
+    assert agent.step(jump + 100) is None
+    assert agent.step(jump + 101).t == jump + 101
+
+
+def test_a_tick_that_goes_back_is_ignored():
+    agent = _agent()
+    agent.step(1)
+    agent.step(2)
+    assert agent.step(1) is None and agent.t == 2
+
+
+def test_a_plan_round_far_ahead_of_the_last_is_ignored_and_real_plans_still_count():
+    agent = _agent()
+    assert not agent.take_plan(Plan("r0", 2**40, 1, [(0, 1)]))
+    assert agent.take_plan(Plan("r0", 3, 1, [(1, 0), (2, 0)]))
+    agent.step(1)
+    assert not agent.take_plan(Plan("r0", 3 + MAX_ROUNDS_PER_TICK * (1 + ROUND_SLACK_TICKS) + 1, 1, [(0, 1)]))
+    assert agent.take_plan(Plan("r0", 3 + MAX_ROUNDS_PER_TICK * (1 + ROUND_SLACK_TICKS), 1, [(1, 0), (2, 0)]))
+    assert agent.step(2).cell == (2, 0)
+
+
+def test_an_agent_binds_to_the_first_run_and_ignores_others_and_unnamed_ones():
+    agent = _agent()
+    assert not agent.ours(None)
+    assert not agent.ours("run-b", bind=False) and agent.instance is None   # a shutdown never binds
+    assert agent.ours("run-a") and agent.instance == "run-a"
+    assert not agent.ours("run-b") and not agent.ours(None) and agent.ours("run-a")
+    assert RobotAgent(RobotSpec("r0", (0, 0)), TINY, "run-c").ours("run-c", bind=False)
+
+
 def test_a_planned_obstacle_is_not_entered():
     agent = _agent()
     agent.take_plan(Plan("r0", 1, 1, [(1, 1)]))
@@ -80,18 +120,26 @@ def _wait(condition, timeout=5.0):
 @pytest.mark.timeout(30)
 def test_agent_process_says_hello_follows_ticks_and_exits_on_shutdown(hub, keys, spawn_agent):
     hellos = []
-    bus = CoordinatorBus(hub, keys, on_hello=hellos.append)
+    bus = CoordinatorBus(hub, keys, instance="run-a", on_hello=hellos.append)
     presence = Presence(hub, keys)
     process = spawn_agent(RobotSpec("r0", (0, 0), speed=2))
     assert presence.wait_for(["r0"], 15), process.stderr.read() if process.poll() is not None else ""
     assert _wait(lambda: hellos)
-    assert hellos[0] == RobotHello("r0", (0, 0), (0, 0), 0.3, 2, 4, frozenset())
+    assert hellos[0] == RobotHello("r0", (0, 0), (0, 0), 0.3, 2, 4, frozenset())   # not bound to a run yet
     assert bus.fetch_hellos()["r0"] == hellos[0]
     bus.publish_plan(Plan("r0", 1, 1, [(2, 0), (4, 0)]))
     bus.tick(1)
     bus.tick(2)
     states = bus.wait_states(2, ["r0"], 5)
-    assert states["r0"] == RobotState("r0", 2, (4, 0))
+    assert states["r0"] == RobotState("r0", 2, (4, 0), "run-a")
+    assert bus.fetch_hellos()["r0"].instance == "run-a"
+    # Anything on control that is not exactly a shutdown of this run is ignored.
+    for payload, encoding in ((b"{}", JSON), (b'{"x":3,"y":4}', JSON), (b"\x81\xa3foo\x01", MSGPACK),
+                              (Shutdown("forged").encode(), MSGPACK), (Shutdown("forged", "run-b").encode(), MSGPACK),
+                              (Shutdown("forged", "run-b").encode(JSON), JSON)):
+        hub.put(keys.control, payload, encoding=zenoh.Encoding(encoding))
+    bus.tick(3)
+    assert bus.wait_states(3, ["r0"], 5)["r0"].t == 3 and process.poll() is None
     began = time.monotonic()
     bus.shutdown("test over")
     assert process.wait(5) == 0

@@ -20,6 +20,7 @@ from tsotan_dist.transport.mission_bus import CoordinatorBus
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(60)]
 
+RUN = "run-a"   # the mission run the coordinator side names; the agents bind to it
 GENERATOR = {"family": "random", "width": 30, "height": 30, "obstacle_density": 0.2, "seed": 3}
 
 
@@ -42,7 +43,7 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
     starts = {"r0": RouteStart(specs[0].start), "r1": RouteStart(tasks[0], 4.0, True, standing=specs[1].start),
               "r2": RouteStart(specs[2].start)}
     request = CostRequest(3, tasks[1:], starts, occupied=[free[5], free[6]])
-    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0)
+    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
     local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs}).gather(request)
     gathered = source.gather(request)
     assert sorted(gathered) == ["r0", "r1", "r2"]
@@ -74,14 +75,14 @@ def test_agent_applies_an_occupied_broadcast_to_its_next_matrix(hub, keys, spawn
     presence = Presence(hub, keys)
     spawn_agent(RobotSpec("r0", (0, 0)))
     assert presence.wait_for(["r0"], 15)
-    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0)
+    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
     request = CostRequest(1, [(9, 0)], {"r0": RouteStart((0, 0))})
     assert source.gather(request)["r0"][0, 1] == 9
-    CoordinatorBus(hub, keys).publish_occupied(2, [(5, 0)])
+    CoordinatorBus(hub, keys, instance=RUN).publish_occupied(2, [(5, 0)])
     # Published before the query, on the same link: the agent has applied it when it answers.
     detour = source.gather(CostRequest(2, [(9, 0)], {"r0": RouteStart((0, 0))}))["r0"][0, 1]
     assert detour == 17   # down the left side, along the bottom, up the right side
-    CoordinatorBus(hub, keys).publish_occupied(3, [])
+    CoordinatorBus(hub, keys, instance=RUN).publish_occupied(3, [])
     assert source.gather(CostRequest(3, [(9, 0)], {"r0": RouteStart((0, 0))}))["r0"][0, 1] == 9
 
 
@@ -106,7 +107,7 @@ def test_bad_replies_are_dropped_with_a_reason(hub, client, keys):
     entities = [fake("r0", "r0", side=5), fake("r1", "r1", round_shift=1), fake("r2", "r9"), fake("r3", "r3")]
     _declared(hub, client, keys)
     starts = {r: RouteStart((0, 0)) for r in ("r0", "r1", "r2", "r3")}
-    source = ZenohCostSource(hub, keys, timeout_s=2.0)
+    source = ZenohCostSource(hub, keys, timeout_s=2.0, instance=RUN)
     gathered = source.gather(CostRequest(8, [(1, 0), (2, 0)], starts))
     assert sorted(gathered) == ["r3"]
     reasons = " | ".join(source.last_report.rejected)
@@ -124,7 +125,7 @@ async def test_gather_async_does_not_block_the_loop(hub, client, keys):
             query.reply(keys.agent_cost("r0"), CostReply("r0", request.round, np.zeros((2, 2))).encode())
     client.declare_queryable(keys.agent_cost("r0"), slow)
     _declared(hub, client, keys)
-    source = ZenohCostSource(hub, keys, timeout_s=3.0)
+    source = ZenohCostSource(hub, keys, timeout_s=3.0, instance=RUN)
     ticks = 0
 
     async def count():
@@ -140,7 +141,7 @@ async def test_gather_async_does_not_block_the_loop(hub, client, keys):
 
 
 def test_no_live_robot_means_no_query(hub, keys):
-    source = ZenohCostSource(hub, keys, Presence(hub, keys), timeout_s=5.0)
+    source = ZenohCostSource(hub, keys, Presence(hub, keys), timeout_s=5.0, instance=RUN)
     began = time.monotonic()
     assert source.gather(CostRequest(1, [(1, 0)], {"r0": RouteStart((0, 0))})) == {}
     assert time.monotonic() - began < 1.0 and source.last_report.expected == frozenset()
@@ -161,7 +162,7 @@ def test_agents_on_a_movingai_map_answer_like_the_local_cost_source(hub, keys, p
     rng = np.random.default_rng(11)
     tasks = [free[i] for i in rng.choice(len(free), 20, replace=False)]
     request = CostRequest(1, tasks, {s.id: RouteStart(s.start) for s in specs})
-    gathered = ZenohCostSource(hub, keys, presence, timeout_s=5.0).gather(request)
+    gathered = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN).gather(request)
     local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs}).gather(request)
     assert gathered.keys() == local.keys() == {"r0", "r1"}
     assert all(np.array_equal(gathered[r], local[r]) for r in local)

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from tsotan_dist.cost_source import CostRequest, RouteStart
-from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, ClockTick,
+from tsotan_dist.protocol import (JSON, MSGPACK, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, ClockTick,
                                   CostQuery, CostReply, MissionStatus, OccupiedCells, Plan, ProtocolError,
                                   RobotHello, RobotState, Shutdown, TaskEvent, TaskReply, TaskSubmit, decode_message)
 
@@ -33,6 +33,10 @@ EXAMPLES = [
     MissionStatus(30, 4, 6, 1, 57.0, 41.0),
     MissionStatus(0, 0, 10, 0, math.inf, None),
     Shutdown("done"),
+    # ... and with the mission run's instance id
+    RobotHello("r0", (1, 2), (3, 4), instance="9f3a"), CostQuery(REQUEST, "9f3a"), Plan("r0", 3, 10, [(1, 1)], "9f3a"),
+    ClockTick(12, "9f3a"), RobotState("r2", 12, (4, 4), "9f3a"), OccupiedCells(5, [(3, 3)], "9f3a"),
+    Shutdown("done", "9f3a"),
 ]
 
 
@@ -63,9 +67,24 @@ def test_float32_matrix_is_accepted_and_widened():
 def test_outside_messages_accept_json_without_version_or_type():
     assert TaskSubmit.decode(b'{"x": 3, "y": 4, "id": "a1"}', JSON) == TaskSubmit(3, 4, "a1")
     assert TaskSubmit.decode(json.dumps({"v": 1, "x": 3, "y": 4}).encode(), JSON) == TaskSubmit(3, 4)
-    assert Shutdown.decode(b'{"reason": "stop"}', JSON) == Shutdown("stop")
     reply = TaskReply.accept("t1", (3, 4))
     assert TaskReply.decode(reply.encode(JSON), JSON) == reply
+
+
+@pytest.mark.parametrize("payload, encoding", [
+    (b'{"reason": "stop"}', JSON), (b"{}", JSON), (b'{"x": 3, "y": 4}', JSON), (msgpack.packb({"foo": 1}), MSGPACK),
+    (b'{"v": 1, "reason": "stop"}', JSON), (b'{"type": "shutdown"}', JSON)])
+def test_a_shutdown_must_say_it_is_one(payload, encoding):
+    with pytest.raises(ProtocolError):
+        Shutdown.decode(payload, encoding)
+
+
+def test_a_shutdown_may_be_json_and_names_its_mission_run():
+    assert Shutdown.decode(b'{"v": 1, "type": "shutdown", "reason": "stop", "instance": "ab12"}', JSON) == \
+        Shutdown("stop", "ab12")
+    assert Shutdown.decode(Shutdown("x", "ab12").encode()).instance == "ab12"
+    with pytest.raises(ProtocolError, match="instance"):
+        Shutdown.decode(b'{"v": 1, "type": "shutdown", "instance": "a/b"}', JSON)
 
 
 def _body(message) -> dict:

@@ -63,6 +63,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=int, default=1, help="moves per timestep (default 1)")
     parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8))
     parser.add_argument("--terrain", default="", help="extra terrain letters the robot may enter, e.g. SW")
+    parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
+                        "default: the first run that sends this robot a plan or a tick")
     parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     add_session_arguments(parser, connect_timeout_ms=2000)
 
@@ -87,11 +89,12 @@ def run(args: argparse.Namespace) -> int:
         check_chunk(args.mission, "--mission")
         spec = RobotSpec(check_chunk(args.id, "--id"), tuple(args.start), args.radius, args.speed,
                          args.connectivity, frozenset(args.terrain))
+        instance = None if args.instance is None else check_chunk(args.instance, "--instance")
     except (KeyNameError, ValueError) as error:
         raise UserError(str(error)) from None
     grid = load_grid(args)
     try:
-        config = AgentConfig(args.mission, spec, grid, endpoints(args), session_options(args))
+        config = AgentConfig(args.mission, spec, grid, endpoints(args), session_options(args), instance)
         return asyncio.run(run_agent(config))
     except ValueError as error:
         raise UserError(str(error)) from None

@@ -23,6 +23,8 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-config", metavar="ZENOH.json5",
                         help="a Zenoh JSON5 config for the hub (TLS, authentication, ...); --listen still applies")
     parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh lease: a hung robot is seen after about this long")
+    parser.add_argument("--instance", help="this mission run's id, as its agents are told (default: a random one; "
+                        "--resume keeps the journaled run's)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,14 +56,14 @@ def agent_map_source(spec: MissionSpec) -> dict:
                           "obstacle_density": spec.map.obstacle_density, "seed": spec.map.seed}}
 
 
-def agent_command_lines(spec: MissionSpec, setup, connect: str) -> list[str]:
+def agent_command_lines(spec: MissionSpec, setup, connect: str, instance: str | None = None) -> list[str]:
     import shlex
 
     from agents.robot import agent_command
 
     lines = []
     for robot in setup.robots:
-        command = agent_command(setup.name, robot, [connect], **agent_map_source(spec))
+        command = agent_command(setup.name, robot, [connect], instance=instance, **agent_map_source(spec))
         lines.append(shlex.join(["tsotan", "agent", *command[3:]]))
     return lines
 
@@ -81,11 +83,11 @@ def run(args: argparse.Namespace) -> int:
         journal = None if args.no_journal else (args.journal or default_journal_path(setup.name, args.out))
         options = CoordinatorOptions(listen=listen, agent_wait_s=args.agent_wait, progress=not args.quiet,
                                      session=SessionOptions(lease_ms=args.lease_ms, config_file=args.zenoh_config),
-                                     journal=journal, resume=args.resume)
+                                     journal=journal, resume=args.resume, instance=args.instance)
     except (ConfigError, KeyNameError, ValueError) as error:
         raise UserError(str(error)) from None
     if args.show_agents:
-        for line in agent_command_lines(spec, setup, f"tcp/{args.show_agents}"):
+        for line in agent_command_lines(spec, setup, f"tcp/{args.show_agents}", args.instance):
             print(line)
         return 0
     try:

@@ -175,9 +175,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(error)) from None
     listen = args.listen or [DEFAULT_LISTEN]
     out = args.out or Path("results") / f"{name}-seed{setup.seed}.json"
+    from coordinator.service import new_instance
+    instance = new_instance()   # this run's id: its agents act on nothing else (a restarted coordinator keeps it)
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
-                   "--agent-wait", str(args.agent_wait)]
+                   "--agent-wait", str(args.agent_wait), "--instance", instance]
     for endpoint in listen:
         coordinator += ["--listen", endpoint]
     if args.zenoh_config:
@@ -201,8 +203,9 @@ def run(args: argparse.Namespace) -> int:
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
-    agents = {robot.id: _spawn(agent_command(name, robot, connect, extra=["--lease-ms", str(args.lease_ms)],
-                                             **map_source), stdout=subprocess.DEVNULL) for robot in setup.robots}
+    agents = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance,
+                                             extra=["--lease-ms", str(args.lease_ms)], **map_source),
+                               stdout=subprocess.DEVNULL) for robot in setup.robots}
     injector.add_pids({robot_id: process.pid for robot_id, process in agents.items()})
     try:
         forwarded = False

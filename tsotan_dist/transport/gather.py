@@ -51,13 +51,14 @@ class ZenohCostSource:
     """A `CostSource` over Zenoh; `gather` blocks (use it from a worker thread), `gather_async` does not."""
 
     def __init__(self, session: zenoh.Session, keys: MissionKeys, presence: Presence | None = None,
-                 timeout_s: float = 1.0) -> None:
+                 timeout_s: float = 1.0, instance: str | None = None) -> None:
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
         self.session = session
         self.keys = keys
         self.presence = presence
         self.timeout_s = timeout_s
+        self.instance = instance          # the mission run: agents of another run do not answer
         self.last_report: GatherReport | None = None
 
     def expected(self, request: CostRequest) -> frozenset[str]:
@@ -71,7 +72,7 @@ class ZenohCostSource:
         matrices: dict[str, np.ndarray] = {}
         rejected: list[str] = []
         if expected:
-            replies = self.session.get(self.keys.all_costs, payload=CostQuery(request).encode(),
+            replies = self.session.get(self.keys.all_costs, payload=CostQuery(request, self.instance).encode(),
                                        encoding=zenoh.Encoding(MSGPACK), target=zenoh.QueryTarget.ALL,
                                        consolidation=zenoh.ConsolidationMode.NONE, timeout=self.timeout_s)
             for reply in replies:

@@ -5,6 +5,10 @@ and shutdown, all reliably (``CongestionControl.BLOCK``: the default DROP
 loses messages under load) and with one QoS, so an agent sees them in the
 order they were published. It collects the robots' state reports and hellos.
 
+Everything it publishes names the mission run's ``instance``; a hello or a
+state report of another run is dropped, and so is a report the optional
+``check`` finds impossible (a robot where it could not have got to).
+
 Callbacks (``on_state``, ``on_hello``) run on a thread of their own (one per
 subscription, not Zenoh's network thread): they may block, and must be
 thread-safe.
@@ -15,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Callable, Iterable
+from typing import Callable, Iterable, Protocol
 
 import zenoh
 
@@ -27,14 +31,23 @@ from ..protocol import (MSGPACK, ClockTick, Message, MissionStatus, OccupiedCell
 log = logging.getLogger(__name__)
 
 
+class StateCheck(Protocol):
+    def problem(self, state: RobotState, clock_t: int) -> str | None:
+        """Why this report cannot be true now that the clock is at ``clock_t`` (None: believe it)."""
+        ...
+
+
 class CoordinatorBus:
     """Publishers and state collection of one mission, on the coordinator's (hub) session."""
 
-    def __init__(self, session: zenoh.Session, keys: MissionKeys, *,
+    def __init__(self, session: zenoh.Session, keys: MissionKeys, *, instance: str | None = None,
                  on_state: Callable[[RobotState], None] | None = None,
-                 on_hello: Callable[[RobotHello], None] | None = None) -> None:
+                 on_hello: Callable[[RobotHello], None] | None = None, check: StateCheck | None = None) -> None:
         self.session = session
         self.keys = keys
+        self.instance = instance
+        self.check = check
+        self._clock_t = 0
         self.on_state = on_state
         self.on_hello = on_hello
         self._publishers: dict[str, zenoh.Publisher] = {}
@@ -56,13 +69,17 @@ class CoordinatorBus:
         publisher.put(message.encode())
 
     def publish_plan(self, plan: Plan) -> None:
+        """Publish a plan for this mission run (``plan.instance`` is set to the bus's)."""
+        plan = Plan(plan.robot_id, plan.round, plan.start_t, plan.cells, self.instance)
         self._put(self.keys.agent_plan(plan.robot_id), plan)
 
     def tick(self, t: int) -> None:
-        self._put(self.keys.clock, ClockTick(t))
+        with self._state_changed:
+            self._clock_t = max(self._clock_t, t)
+        self._put(self.keys.clock, ClockTick(t, self.instance))
 
     def publish_occupied(self, t: int, cells: Iterable[Coord]) -> None:
-        self._put(self.keys.occupied, OccupiedCells(t, tuple(cells)))
+        self._put(self.keys.occupied, OccupiedCells(t, tuple(cells), self.instance))
 
     def publish_event(self, event: TaskEvent) -> None:
         self._put(self.keys.tasks_events, event)
@@ -71,7 +88,7 @@ class CoordinatorBus:
         self._put(self.keys.status, status)
 
     def shutdown(self, reason: str = "mission over") -> None:
-        self._put(self.keys.control, Shutdown(reason))
+        self._put(self.keys.control, Shutdown(reason, self.instance))
 
     # -- collecting -----------------------------------------------------------------------
     def _decoded(self, sample: zenoh.Sample, kind: type[Message]) -> Message | None:
@@ -85,13 +102,24 @@ class CoordinatorBus:
         if self.keys.robot_of(sample.key_expr) != message.robot_id:
             log.warning("dropped %s from %s on %s", kind.TYPE, message.robot_id, sample.key_expr)
             return None
+        if not self._our_run(message):
+            log.warning("dropped %s from %s of mission run %s", kind.TYPE, message.robot_id, message.instance)
+            return None
         return message
+
+    def _our_run(self, message: RobotHello | RobotState) -> bool:
+        """A state report must name this run; a hello may name none (an agent not yet bound to a run)."""
+        if self.instance is None or message.instance == self.instance:
+            return True
+        return isinstance(message, RobotHello) and message.instance is None
 
     def _state(self, sample: zenoh.Sample) -> None:
         state = self._decoded(sample, RobotState)
         if state is None:
             return
         with self._state_changed:
+            if self.check is not None and self.check.problem(state, self._clock_t) is not None:
+                return
             self._states[state.robot_id] = state
             self._state_changed.notify_all()
         if self.on_state is not None:
@@ -133,7 +161,7 @@ class CoordinatorBus:
             except ProtocolError as error:
                 log.warning("dropped a hello on %s: %s", reply.ok.key_expr, error.reason)
                 continue
-            if self.keys.robot_of(reply.ok.key_expr) == hello.robot_id:
+            if self.keys.robot_of(reply.ok.key_expr) == hello.robot_id and self._our_run(hello):
                 hellos[hello.robot_id] = hello
         return hellos
 

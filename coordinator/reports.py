@@ -1,0 +1,66 @@
+"""Which state reports the coordinator believes: a robot cannot be where it could not have got to.
+
+A report is dropped (logged as something to investigate, never taken as a
+position) when it names a timestep the clock has not reached, an older one
+than the robot's last believed report, a cell off the map or not free for that
+robot, or a cell further from the last believed one than the robot's speed
+allows in the timesteps between. What is left is what a real robot could
+have done; only authentication tells a forged believable report from a real one.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+
+from tsotan_dist.coords import Coord
+from tsotan_dist.graphs import RobotSpec
+from tsotan_dist.maps import GridMap
+from tsotan_dist.protocol import RobotState
+
+log = logging.getLogger("coordinator")
+
+
+def moves_needed(a: Coord, b: Coord, connectivity: int) -> int:
+    """The fewest grid moves from a to b on an open grid (a lower bound on any real path)."""
+    dx, dy = abs(a[0] - b[0]), abs(a[1] - b[1])
+    return max(dx, dy) if connectivity == 8 else dx + dy
+
+
+class ReportCheck:
+    """The last believed (timestep, cell) of every robot, and the test a new report must pass."""
+
+    def __init__(self, grid: GridMap, robots: tuple[RobotSpec, ...]) -> None:
+        self.grid = grid
+        self.specs = {robot.id: robot for robot in robots}
+        self._believed: dict[str, tuple[int, Coord]] = {robot.id: (0, robot.start) for robot in robots}
+        self._lock = threading.Lock()
+        self.dropped = 0
+
+    def anchor(self, robot_id: str, t: int, cell: Coord) -> None:
+        """Where the robot is known to be at t (e.g. restored from a journal)."""
+        with self._lock:
+            self._believed[robot_id] = (t, cell)
+
+    def problem(self, state: RobotState, clock_t: int) -> str | None:
+        """Why ``state`` cannot be true (None: believable; it then becomes the reference)."""
+        spec = self.specs.get(state.robot_id)
+        if spec is None:
+            return "not a robot of this mission"
+        with self._lock:
+            last_t, last_cell = self._believed[state.robot_id]
+            if state.t > clock_t:
+                reason = f"timestep {state.t} is ahead of the clock ({clock_t})"
+            elif state.t < last_t:
+                reason = f"timestep {state.t} is older than its last report ({last_t})"
+            elif not (self.grid.in_bounds(state.cell) and self.grid.is_free(state.cell, spec.terrain)):
+                reason = f"cell {list(state.cell)} is not free for it"
+            elif moves_needed(last_cell, state.cell, spec.connectivity) > spec.speed * (state.t - last_t):
+                reason = (f"cell {list(state.cell)} at t={state.t} is out of reach from {list(last_cell)} "
+                          f"at t={last_t} (speed {spec.speed})")
+            else:
+                self._believed[state.robot_id] = (state.t, state.cell)
+                return None
+            self.dropped += 1
+        log.warning("robot %s: report ignored, to investigate: %s", state.robot_id, reason)
+        return reason

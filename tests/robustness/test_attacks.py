@@ -1,0 +1,120 @@
+"""Attacks from a plain Zenoh client on a launched mission's hub: each fails, the mission completes with every
+accepted task done and no robot lost.
+
+On an open hub (``--insecure``) the attacker may read the bus, so it forges with the run's real instance id
+and the current timestep; the message-level checks alone must stop the clock, plan, control and state
+attacks there.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+
+import msgpack
+import pytest
+import zenoh
+
+from tsotan_dist.keys import MissionKeys
+from tsotan_dist.protocol import JSON, MSGPACK, ClockTick, Plan, RobotState, Shutdown
+
+from launching import finish, mission_processes, wait_for_line
+from robustness_support import check_result, mission_toml
+
+pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
+
+BLOCK = dict(congestion_control=zenoh.CongestionControl.BLOCK)
+
+
+class Sniffer:
+    """What anyone on an open hub can read: the run's instance id and the clock."""
+
+    def __init__(self, session: zenoh.Session, keys: MissionKeys) -> None:
+        self.ticks: list[ClockTick] = []
+        self.states: list[RobotState] = []
+        session.declare_subscriber(keys.clock, lambda s: self.ticks.append(ClockTick.decode(s.payload.to_bytes())))
+        session.declare_subscriber(keys.all_states,
+                                   lambda s: self.states.append(RobotState.decode(s.payload.to_bytes())))
+
+    def wait_ticks(self, more: int, timeout: float = 20.0) -> ClockTick:
+        """The latest tick once `more` new ones came (the mission is still moving)."""
+        goal = len(self.ticks) + more
+        deadline = time.monotonic() + timeout
+        while len(self.ticks) < goal:
+            assert time.monotonic() < deadline, f"the clock stopped at {self.ticks[-1] if self.ticks else None}"
+            time.sleep(0.02)
+        return self.ticks[-1]
+
+    def wait_reports(self, after_t: int, robots: int, timeout: float = 20.0) -> None:
+        """Every robot reported a timestep after `after_t` (none is frozen)."""
+        deadline = time.monotonic() + timeout
+        while len({s.robot_id for s in self.states if s.t > after_t}) < robots:
+            assert time.monotonic() < deadline, f"robots stopped reporting after t={after_t}"
+            time.sleep(0.02)
+
+
+def attack_clock(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    session.put(keys.clock, msgpack.packb({"v": 1, "type": "clock", "t": 2**40}), **BLOCK)
+    session.put(keys.clock, ClockTick(2**40, now.instance).encode(), **BLOCK)
+    return now.t
+
+
+def attack_control(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    for payload, encoding in ((b"{}", JSON), (b'{"x":3,"y":4}', JSON), (msgpack.packb({"foo": 1}), MSGPACK),
+                              (Shutdown("forged").encode(), MSGPACK), (Shutdown("forged", "0000").encode(), MSGPACK)):
+        session.put(keys.control, payload, encoding=zenoh.Encoding(encoding), **BLOCK)
+    return now.t
+
+
+def attack_plan(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    session.put(keys.agent_plan("r0"), Plan("r0", 2**40, now.t + 1, ((0, 0),)).encode(), **BLOCK)
+    session.put(keys.agent_plan("r0"), Plan("r0", 2**40, now.t + 1, ((0, 0),), now.instance).encode(), **BLOCK)
+    return now.t
+
+
+def attack_state(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    last = next(s for s in reversed(sniffer.states) if s.robot_id == "r0")
+    far = (0, 0) if last.cell[0] + last.cell[1] > 8 else (13, 13)
+    for t in (now.t, now.t + 1):
+        session.put(keys.agent_state("r0"), RobotState("r0", t, far, now.instance).encode(), **BLOCK)
+    return now.t
+
+
+OPEN_HUB_ATTACKS = {"clock": attack_clock, "control": attack_control, "plan": attack_plan, "state": attack_state}
+
+
+def run_attacked_mission(launcher, tmp_path, endpoint, mission, attacks, *flags):
+    config = tmp_path / "mission.toml"
+    # Late queued tasks keep the mission going while it is attacked.
+    config.write_text(mission_toml(robots=3, initial=4, queued=3, probability=0.02, tick_s=0.05, seed=4))
+    out = tmp_path / "result.json"
+    process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out), *flags,
+                       stderr_to_file=True)
+    wait_for_line(process.stdout, "robots are up")
+    keys = MissionKeys(mission)
+    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
+    with open_session(client_config([endpoint], SessionOptions())) as session:
+        sniffer = Sniffer(session, keys)
+        for name, attack in attacks.items():
+            t = attack(session, keys, sniffer)
+            sniffer.wait_ticks(5)
+            sniffer.wait_reports(t + 2, robots=3)
+            assert process.poll() is None, f"the mission ended after the {name} attack"
+    _, stderr = finish(process, 120)
+    assert process.returncode == 0, stderr[-3000:]
+    result = json.loads(out.read_text())
+    assert result["completed"], result["stopped_reason"]
+    assert all(r["failed_at"] is None for r in result["robots"]), "a robot was lost"
+    assert all(t["status"] == "completed" for t in result["tasks"])
+    check_result(result)
+    assert mission_processes(mission) == []
+    return result, stderr
+
+
+def test_an_open_hub_still_stops_forged_clock_plan_control_and_state(launcher, tmp_path, endpoint, mission):
+    _, stderr = run_attacked_mission(launcher, tmp_path, endpoint, mission, OPEN_HUB_ATTACKS)
+    assert "report ignored, to investigate" in stderr
