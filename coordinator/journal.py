@@ -260,6 +260,11 @@ class Journal:
         with self._lock:
             return [t for (t,) in self._db.execute("SELECT t FROM resumes ORDER BY seq")]
 
+    def submissions(self) -> tuple[AcceptedTask, ...]:
+        """Every accepted submission journaled, in the order they were accepted."""
+        with self._lock:
+            return _submitted(self._db)
+
     def has_checkpoint(self) -> bool:
         """Whether the initial assignment (at least) was saved, so that `restore` has a policy to give."""
         with self._lock:
@@ -301,7 +306,7 @@ class Journal:
             steps = db.execute("SELECT t, cells, released, lost, back, plan_round FROM steps WHERE t > ? "
                                "ORDER BY t", (checkpoint_t,)).fetchall()
             last = db.execute("SELECT t, plan_round FROM steps ORDER BY t DESC LIMIT 1").fetchone()
-            submitted = db.execute("SELECT id, x, y FROM submissions ORDER BY rowid").fetchall()
+            submitted = _submitted(db)
             resumes = db.execute("SELECT COUNT(*) FROM resumes").fetchone()[0]
         policy.restore(state, paths, events, bounds)
         for t, cells, released, lost, back, _round in steps:
@@ -311,5 +316,9 @@ class Journal:
                 tuple(json.loads(lost)), {r: as_coord(c) for r, c in json.loads(back).items()}))
         self._events_written, self._bounds_written = state["events"], state["bounds"]
         self._path_written = {robot["id"]: robot["path_length"] for robot in state["robots"]}
-        pending = tuple(AcceptedTask(i, (x, y)) for i, x, y in submitted if i not in policy.tasks)
+        pending = tuple(task for task in submitted if task.task_id not in policy.tasks)
         return Restored(last[0], last[1], pending, resumes)
+
+
+def _submitted(db: sqlite3.Connection) -> tuple[AcceptedTask, ...]:
+    return tuple(AcceptedTask(i, (x, y)) for i, x, y in db.execute("SELECT id, x, y FROM submissions ORDER BY rowid"))

@@ -12,6 +12,7 @@ is sent, so the robots stand still.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -24,6 +25,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import zenoh
 
 from tsotan_dist.coords import Coord
 from tsotan_dist.graphs import RobotGraph
@@ -33,13 +35,16 @@ from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import Plan
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, Presence, SessionOptions, SubmissionService,
-                                   ZenohCostSource, hub_config, open_session)
+                                   ZenohCostSource, close_session, hub_config, open_guarded)
+from tsotan_dist.transport.sessions import zenoh_reason
 
 from .journal import Journal, JournalError, Restored
 from .reports import ReportCheck
 from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
+
+HUB_READY = "waiting for"   # in the line announcing that the hub listens (a launcher starts its agents then)
 
 
 class CoordinatorError(RuntimeError):
@@ -100,6 +105,7 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
     if options.instance is None:
         options = dataclasses.replace(options, instance=new_instance())
     journal = None
+    carried: tuple = ()   # tasks accepted by a run killed before its first checkpoint
     if options.journal is not None:
         resume = options.resume and Path(options.journal).is_file()
         if options.resume and not resume:
@@ -115,12 +121,16 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
             # The agents of the run being resumed only listen to its instance id.
             options = dataclasses.replace(options, instance=journal.instance or options.instance)
         if resume and not journal.has_checkpoint():
-            log.warning("the journal holds no checkpoint yet (no robot has moved): starting the mission over")
+            carried = journal.submissions()
+            log.warning("the journal holds no checkpoint yet (no robot has moved): starting the mission over, "
+                        "with the %d submitted tasks it had accepted", len(carried))
             journal.close()
             journal = Journal.create(options.journal, setup, options.instance)
+            for task in carried:
+                journal.record_submission(task)
             options = dataclasses.replace(options, resume=False)
     try:
-        result = _serve(setup, options, journal, announce)
+        result = _serve(setup, options, journal, announce, carried)
     finally:
         if journal is not None:
             journal.close()
@@ -131,9 +141,9 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
 
 
 def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | None,
-           announce: Callable[[str], None]) -> dict:
+           announce: Callable[[str], None], carried: tuple = ()) -> dict:
     keys = MissionKeys(setup.name)
-    with open_session(hub_config(options.listen, options.session)) as session:
+    with _hub(options) as session:
         presence = Presence(session, keys)
         reports = ReportCheck(setup.grid, setup.robots)
         bus = CoordinatorBus(session, keys, instance=options.instance, check=reports)
@@ -151,9 +161,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         if restored is not None:
             for task in policy.tasks.values():
                 submissions.reserve(task.id, task.cell)
-            for task in restored.pending:
-                submissions.reserve(task.task_id, task.cell)
-                submissions.accepted.put(task)
+        for task in (restored.pending if restored is not None else carried):
+            submissions.reserve(task.task_id, task.cell)
+            submissions.accepted.put(task)
         submissions.serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
                            step_timeout_s=options.step_timeout_s)
@@ -165,7 +175,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             journal.plan_round = lambda: world.plan_round
         previous = _install_signal_handlers(world)
         try:
-            announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): waiting for "
+            announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): {HUB_READY} "
                      f"{len(setup.robots)} robots (submit tasks with: tsotan submit --mission {setup.name} X Y)")
             resume = None
             if restored is None:
@@ -207,6 +217,19 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             bus.close()
             presence.close()
     return result
+
+
+@contextlib.contextmanager
+def _hub(options: CoordinatorOptions):
+    """The mission's hub session; an endpoint it cannot listen on is a one-line `CoordinatorError`."""
+    try:
+        session = open_guarded(hub_config(options.listen, options.session))
+    except zenoh.ZError as error:
+        raise CoordinatorError(f"cannot listen on {', '.join(options.listen)}: {zenoh_reason(error)}") from None
+    try:
+        yield session
+    finally:
+        close_session(session)
 
 
 def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, bus: CoordinatorBus,

@@ -19,6 +19,12 @@ Robot failure, as the world sees it:
   timestep after its failure: then it is connected and listening again, and
   the cell it reports is where it really stands.
 
+When every robot has failed, the world says so at once (the mission status
+names no robot alive), refuses every new submission with the reason
+``no robot alive``, slows the clock down to at most `NO_ROBOT_TICKS_PER_S`
+(it still ticks, so that a robot coming back can report and rejoin), and ends
+the mission once ``mission.no_robot_grace_s`` passed without one coming back.
+
 A cost request carries at most `MAX_TASKS` tasks, so the world admits a
 submission only while the open tasks, the accepted ones not yet taken in and
 the scheduled ones still to come stay below that; beyond, submissions are
@@ -48,6 +54,8 @@ from tsotan_dist.transport import CoordinatorBus, Presence, SubmissionService
 log = logging.getLogger("coordinator")
 
 PRESENCE_POLL_S = 0.01   # how often the wait for reports looks at who is still alive
+NO_ROBOT_TICKS_PER_S = 20   # the clock of a mission without a live robot (not racing to max_timesteps)
+NO_ROBOT = "no robot alive"
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
@@ -83,6 +91,8 @@ class ZenohWorld:
         self._open_tasks = 0                        # as of the last step, plus those taken in since
         self._admit_lock = threading.Lock()
         submissions.admission = self._admission
+        self.grace_s = setup.mission.no_robot_grace_s
+        self._nobody_since: float | None = None    # wall time at which the last robot was counted failed
 
     # -- World ------------------------------------------------------------------------------
     def releases(self, t: int) -> list[TaskRelease]:
@@ -106,6 +116,9 @@ class ZenohWorld:
             log.warning("robot %s %s at t=%d", robot_id,
                         "stopped reporting" if robot_id in alive else "lost its liveliness", t)
         self._silent -= set(lost)
+        if lost and not self._known_alive:
+            self._nobody_since = time.monotonic()
+            log.warning("t=%d: %s; the mission ends in %g s unless one rejoins", t, NO_ROBOT, self.grace_s)
         return lost
 
     def rejoins(self, t: int) -> dict[str, Coord]:
@@ -120,6 +133,8 @@ class ZenohWorld:
             del self._down_since[robot_id]
             cells[robot_id] = state.cell
             log.warning("robot %s is back at %s (t=%d)", robot_id, list(state.cell), t)
+        if cells:
+            self._nobody_since = None
         return cells
 
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
@@ -127,6 +142,8 @@ class ZenohWorld:
         self._record_refused(policy, t)
         with self._admit_lock:
             self._open_tasks = len(policy.open_tasks)
+        if self._nobody_since is not None and not self._nobody_waits():
+            return {}
         if self.tick_s > 0:
             now = time.monotonic()
             self._next_tick_at = max(self._next_tick_at or now, now - self.tick_s) + self.tick_s
@@ -147,6 +164,15 @@ class ZenohWorld:
                 log.warning("robot %s reports %s at t=%d, planned %s", robot_id, list(state.cell), t, list(target))
             cells[robot_id] = state.cell
         return cells
+
+    def _nobody_waits(self) -> bool:
+        """With every robot failed: one slow tick more, or False once the grace period is over (then
+        the mission stops)."""
+        if time.monotonic() - self._nobody_since >= self.grace_s:
+            self.request_stop(f"{NO_ROBOT} for {self.grace_s:g} s: every robot failed")
+            return False
+        time.sleep(max(0.0, 1.0 / NO_ROBOT_TICKS_PER_S - self.tick_s))
+        return True
 
     def more_tasks_expected(self, t: int) -> bool:
         # Only asked when no task is open: the mission ends unless tasks are still due.
@@ -215,12 +241,18 @@ class ZenohWorld:
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:
         snapshot = progress_snapshot(policy, t)
+        alive = len(policy.live_robots())
+        notice = None
+        if alive == 0:
+            notice = f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
         self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
-                                              snapshot["J"], snapshot["omega"]))
+                                              snapshot["J"], snapshot["omega"], alive, notice))
         return snapshot
 
     def _admission(self) -> str | None:
         """Called by the submission service (under its lock) before it accepts a task."""
+        if self._nobody_since is not None:
+            return NO_ROBOT
         with self._admit_lock:
             load = self._open_tasks + self.submissions.accepted.qsize() + len(self._schedule)
         if load >= MAX_TASKS:

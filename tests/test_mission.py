@@ -38,6 +38,14 @@ def test_explicit_robot_on_obstacle_is_rejected(tmp_path):
         build_mission(spec)
 
 
+def test_a_config_task_on_an_obstacle_is_bad_input(tmp_path):
+    (tmp_path / "t.map").write_text("type octile\nheight 1\nwidth 3\nmap\n.@S\n")
+    tasks = {"list": [{"cell": [2, 0]}, {"cell": [1, 0]}]}
+    spec = spec_from_dict({"map": {"file": "t.map"}, "robots": {"count": 1}, "tasks": tasks}, tmp_path)
+    with pytest.raises(ConfigError, match=r"task \[1, 0\] is on an obstacle"):
+        build_mission(spec)
+
+
 def test_fault_for_unknown_robot_is_rejected():
     spec = spec_from_dict({"robots": {"count": 2}, "faults": [{"robot": "r9", "t": 3}]})
     with pytest.raises(ConfigError, match="unknown robot"):

@@ -134,6 +134,7 @@ class MissionConfig:
     max_timesteps: int = 5000
     planning_costs_time: bool = False   # planning time halts the robots for ceil(runtime / step_s) timesteps
     step_s: float = 0.1                 # wall seconds per timestep charged for planning when planning_costs_time
+    no_robot_grace_s: float = 30.0      # distributed runs: with every robot failed, end after this long unless one rejoins
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and self.name != "", "mission.name must be a non-empty string")
@@ -141,6 +142,8 @@ class MissionConfig:
         _check(_integer(self.max_timesteps) and self.max_timesteps >= 1, "mission.max_timesteps must be an integer >= 1")
         _check(isinstance(self.planning_costs_time, bool), "mission.planning_costs_time must be true or false")
         _check(_number(self.step_s) and self.step_s > 0, f"mission.step_s must be > 0, got {self.step_s!r}")
+        _check(_number(self.no_robot_grace_s) and self.no_robot_grace_s >= 0,
+               f"mission.no_robot_grace_s must be >= 0, got {self.no_robot_grace_s!r}")
 
 
 @dataclass(frozen=True)

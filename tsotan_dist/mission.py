@@ -14,7 +14,7 @@ from .config import ConfigError, Failure, MissionConfig, MissionSpec, TsotanPara
 from .coords import Coord
 from .generators import generate
 from .graphs import RobotSpec
-from .maps import GridMap, MapError, read_map
+from .maps import TERRAIN, GridMap, MapError, read_map
 
 
 @dataclass(frozen=True)
@@ -108,6 +108,9 @@ def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
         for index, item in enumerate(tasks.list):
             if not grid.in_bounds(item.cell):
                 raise ConfigError(f"task {list(item.cell)} is outside the {grid.width}x{grid.height} map")
+            if not grid.is_free(item.cell, TERRAIN):
+                # Bad input, as the contract says (a submission on an obstacle is rejected on the bus instead).
+                raise ConfigError(f"task {list(item.cell)} is on an obstacle")
             releases.append(TaskRelease(item.id or f"t{index}", item.cell, item.release))
     else:
         free = grid.free_cells()

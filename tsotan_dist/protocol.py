@@ -697,6 +697,8 @@ class MissionStatus(Message):
     rejected: int
     assignment_makespan: float | None = None   # J of the current assignment (inf: a task is unreachable)
     omega: float | None = None                 # the tracked lower bound Ω
+    robots_alive: int | None = None            # robots the coordinator counts as alive
+    notice: str | None = None                  # something a display must show, e.g. "no robot alive: ..."
 
     def __post_init__(self) -> None:
         _set(self, "t", _int(self.t, "t"))
@@ -705,15 +707,25 @@ class MissionStatus(Message):
         for name in ("assignment_makespan", "omega"):
             if getattr(self, name) is not None:
                 _set(self, name, _float(getattr(self, name), name, allow_inf=True))
+        if self.robots_alive is not None:
+            _set(self, "robots_alive", _int(self.robots_alive, "robots_alive", 0, MAX_ROBOTS))
+        if self.notice is not None:
+            _set(self, "notice", _text(self.notice, "notice"))
 
     def _fields(self) -> dict[str, Any]:
-        return {"t": self.t, "done": self.done, "pending": self.pending, "rejected": self.rejected,
-                "assignment_makespan": self.assignment_makespan, "omega": self.omega}
+        out = {"t": self.t, "done": self.done, "pending": self.pending, "rejected": self.rejected,
+               "assignment_makespan": self.assignment_makespan, "omega": self.omega}
+        if self.robots_alive is not None:
+            out["robots_alive"] = self.robots_alive
+        if self.notice is not None:
+            out["notice"] = self.notice
+        return out
 
     @classmethod
     def _from_body(cls, body: _Body) -> MissionStatus:
         return cls(body.required("t"), body.required("done"), body.required("pending"), body.required("rejected"),
-                   body.optional("assignment_makespan"), body.optional("omega"))
+                   body.optional("assignment_makespan"), body.optional("omega"), body.optional("robots_alive"),
+                   body.optional("notice"))
 
 
 @dataclass(frozen=True)

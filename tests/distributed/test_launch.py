@@ -70,3 +70,4 @@ def test_outside_tasks_are_accepted_or_rejected(launcher, endpoint, mission, sma
     result = json.loads(out.read_text())
     task = next(t for t in result["tasks"] if t["id"] == "ext-free")
     assert task["status"] == "completed" and task["cell"] == list(free)
+

@@ -1,6 +1,7 @@
 """Robots killed (SIGKILL) or hung (SIGSTOP) mid-mission by `tsotan launch --kill/--hang/--resume` and [[faults]]."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -95,3 +96,81 @@ def test_unknown_robot_in_config_faults_is_a_one_line_error(launcher, tmp_path, 
     process = launcher("launch", str(path), "--listen", endpoint, "--mission", mission)
     _, stderr = finish(process, 30)
     assert process.returncode == 2 and "r7" in stderr and len(stderr.strip().splitlines()) == 1, stderr
+
+
+def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_after_the_grace(
+        launcher, tmp_path, endpoint, mission):
+    from tsotan_dist.protocol import MissionStatus
+    from tsotan_dist.transport.load import submit_concurrently
+    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
+    from launching import wait_for_line
+
+    grace = 3
+    config = mission_toml(robots=2, initial=4, queued=8, probability=0.05, tick_s=0.05,
+                          faults=[("r0", 3, "kill"), ("r1", 4, "kill")])
+    path = tmp_path / "mission.toml"
+    path.write_text(config.replace("[tsotan]", f"no_robot_grace_s = {grace}\n[tsotan]"))
+    out = tmp_path / "result.json"
+    process = launcher("launch", str(path), "--listen", endpoint, "--mission", mission, "--out", str(out),
+                       stderr_to_file=True)
+    wait_for_line(process.stdout, "robots are up")
+    notices = []
+    with open_session(client_config([endpoint], SessionOptions())) as session:
+        session.declare_subscriber(f"tsotan/{mission}/status", lambda s: notices.append(
+            (time.monotonic(), MissionStatus.decode(s.payload.to_bytes()))))
+        deadline = time.monotonic() + 30
+        while not any(status.notice for _, status in notices):
+            assert time.monotonic() < deadline and process.poll() is None, "no status said that no robot is alive"
+            time.sleep(0.02)
+        said_at, status = next((at, s) for at, s in notices if s.notice)
+        assert status.robots_alive == 0 and "no robot alive" in status.notice
+        [late] = submit_concurrently(endpoint, mission, [(0, 0)], submitters=1, id_prefix="late")
+    assert late.reply is not None and not late.reply.accepted and late.reply.reason == "no robot alive"
+    _, stderr = finish(process, 60)
+    ended_after = time.monotonic() - said_at
+    assert process.returncode == 1, stderr[-2000:]
+    result = json.loads(out.read_text())
+    assert not result["completed"] and "no robot alive" in result["stopped_reason"]
+    assert grace - 0.5 <= ended_after <= grace + 5, ended_after
+    print(f"every robot failed: the mission ended {ended_after:.2f} s after the status said so (grace {grace} s)")
+    assert mission_processes(mission) == []
+
+
+def _free_port() -> int:
+    import socket
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def test_an_unusable_endpoint_is_a_one_line_error(launcher, mission, tmp_path):
+    config = tmp_path / "mission.toml"
+    config.write_text(mission_toml(robots=2))
+    process = launcher("launch", str(config), "--listen", "tcp/127.0.0.1:99999", "--mission", mission)
+    _, stderr = process.communicate(timeout=30)
+    assert process.returncode == 2 and len(stderr.strip().splitlines()) == 1 and "99999" in stderr, stderr
+    assert mission_processes(mission) == []
+
+
+@pytest.mark.parametrize("same_name", [True, False])
+def test_a_second_mission_on_a_taken_port_leaves_the_first_alone(launcher, mission, tmp_path, same_name):
+    from launching import wait_for_line
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    config = tmp_path / "mission.toml"
+    config.write_text(mission_toml(robots=3, initial=4, queued=2, probability=0.2, tick_s=0.8))
+    out = tmp_path / "first.json"
+    first = launcher("launch", str(config), "--listen", endpoint, "--mission", mission,
+                     "--out", str(out))
+    wait_for_line(first.stdout, "robots are up")
+    second = launcher("launch", str(config), "--listen", endpoint, "--mission",
+                      mission if same_name else f"{mission}-b", "--out", str(tmp_path / "second.json"))
+    _, stderr = second.communicate(timeout=60)
+    assert second.returncode == 2, (first.poll(), stderr)
+    assert len(stderr.strip().splitlines()) == 1 and "already in use" in stderr, stderr
+    assert first.poll() is None, "the first mission was over before the second was tried"
+    first.communicate(timeout=120)
+    result = json.loads(out.read_text())
+    assert first.returncode == 0 and result["completed"]
+    assert all(r["failed_at"] is None for r in result["robots"])
+    check_result(result)
+    assert mission_processes(mission) == []

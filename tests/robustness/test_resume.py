@@ -274,3 +274,31 @@ def test_the_command_line_refuses_a_journal_it_cannot_resume(tmp_path, capsys):
     assert cli_main(["coordinator", "--journal", str(tmp_path / "j.sqlite"), "--resume", "--quiet"]) == 2
     error = capsys.readouterr().err
     assert "not for this config and seed" in error and len(error.strip().splitlines()) == 1
+
+
+@pytest.mark.zenoh
+def test_tasks_accepted_before_the_first_checkpoint_survive_a_kill(launcher, endpoint, mission, tmp_path):
+    config = tmp_path / "mission.toml"
+    config.write_text(mission_toml(robots=2, initial=2, queued=1, probability=0.3, tick_s=0.02))
+    setup = build_mission(load_config(config))
+    out, journal = tmp_path / "result.json", tmp_path / "mission.journal.sqlite"
+    coordinator = ["coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
+                   "--journal", str(journal), "--agent-wait", "30"]
+    first = launcher(*coordinator)
+    wait_for_line(first.stdout, "waiting for")                 # no robot yet: nothing checkpointed
+    early = setup.grid.free_cells()[-1]
+    submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", "early-1", *map(str, early))
+    assert json.loads(submit.communicate(timeout=30)[0])["status"] == "accepted"
+    first.send_signal(signal.SIGKILL)
+    first.communicate(timeout=10)
+    second = launcher(*coordinator, "--resume")
+    wait_for_line(second.stdout, "waiting for")
+    for robot in setup.robots:
+        launcher("agent", *agent_command(mission, robot, [endpoint], generator={
+            "family": "random", "width": 14, "height": 14, "obstacle_density": 0.15, "seed": 2})[3:])
+    stdout, stderr = second.communicate(timeout=60)
+    assert second.returncode == 0, stderr
+    result = json.loads(out.read_text())
+    task = next(t for t in result["tasks"] if t["id"] == "early-1")
+    assert result["completed"] and task["status"] == "completed" and task["cell"] == list(early)
+    check_result(result, {"early-1"})

@@ -7,6 +7,11 @@ result and tells the agents to shut down); each child also gets SIGTERM if the
 launcher dies, so nothing is left behind. A coordinator killed by a signal is
 started again with ``--resume``: it continues the mission from its journal.
 
+Agents are started only once the coordinator said that its hub listens (its
+stdout is relayed line by line): a coordinator that cannot start (its port is
+taken, say by another mission's hub) leaves no agents behind to join the
+wrong hub, and the launcher exits with the coordinator's one-line error.
+
 Faults (``--kill``, ``--hang``, ``--resume`` and the config's ``[[faults]]``)
 are injected by the launcher: once the coordinator listens, it opens a Zenoh
 client session of its own and listens to the mission ``clock``, and only then
@@ -28,6 +33,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -91,6 +97,26 @@ def _spawn(command: list[str], **kwargs) -> subprocess.Popen:
     return subprocess.Popen(command, start_new_session=True, preexec_fn=_die_with_parent, **kwargs)
 
 
+class StdoutRelay:
+    """Echoes a child's stdout line by line, and notes when a given line has gone by."""
+
+    def __init__(self, process: subprocess.Popen, ready_words: str) -> None:
+        self.ready = threading.Event()
+        self._thread = threading.Thread(target=self._relay, args=(process.stdout, ready_words),
+                                        name="coordinator-stdout", daemon=True)
+        self._thread.start()
+
+    def _relay(self, stream, ready_words: str) -> None:
+        for line in stream:
+            sys.stdout.write(line)
+            sys.stdout.flush()
+            if ready_words in line:
+                self.ready.set()
+
+    def join(self, timeout: float) -> None:
+        self._thread.join(timeout)
+
+
 def _stop_all(processes: list[subprocess.Popen], grace_s: float) -> None:
     deadline = time.monotonic() + grace_s
     for process in processes:
@@ -109,8 +135,10 @@ def _stop_all(processes: list[subprocess.Popen], grace_s: float) -> None:
 class ClockWatcher:
     """The launcher's own Zenoh client: it hears the mission clock and feeds the fault injector."""
 
-    def __init__(self, endpoint: str, keys: MissionKeys, injector: FaultInjector, lease_ms: int) -> None:
+    def __init__(self, endpoint: str, keys: MissionKeys, injector: FaultInjector, lease_ms: int,
+                 instance: str) -> None:
         self.endpoint = endpoint
+        self.instance = instance
         self.keys = keys
         self.injector = injector
         self.lease_ms = lease_ms
@@ -134,7 +162,8 @@ class ClockWatcher:
                 tick = ClockTick.decode(sample.payload.to_bytes(), sample.encoding)
             except ProtocolError:
                 return
-            self.injector.on_tick(tick.t)
+            if tick.instance == self.instance:   # only this run's clock (a forged or foreign tick injects nothing)
+                self.injector.on_tick(tick.t)
 
         # Straight on Zenoh's thread: a signal is quick to send, and no Python thread is left behind.
         self.session.declare_subscriber(self.keys.clock, zenoh.handlers.Callback(on_clock, indirect=False))
@@ -165,6 +194,8 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 
 def run(args: argparse.Namespace) -> int:
     from agents.robot import agent_command
+    from coordinator.service import HUB_READY, new_instance
+    from ..transport.sessions import check_endpoints
 
     spec = load_spec(args.config)
     try:
@@ -173,9 +204,11 @@ def run(args: argparse.Namespace) -> int:
         injections = mission_injections(args, setup)
     except (ConfigError, KeyNameError, FaultSpecError) as error:
         raise UserError(str(error)) from None
-    listen = args.listen or [DEFAULT_LISTEN]
+    try:
+        listen = check_endpoints(args.listen or [DEFAULT_LISTEN], "--listen")
+    except ValueError as error:
+        raise UserError(str(error)) from None
     out = args.out or Path("results") / f"{name}-seed{setup.seed}.json"
-    from coordinator.service import new_instance
     instance = new_instance()   # this run's id: its agents act on nothing else (a restarted coordinator keeps it)
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
@@ -195,11 +228,22 @@ def run(args: argparse.Namespace) -> int:
         stopping["signal"] = signum
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    hub = _spawn(coordinator)
+    hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
+    relay = StdoutRelay(hub, HUB_READY)
+    while hub.poll() is None and stopping["signal"] is None and not relay.ready.wait(0.05):
+        pass
+    if not relay.ready.is_set():
+        # It never listened (its one-line error is on stderr already), or we were stopped first.
+        _stop_all([hub], SHUTDOWN_GRACE_S)
+        relay.join(1.0)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        return hub.returncode if hub.returncode not in (None, 0) else 1
     pids: dict[str, int] = {}
     injector = FaultInjector(injections, pids,
                              report=lambda line: print(f"tsotan launch: {line}", file=sys.stderr, flush=True))
-    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms) if injections else None
+    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms, instance) \
+        if injections else None
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
@@ -225,13 +269,15 @@ def run(args: argparse.Namespace) -> int:
             restarts += 1
             print(f"tsotan launch: the coordinator died ({signal.Signals(-hub.returncode).name}); "
                   f"restarting it with --resume ({restarts}/{COORDINATOR_RESTARTS})", file=sys.stderr, flush=True)
-            hub = _spawn([*coordinator, "--resume"])
+            hub = _spawn([*coordinator, "--resume"], stdout=subprocess.PIPE, text=True)
+            relay = StdoutRelay(hub, HUB_READY)
     finally:
         if watcher is not None:
             watcher.close()
         _stop_all([hub], SHUTDOWN_GRACE_S)
         _kill_hung(agents, injector.hung)
         _stop_all(list(agents.values()), 5.0)
+        relay.join(2.0)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     if injections:

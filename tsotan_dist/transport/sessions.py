@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import re
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -52,14 +53,30 @@ class SessionOptions:
             raise ValueError(f"Zenoh config file not found: {self.config_file}")
 
 
+_PORTED = ("tcp", "udp", "tls", "quic", "ws")
+_SOURCE_LOCATION = re.compile(r" at /\S+?\.rs:\d+\.?")
+
+
 def check_endpoints(endpoints: Sequence[str], what: str) -> list[str]:
-    """Endpoints look like ``tcp/host:port`` or ``unixsock-stream/path``."""
+    """Endpoints look like ``tcp/host:port`` (port 0..65535) or ``unixsock-stream/path``."""
     endpoints = list(endpoints)
     for endpoint in endpoints:
         protocol, _, address = str(endpoint).partition("/")
         if not protocol or not address:
             raise ValueError(f"{what} endpoint must look like tcp/127.0.0.1:7447, got {endpoint!r}")
+        if protocol in _PORTED:
+            port = address.split("#")[0].split("?")[0].rpartition(":")[2]
+            if not port.isdigit() or int(port) > 65535:
+                raise ValueError(f"{what} endpoint {endpoint!r} needs a port in 0..65535, got {port!r}")
     return endpoints
+
+
+def zenoh_reason(error: BaseException) -> str:
+    """A Zenoh error as one readable line (without the Rust source locations it carries)."""
+    text = _SOURCE_LOCATION.sub("", str(error).splitlines()[0] if str(error) else type(error).__name__)
+    if "Address already in use" in text:
+        return "the address is already in use (another mission's hub?)"
+    return text.strip()
 
 
 def _base(options: SessionOptions) -> zenoh.Config:
