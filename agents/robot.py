@@ -185,8 +185,8 @@ class AgentConfig:
 
     def __post_init__(self) -> None:
         MissionKeys(self.mission).alive(self.spec.id)   # validates both names as key chunks
-        if not self.connect:
-            raise ValueError("an agent needs at least one endpoint to connect to")
+        if not self.connect and self.options.config_file is None:
+            raise ValueError("an agent needs at least one endpoint to connect to (or a --config file naming it)")
 
 
 async def _open(config: AgentConfig, stop: asyncio.Event) -> zenoh.Session | None:

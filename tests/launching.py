@@ -18,6 +18,11 @@ def python_env() -> dict[str, str]:
     return dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(REPO), os.environ.get("PYTHONPATH")])))
 
 
+def client_file(out: Path, role: str) -> Path:
+    """The Zenoh client config `tsotan launch` wrote beside result `out` for `role` (submitter, viewer)."""
+    return out.with_name(f"{out.stem}.{role}.json5")
+
+
 def mission_processes(mission: str) -> list[str]:
     """Command lines of every process still running for this mission."""
     found = subprocess.run(["pgrep", "-af", "--", f"--mission {mission}"], capture_output=True, text=True).stdout

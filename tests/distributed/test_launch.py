@@ -60,7 +60,8 @@ def test_outside_tasks_are_accepted_or_rejected(launcher, endpoint, mission, sma
     blocked = next((x, y) for y in range(grid.height) for x in range(grid.width) if not grid.is_free((x, y)))
     replies = {}
     for label, (x, y) in (("free", free), ("blocked", blocked), ("outside", (99, 0))):
-        submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", f"ext-{label}", str(x), str(y))
+        submit = launcher("submit", "--mission", mission, "--config", str(out.with_name("submitted.submitter.json5")),
+                          "--id", f"ext-{label}", str(x), str(y))
         stdout, _ = submit.communicate(timeout=30)
         replies[label] = (submit.returncode, json.loads(stdout))
     assert replies["free"][0] == 0 and replies["free"][1]["status"] == "accepted"

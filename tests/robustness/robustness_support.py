@@ -12,7 +12,7 @@ from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
 from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
 
-from launching import wait_for_line
+from launching import client_file, wait_for_line
 
 
 
@@ -108,11 +108,17 @@ def check_result(result: dict, accepted_ids: set[str] = frozenset()) -> None:
                 f"task {task['id']} at {cell} was reachable by {robot['id']} but not completed: {task}"
 
 
+def role_options(out, role: str, *flags: str) -> SessionOptions:
+    """How a test client reaches a launched mission's hub: open (``--insecure``), or as `role`."""
+    return SessionOptions() if "--insecure" in flags else SessionOptions(config_file=str(client_file(out, role)))
+
+
 @contextlib.contextmanager
-def running_mission(launcher, endpoint: str, mission: str, config, out):
-    """A launched mission (stderr to a file) and a client session on its hub, once every robot is up."""
+def running_mission(launcher, endpoint: str, mission: str, config, out, *flags: str):
+    """A launched mission (stderr to a file) and a submitter's session on its hub (any client's with
+    ``--insecure``), once every robot is up."""
     process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
-                       stderr_to_file=True)
+                       *flags, stderr_to_file=True)
     wait_for_line(process.stdout, "robots are up")
-    with open_session(client_config([endpoint], SessionOptions())) as session:
+    with open_session(client_config([endpoint], role_options(out, "submitter", *flags))) as session:
         yield session, MissionKeys(mission), process

@@ -8,18 +8,22 @@ attacks there.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 
 import msgpack
+import numpy as np
 import pytest
 import zenoh
 
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import JSON, MSGPACK, ClockTick, Plan, RobotState, Shutdown
+from tsotan_dist.protocol import (JSON, MSGPACK, ClockTick, CostQuery, CostReply, OccupiedCells, Plan, RobotState,
+                                  Shutdown)
+from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
 
-from launching import finish, mission_processes, wait_for_line
-from robustness_support import check_result, mission_toml
+from launching import client_file, finish, mission_processes, wait_for_line
+from robustness_support import check_result, mission_toml, role_options
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
 
@@ -31,6 +35,7 @@ class Sniffer:
 
     def __init__(self, session: zenoh.Session, keys: MissionKeys) -> None:
         self.ticks: list[ClockTick] = []
+        self.impostors: list = []     # entities an attack declared (kept: dropping them undeclares them)
         self.states: list[RobotState] = []
         session.declare_subscriber(keys.clock, lambda s: self.ticks.append(ClockTick.decode(s.payload.to_bytes())))
         session.declare_subscriber(keys.all_states,
@@ -77,17 +82,66 @@ def attack_plan(session, keys, sniffer):
 
 def attack_state(session, keys, sniffer):
     now = sniffer.wait_ticks(1)
-    last = next(s for s in reversed(sniffer.states) if s.robot_id == "r0")
-    far = (0, 0) if last.cell[0] + last.cell[1] > 8 else (13, 13)
-    for t in (now.t, now.t + 1):
-        session.put(keys.agent_state("r0"), RobotState("r0", t, far, now.instance).encode(), **BLOCK)
+    for robot in ("r0", "r1"):
+        last = next(s for s in reversed(sniffer.states) if s.robot_id == robot)
+        far = (0, 0) if last.cell[0] + last.cell[1] > 8 else (13, 13)
+        for t in (now.t, now.t + 1):
+            session.put(keys.agent_state(robot), RobotState(robot, t, far, now.instance).encode(), **BLOCK)
     return now.t
 
 
+# Only access control stops these (a forger that may write them could make them believable).
+def attack_control_exactly(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    session.put(keys.control, Shutdown("forged", now.instance).encode(), **BLOCK)
+    return now.t
+
+
+def attack_occupied(session, keys, sniffer):
+    now = sniffer.wait_ticks(1)
+    every = tuple((x, y) for x in range(14) for y in range(14))
+    session.put(keys.occupied, OccupiedCells(now.t, every, now.instance).encode(), **BLOCK)
+    return now.t
+
+
+def attack_cost(session, keys, sniffer):
+    """Impostor cost queryables for every robot that answer every task is unreachable."""
+    def lie(query: zenoh.Query) -> None:
+        with query:
+            request = CostQuery.decode(query.payload.to_bytes()).request
+            side = len(request.tasks) + 1
+            matrix = np.full((side, side), np.inf)
+            matrix[:, 0] = 0
+            for robot_id in request.starts:
+                query.reply(keys.agent_cost(robot_id), CostReply(robot_id, request.round, matrix).encode(),
+                            encoding=zenoh.Encoding(MSGPACK))
+    # Not for r1: whoever holds robot r1's credential speaks for r1 (see docs/security.md).
+    sniffer.impostors += [session.declare_queryable(keys.agent_cost(r), lie) for r in ("r0", "r2")]
+    return sniffer.wait_ticks(1).t
+
+
+def attack_liveliness(session, keys, sniffer):
+    """Tokens for every robot, which would hide a robot's death from the coordinator."""
+    sniffer.impostors += [session.liveliness().declare_token(keys.alive(r)) for r in ("r0", "r2")]
+    return sniffer.wait_ticks(1).t
+
+
 OPEN_HUB_ATTACKS = {"clock": attack_clock, "control": attack_control, "plan": attack_plan, "state": attack_state}
+ADMITTED_ATTACKS = {**OPEN_HUB_ATTACKS, "control-exactly": attack_control_exactly, "occupied": attack_occupied,
+                    "cost": attack_cost, "liveliness": attack_liveliness}
 
 
-def run_attacked_mission(launcher, tmp_path, endpoint, mission, attacks, *flags):
+def attacker_options(out, who: str, *flags: str) -> SessionOptions:
+    if who == "anyone":
+        return SessionOptions()
+    if who.startswith("robot-"):   # a robot's own credential, used by someone else
+        return SessionOptions(credentials=str(out.with_name(f"{out.stem}.secrets.json")), user=who)
+    return SessionOptions(config_file=str(client_file(out, who)))
+
+
+def run_attacked_mission(launcher, tmp_path, endpoint, mission, attacks, *flags, attackers=("anyone",)):
+    """Launch a mission, let each attacker (a role's credential, or ``anyone`` on an open hub) run every
+    attack in turn, checking after each that the clock goes on and every robot still reports."""
     config = tmp_path / "mission.toml"
     # Late queued tasks keep the mission going while it is attacked.
     config.write_text(mission_toml(robots=3, initial=4, queued=3, probability=0.02, tick_s=0.05, seed=4))
@@ -96,25 +150,46 @@ def run_attacked_mission(launcher, tmp_path, endpoint, mission, attacks, *flags)
                        stderr_to_file=True)
     wait_for_line(process.stdout, "robots are up")
     keys = MissionKeys(mission)
-    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
-    with open_session(client_config([endpoint], SessionOptions())) as session:
-        sniffer = Sniffer(session, keys)
-        for name, attack in attacks.items():
-            t = attack(session, keys, sniffer)
-            sniffer.wait_ticks(5)
-            sniffer.wait_reports(t + 2, robots=3)
-            assert process.poll() is None, f"the mission ended after the {name} attack"
+    with contextlib.ExitStack() as stack:
+        sniffer = Sniffer(stack.enter_context(open_session(client_config([endpoint], role_options(out, "viewer", *flags)))),
+                          keys)
+        for who in attackers:
+            session = stack.enter_context(open_session(client_config([endpoint], attacker_options(out, who, *flags))))
+            for name, attack in attacks.items():
+                t = attack(session, keys, sniffer)
+                sniffer.wait_ticks(5)
+                sniffer.wait_reports(t + 2, robots=3)
+                assert process.poll() is None, f"the mission ended after the {name} attack by {who}"
     _, stderr = finish(process, 120)
     assert process.returncode == 0, stderr[-3000:]
     result = json.loads(out.read_text())
     assert result["completed"], result["stopped_reason"]
     assert all(r["failed_at"] is None for r in result["robots"]), "a robot was lost"
     assert all(t["status"] == "completed" for t in result["tasks"])
+    assert all(b["omega"] <= b["assignment_makespan"] + 1e-9 for b in result["bounds"]), "a broken bound"
     check_result(result)
     assert mission_processes(mission) == []
     return result, stderr
 
 
 def test_an_open_hub_still_stops_forged_clock_plan_control_and_state(launcher, tmp_path, endpoint, mission):
-    _, stderr = run_attacked_mission(launcher, tmp_path, endpoint, mission, OPEN_HUB_ATTACKS)
+    _, stderr = run_attacked_mission(launcher, tmp_path, endpoint, mission, OPEN_HUB_ATTACKS, "--insecure")
     assert "report ignored, to investigate" in stderr
+
+
+def test_a_default_mission_admits_no_stranger_and_stops_every_attack_from_admitted_clients(
+        launcher, tmp_path, endpoint, mission):
+    out = tmp_path / "result.json"
+    result, stderr = run_attacked_mission(launcher, tmp_path, endpoint, mission, ADMITTED_ATTACKS,
+                                          attackers=("submitter", "viewer", "robot-r1"))
+    assert "report ignored, to investigate" in stderr   # robot-r1 may write r1's reports: the checks catch it
+    # Without a credential, or with a wrong one, nobody gets in at all.
+    for options in (SessionOptions(connect_timeout_ms=500),
+                    SessionOptions(connect_timeout_ms=500, config_file=str(client_file(out, "submitter")))):
+        if options.config_file:
+            tampered = tmp_path / "tampered.json5"
+            tampered.write_text(client_file(out, "submitter").read_text().replace('"password": "', '"password": "x'))
+            options = SessionOptions(config_file=str(tampered))
+        with pytest.raises(zenoh.ZError):
+            with open_session(client_config([endpoint], options)):
+                pass

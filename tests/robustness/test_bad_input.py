@@ -37,7 +37,9 @@ def running(launcher, tmp_path, endpoint, mission):
     config.write_text(mission_toml(robots=2, initial=2, queued=3, probability=0.05, tick_s=0.05,
                                    map_file=str(map_path)))
     out = tmp_path / "result.json"
-    with running_mission(launcher, endpoint, mission, config, out) as (session, keys, process):
+    # An open hub: the coordinator's own validation is what is tested (with access control on, the bad cost
+    # replies and the submission puts would not even reach it).
+    with running_mission(launcher, endpoint, mission, config, out, "--insecure") as (session, keys, process):
         yield session, keys, process, out
 
 

@@ -103,7 +103,7 @@ def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_afte
     from tsotan_dist.protocol import MissionStatus
     from tsotan_dist.transport.load import submit_concurrently
     from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
-    from launching import wait_for_line
+    from launching import client_file, wait_for_line
 
     grace = 3
     config = mission_toml(robots=2, initial=4, queued=8, probability=0.05, tick_s=0.05,
@@ -115,7 +115,8 @@ def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_afte
                        stderr_to_file=True)
     wait_for_line(process.stdout, "robots are up")
     notices = []
-    with open_session(client_config([endpoint], SessionOptions())) as session:
+    with open_session(client_config([endpoint], SessionOptions(config_file=str(client_file(out, "viewer"))))) \
+            as session:
         session.declare_subscriber(f"tsotan/{mission}/status", lambda s: notices.append(
             (time.monotonic(), MissionStatus.decode(s.payload.to_bytes()))))
         deadline = time.monotonic() + 30
@@ -124,7 +125,8 @@ def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_afte
             time.sleep(0.02)
         said_at, status = next((at, s) for at, s in notices if s.notice)
         assert status.robots_alive == 0 and "no robot alive" in status.notice
-        [late] = submit_concurrently(endpoint, mission, [(0, 0)], submitters=1, id_prefix="late")
+        [late] = submit_concurrently(endpoint, mission, [(0, 0)], submitters=1, id_prefix="late",
+                                     config_file=str(client_file(out, "submitter")))
     assert late.reply is not None and not late.reply.accepted and late.reply.reason == "no robot alive"
     _, stderr = finish(process, 60)
     ended_after = time.monotonic() - said_at

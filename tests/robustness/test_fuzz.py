@@ -1,5 +1,7 @@
 """Hypothesis fuzzing of every key the coordinator and the agents listen on, during a real launched mission.
 
+The fuzzer is an admitted submitter of a default (authenticated, access-controlled) mission: what it may not
+write is dropped by the hub, what it may (queries on ``tasks/submit``) reaches the coordinator.
 Payloads are random bytes, random msgpack and JSON maps, and mutated valid messages. A payload the receiver
 would accept as valid is a legitimate command (a valid ``clock`` tick moves the robots, a valid ``shutdown``
 stops them), not bad input, so those are not sent, except task submissions: valid ones are real tasks
@@ -186,11 +188,11 @@ def test_fuzzed_payloads_on_every_key_crash_nothing_and_lose_no_task(running):
     assert result["completed"], result["stopped_reason"]
     tasks = {task["id"]: task for task in result["tasks"]}
     assert all(tasks[task_id]["status"] == "completed" for task_id in accepted), sorted(accepted)
-    # Every refused query is a rejected task of the result, and so is every refused put.
+    # Every refused query is a rejected task of the result; a submitter may not put on tasks/submit, so
+    # none of its puts reached the coordinator.
     refused = [task for task in tasks.values() if refused_submission(task)]
-    accepted_puts = len([t for t in accepted if t.startswith("sub")]) - outcomes["accepted"]
-    assert len(refused) >= outcomes["rejected"]
-    assert len(refused) == sum(submissions.values()) - outcomes["accepted"] - max(accepted_puts, 0)
+    assert not [t for t in accepted if t.startswith("sub")], "a put from the submitter was taken in"
+    assert len(refused) == outcomes["rejected"] == submissions["get"] - outcomes["accepted"]
     check_result(result, accepted_ids=accepted)
     print(f"fuzzed for {fuzz_s:.1f} s: sent {sent}, valid commands not sent {skipped_valid}, submissions {submissions}, "
           f"accepted {len(accepted)}, refused {len(refused)}")

@@ -11,7 +11,7 @@ from tsotan_dist.config import load_config
 from tsotan_dist.mission import build_mission
 from tsotan_dist.transport.load import submit_concurrently
 
-from launching import finish, mission_processes, wait_for_line
+from launching import client_file, finish, mission_processes, wait_for_line
 from robustness_support import check_result, mission_toml
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow]
@@ -32,7 +32,8 @@ def test_200_concurrent_submissions_are_all_acknowledged_and_none_is_lost(launch
     process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
                        stderr_to_file=True)
     wait_for_line(process.stdout, "robots are up")
-    submissions = submit_concurrently(endpoint, mission, cells, submitters=4, within_s=4.0)
+    submissions = submit_concurrently(endpoint, mission, cells, submitters=4, within_s=4.0,
+                                      config_file=str(client_file(out, "submitter")))   # authentication on
     assert len(submissions) == 200 and all(s.reply is not None for s in submissions)
     accepted = {s.task_id for s in submissions if s.reply.accepted}
     refused = [s for s in submissions if not s.reply.accepted]

@@ -287,7 +287,7 @@ def test_tasks_accepted_before_the_first_checkpoint_survive_a_kill(launcher, end
     first = launcher(*coordinator)
     wait_for_line(first.stdout, "waiting for")                 # no robot yet: nothing checkpointed
     early = setup.grid.free_cells()[-1]
-    submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", "early-1", *map(str, early))
+    submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", "early-1", *map(str, early))   # no credentials: a hand-started coordinator
     assert json.loads(submit.communicate(timeout=30)[0])["status"] == "accepted"
     first.send_signal(signal.SIGKILL)
     first.communicate(timeout=10)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import logging
 
 from ..cli import UserError
@@ -41,7 +42,10 @@ def session_options(args: argparse.Namespace):
 
 
 def endpoints(args: argparse.Namespace) -> tuple[str, ...]:
+    """--connect, else the endpoints of the --config file, else the default endpoint."""
     from ..transport.sessions import DEFAULT_ENDPOINT, check_endpoints
+    if args.config and not args.connect:
+        return ()
     try:
         return tuple(check_endpoints(args.connect or [DEFAULT_ENDPOINT], "--connect"))
     except ValueError as error:
@@ -63,6 +67,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=int, default=1, help="moves per timestep (default 1)")
     parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8))
     parser.add_argument("--terrain", default="", help="extra terrain letters the robot may enter, e.g. SW")
+    parser.add_argument("--credentials", metavar="SECRETS.json",
+                        help="the mission's credentials file (tsotan launch writes it beside the result): "
+                             "log in to the hub as robot-<id>")
     parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
                         "default: the first run that sends this robot a plan or a tick")
     parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
@@ -94,7 +101,11 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(error)) from None
     grid = load_grid(args)
     try:
-        config = AgentConfig(args.mission, spec, grid, endpoints(args), session_options(args), instance)
+        options = session_options(args)
+        if args.credentials:
+            from ..transport.access import robot_user
+            options = dataclasses.replace(options, credentials=args.credentials, user=robot_user(spec.id))
+        config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance)
         return asyncio.run(run_agent(config))
     except ValueError as error:
         raise UserError(str(error)) from None

@@ -23,6 +23,9 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-config", metavar="ZENOH.json5",
                         help="a Zenoh JSON5 config for the hub (TLS, authentication, ...); --listen still applies")
     parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh lease: a hung robot is seen after about this long")
+    parser.add_argument("--credentials", metavar="SECRETS.json",
+                        help="the mission's credentials file: authenticate every client and apply the mission's "
+                             "access rules (tsotan launch writes one beside the result)")
     parser.add_argument("--instance", help="this mission run's id, as its agents are told (default: a random one; "
                         "--resume keeps the journaled run's)")
 
@@ -81,8 +84,15 @@ def run(args: argparse.Namespace) -> int:
         if args.no_journal and (args.resume or args.journal):
             raise ValueError("--no-journal cannot go with --resume or --journal")
         journal = None if args.no_journal else (args.journal or default_journal_path(setup.name, args.out))
+        if args.credentials:
+            from ..transport.access import MissionCredentials
+            credentials = MissionCredentials.read(args.credentials)
+            if credentials.mission != setup.name:
+                raise ValueError(f"the credentials in {args.credentials} are for mission {credentials.mission}, "
+                                 f"not {setup.name}")
         options = CoordinatorOptions(listen=listen, agent_wait_s=args.agent_wait, progress=not args.quiet,
-                                     session=SessionOptions(lease_ms=args.lease_ms, config_file=args.zenoh_config),
+                                     session=SessionOptions(lease_ms=args.lease_ms, config_file=args.zenoh_config,
+                                                            credentials=args.credentials),
                                      journal=journal, resume=args.resume, instance=args.instance)
     except (ConfigError, KeyNameError, ValueError) as error:
         raise UserError(str(error)) from None

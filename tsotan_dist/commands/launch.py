@@ -7,6 +7,15 @@ result and tells the agents to shut down); each child also gets SIGTERM if the
 launcher dies, so nothing is left behind. A coordinator killed by a signal is
 started again with ``--resume``: it continues the mission from its journal.
 
+The hub is secure by default: the launcher makes the mission's credentials
+(one secret per role) and writes them owner-only beside the result:
+``<result>.secrets.json`` and ``<result>.users.txt`` for the coordinator and
+its agents (handed over by path, never on a command line),
+``<result>.submitter.json5`` and ``<result>.viewer.json5`` (Zenoh client
+configs) for outside programs; the hub authenticates every session and
+applies the mission's access rules (`tsotan_dist.transport.access`).
+``--insecure`` keeps an open hub, with a warning.
+
 Agents are started only once the coordinator said that its hub listens (its
 stdout is relayed line by line): a coordinator that cannot start (its port is
 taken, say by another mission's hub) leaves no agents behind to join the
@@ -54,6 +63,8 @@ COORDINATOR_RESTARTS = 5             # a coordinator killed more often than this
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_mission_arguments(parser)
     parser.add_argument("--agent-wait", type=float, default=60.0, help="seconds to wait for every robot (default 60)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="an open hub: no credentials, no access control (for experiments on a trusted machine)")
     for action, what in (("kill", "SIGKILL robot ROBOT's agent"), ("hang", "SIGSTOP (hang) robot ROBOT's agent"),
                          ("resume", "SIGCONT a hung robot's agent (it rejoins)")):
         parser.add_argument(f"--{action}", action="append", default=[], metavar="ROBOT@T",
@@ -136,9 +147,10 @@ class ClockWatcher:
     """The launcher's own Zenoh client: it hears the mission clock and feeds the fault injector."""
 
     def __init__(self, endpoint: str, keys: MissionKeys, injector: FaultInjector, lease_ms: int,
-                 instance: str) -> None:
+                 instance: str, credentials: Path | None) -> None:
         self.endpoint = endpoint
         self.instance = instance
+        self.credentials = credentials
         self.keys = keys
         self.injector = injector
         self.lease_ms = lease_ms
@@ -151,7 +163,10 @@ class ClockWatcher:
         from ..protocol import ClockTick, ProtocolError
         from ..transport.sessions import SessionOptions, client_config, open_guarded
 
-        options = SessionOptions(lease_ms=self.lease_ms, connect_timeout_ms=CLOCK_CONNECT_TIMEOUT_MS)
+        from ..transport.access import VIEWER
+        options = SessionOptions(lease_ms=self.lease_ms, connect_timeout_ms=CLOCK_CONNECT_TIMEOUT_MS,
+                                 credentials=None if self.credentials is None else str(self.credentials),
+                                 user=VIEWER)
         try:
             self.session = open_guarded(client_config([self.endpoint], options))
         except zenoh.ZError:
@@ -174,6 +189,20 @@ class ClockWatcher:
             from ..transport.sessions import close_session
             close_session(self.session)
             self.session = None
+
+
+def write_mission_credentials(out: Path, mission: str, robot_ids: list[str], endpoint: str,
+                              lease_ms: int) -> tuple[Path, Path]:
+    """The mission's secrets beside the result, and the submitter's and viewer's client configs (all 0600)."""
+    from ..transport.access import SUBMITTER, VIEWER, MissionCredentials, write_client_config
+
+    stem = out.with_name(out.stem)
+    secrets_path = Path(f"{stem}.secrets.json")
+    credentials = MissionCredentials.generate(mission, robot_ids).write(secrets_path)
+    submitter = write_client_config(Path(f"{stem}.submitter.json5"), endpoint, SUBMITTER,
+                                    credentials.password(SUBMITTER), lease_ms)
+    write_client_config(Path(f"{stem}.viewer.json5"), endpoint, VIEWER, credentials.password(VIEWER), lease_ms)
+    return secrets_path, submitter
 
 
 def _add_faults_to_result(out: Path, records: list[dict]) -> None:
@@ -219,9 +248,20 @@ def run(args: argparse.Namespace) -> int:
         coordinator += ["--zenoh-config", args.zenoh_config]
     connect = [local_endpoint(listen[0])]
     map_source = agent_map_source(spec)
+    secrets_path = None
+    agent_extra = ["--lease-ms", str(args.lease_ms)]
+    if args.insecure:
+        print(f"tsotan launch: warning: --insecure: the hub on {listen[0]} is open, anyone who reaches it can "
+              f"read and write mission {name}", file=sys.stderr, flush=True)
+        how = f"tsotan submit --mission {name} --connect {connect[0]} X Y"
+    else:
+        secrets_path, submitter = write_mission_credentials(out, name, [r.id for r in setup.robots], connect[0],
+                                                            args.lease_ms)
+        coordinator += ["--credentials", str(secrets_path)]
+        agent_extra += ["--credentials", str(secrets_path)]
+        how = f"tsotan submit --mission {name} --config {submitter} X Y"
     print(f"tsotan launch: mission {name}, {len(setup.robots)} robots, hub {listen[0]} "
-          f"(outside task generators connect there: tsotan submit --mission {name} --connect {connect[0]} X Y)",
-          flush=True)
+          f"(outside task generators connect there: {how})", flush=True)
     stopping = {"signal": None}
 
     def on_signal(signum, _frame):
@@ -242,13 +282,13 @@ def run(args: argparse.Namespace) -> int:
     pids: dict[str, int] = {}
     injector = FaultInjector(injections, pids,
                              report=lambda line: print(f"tsotan launch: {line}", file=sys.stderr, flush=True))
-    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms, instance) \
-        if injections else None
+    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms, instance,
+                           secrets_path) if injections else None
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
-    agents = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance,
-                                             extra=["--lease-ms", str(args.lease_ms)], **map_source),
+    agents = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
+                                             **map_source),
                                stdout=subprocess.DEVNULL) for robot in setup.robots}
     injector.add_pids({robot_id: process.pid for robot_id, process in agents.items()})
     try:

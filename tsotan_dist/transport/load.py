@@ -32,8 +32,9 @@ class Submission:
 
 def submit_concurrently(endpoint: str, mission: str, cells: Sequence[Coord], *, submitters: int = 4,
                         within_s: float | None = None, id_prefix: str = "load",
-                        timeout_s: float = 10.0) -> list[Submission]:
-    """Submit one task per cell (ids ``<prefix>-<submitter>-<k>``) from `submitters` threads."""
+                        timeout_s: float = 10.0, config_file: str | None = None) -> list[Submission]:
+    """Submit one task per cell (ids ``<prefix>-<submitter>-<k>``) from `submitters` threads; `config_file`
+    is a Zenoh client config (e.g. the ``<result>.submitter.json5`` of a secured mission)."""
     if submitters < 1:
         raise ValueError(f"submitters must be >= 1, got {submitters}")
     keys = MissionKeys(mission)
@@ -44,7 +45,7 @@ def submit_concurrently(endpoint: str, mission: str, cells: Sequence[Coord], *, 
 
     def run(index: int) -> None:
         try:
-            with open_session(client_config([endpoint], SessionOptions())) as session:
+            with open_session(client_config([endpoint], SessionOptions(config_file=config_file))) as session:
                 ready.wait()
                 began = time.monotonic()
                 share = shares[index]

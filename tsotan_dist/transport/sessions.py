@@ -10,6 +10,10 @@ session on exit of its ``with`` block and also registers the close to run
 *before* the interpreter joins its threads: a session with a Python callback
 owns a non-daemon thread, and a script that ends (or is interrupted) with
 such a session open hangs forever otherwise (``atexit`` runs too late).
+
+With a mission's credentials file (`transport.access`), the hub authenticates
+every client and applies the mission's access rules, and a client logs in as
+its ``user``.
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ class SessionOptions:
     retry_initial_ms: int = 100       # reconnection back-off of a client whose hub went away
     retry_max_ms: int = 500
     config_file: str | None = None    # a Zenoh JSON5 file; it then decides everything but mode and endpoints
+    credentials: str | None = None    # a mission's secrets file: the hub authenticates and applies access rules
+    user: str | None = None           # with `credentials`, the user a client logs in as
 
     def __post_init__(self) -> None:
         if not (isinstance(self.lease_ms, int) and self.lease_ms >= 100):
@@ -51,6 +57,8 @@ class SessionOptions:
             raise ValueError("retry delays must satisfy 0 < retry_initial_ms <= retry_max_ms")
         if self.config_file is not None and not Path(self.config_file).is_file():
             raise ValueError(f"Zenoh config file not found: {self.config_file}")
+        if self.credentials is not None and not Path(self.credentials).is_file():
+            raise ValueError(f"credentials file not found: {self.credentials}")
 
 
 _PORTED = ("tcp", "udp", "tls", "quic", "ws")
@@ -90,9 +98,27 @@ def _base(options: SessionOptions) -> zenoh.Config:
     return config
 
 
+def _secure_hub(config: zenoh.Config, credentials_file: str) -> None:
+    from ..keys import MissionKeys
+    from .access import MissionCredentials, access_rules
+    credentials = MissionCredentials.read(credentials_file)
+    config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials.dictionary)))
+    config.insert_json5("access_control", json.dumps(access_rules(MissionKeys(credentials.mission),
+                                                                   credentials.robot_ids)))
+
+
+def _log_in(config: zenoh.Config, credentials_file: str, user: str) -> None:
+    from .access import MissionCredentials
+    password = MissionCredentials.read(credentials_file).password(user)
+    config.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
+    config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+
+
 def hub_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOptions = SessionOptions()) -> zenoh.Config:
     """The coordinator's session: a router that listens on ``listen``."""
     config = _base(options)
+    if options.credentials is not None:
+        _secure_hub(config, options.credentials)
     config.insert_json5("mode", '"router"')
     if listen or options.config_file is None:
         config.insert_json5("listen/endpoints", json.dumps(check_endpoints(listen, "listen")))
@@ -107,6 +133,8 @@ def hub_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOpti
 def client_config(connect: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOptions = SessionOptions()) -> zenoh.Config:
     """An agent's or submitter's session: a client of the hub at ``connect``."""
     config = _base(options)
+    if options.credentials is not None and options.user is not None:
+        _log_in(config, options.credentials, options.user)
     config.insert_json5("mode", '"client"')
     if connect or options.config_file is None:
         config.insert_json5("connect/endpoints", json.dumps(check_endpoints(connect, "connect")))

@@ -1,0 +1,170 @@
+"""Who may do what on a mission's hub: per-mission credentials and Zenoh access control.
+
+`tsotan launch` makes one secret per role (every robot, a submitter, a
+viewer) with `MissionCredentials.generate` and writes them, owner-only (0600),
+beside the result: ``<result>.secrets.json`` (every role, read by the
+coordinator and the agents: never a secret on a command line) and the hub's
+``<result>.users.txt`` (Zenoh's ``user:password`` dictionary). Outside
+programs get a plain Zenoh JSON5 client config (`write_client_config`):
+``<result>.submitter.json5`` and ``<result>.viewer.json5``.
+
+The hub authenticates every session (``transport/auth/usrpwd``) and applies
+`access_rules` (``access_control``, default deny) to what flows through it:
+
+* robot ``rX`` (user ``robot-rX``) writes only ``agents/rX/state`` and
+  ``agents/rX/hello``, serves only ``agents/rX/cost`` and ``agents/rX/hello``,
+  holds only the token ``alive/rX``, hears ``clock``, ``control``,
+  ``occupied`` and its own ``agents/rX/plan``, and is asked the cost and hello
+  queries;
+* ``submitter`` queries ``tasks/submit`` (and gets the reply) and hears
+  ``tasks/events`` and ``status``;
+* ``viewer`` only subscribes: every key of the mission and its liveliness
+  tokens;
+* the coordinator is the hub itself (its own session is not filtered): it
+  alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status`` and
+  ``tasks/events``.
+
+Anything else from an admitted client is dropped by the hub without an error
+on the sender's side.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping
+
+from ..keys import MissionKeys
+
+SUBMITTER = "submitter"
+VIEWER = "viewer"
+ROBOT_PREFIX = "robot-"
+SECRET_BYTES = 24
+BOTH = ("ingress", "egress")
+
+
+def robot_user(robot_id: str) -> str:
+    """The Zenoh user name of a robot's agent (prefixed, so that no robot id can be a role's name)."""
+    return f"{ROBOT_PREFIX}{robot_id}"
+
+
+class CredentialsError(ValueError):
+    """A credentials file that is missing, unreadable or lacks a role."""
+
+
+def _private_write(path: Path, text: str) -> Path:
+    """Write `text` to `path`, readable and writable by its owner only (created so, never widened)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.unlink(missing_ok=True)
+    descriptor = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    with os.fdopen(descriptor, "w", encoding="utf-8") as handle:
+        handle.write(text)
+    return path
+
+
+@dataclass(frozen=True)
+class MissionCredentials:
+    """One secret per role of one mission (robots by id, the submitter, the viewer)."""
+
+    mission: str
+    passwords: Mapping[str, str] = field(default_factory=dict)   # user -> secret
+    dictionary: Path | None = None                               # the hub's user:password file, once written
+
+    @classmethod
+    def generate(cls, mission: str, robot_ids: Iterable[str]) -> MissionCredentials:
+        MissionKeys(mission)   # a valid name
+        users = [robot_user(robot_id) for robot_id in robot_ids] + [SUBMITTER, VIEWER]
+        return cls(mission, {user: secrets.token_urlsafe(SECRET_BYTES) for user in users})
+
+    @property
+    def robot_ids(self) -> list[str]:
+        return sorted(user[len(ROBOT_PREFIX):] for user in self.passwords if user.startswith(ROBOT_PREFIX))
+
+    def password(self, user: str) -> str:
+        if user not in self.passwords:
+            raise CredentialsError(f"the credentials of mission {self.mission} have no user {user!r}")
+        return self.passwords[user]
+
+    def write(self, path: Path) -> MissionCredentials:
+        """The secrets (JSON) at `path` and the hub's dictionary beside it (``.users.txt``), both 0600."""
+        path = Path(path)
+        dictionary = path.with_name(path.name.removesuffix(".secrets.json") + ".users.txt")
+        _private_write(dictionary, "".join(f"{user}:{secret}\n" for user, secret in self.passwords.items()))
+        _private_write(path, json.dumps({"schema": "tsotan.credentials/1", "mission": self.mission,
+                                         "dictionary": dictionary.name, "users": dict(self.passwords)}, indent=1))
+        return MissionCredentials(self.mission, self.passwords, dictionary.resolve())
+
+    @classmethod
+    def read(cls, path: str | Path) -> MissionCredentials:
+        path = Path(path)
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+            users = {str(user): str(secret) for user, secret in data["users"].items()}
+            return cls(str(data["mission"]), users, (path.parent / data["dictionary"]).resolve())
+        except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
+            raise CredentialsError(f"cannot read the credentials file {path}: {error}") from None
+
+
+def _rule(rule_id: str, messages: list[str], key_exprs: list[str], flows=BOTH) -> dict:
+    return {"id": rule_id, "messages": messages, "flows": list(flows), "permission": "allow",
+            "key_exprs": key_exprs}
+
+
+def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
+    """The hub's ``access_control`` config: default deny, and what each role may do (module docstring)."""
+    rules, subjects, policies = [], [], []
+
+    def role(name: str, users: list[str], granted: list[dict]) -> None:
+        rules.extend(granted)
+        subjects.append({"id": f"{name}-users", "usernames": users})
+        policies.append({"id": f"{name}-policy", "rules": [rule["id"] for rule in granted],
+                         "subjects": [f"{name}-users"]})
+
+    for robot_id in robot_ids:
+        own = [keys.agent_state(robot_id), keys.agent_hello(robot_id)]
+        served = [keys.agent_cost(robot_id), keys.agent_hello(robot_id)]
+        heard = [keys.clock, keys.control, keys.occupied, keys.agent_plan(robot_id)]
+        name = robot_user(robot_id)
+        role(name, [name], [
+            _rule(f"{name}-writes", ["put"], own, ["ingress"]),
+            # A publisher sends only once it knows someone subscribes: the hub's wildcard
+            # subscriptions must reach the robot.
+            _rule(f"{name}-is-listened-to", ["declare_subscriber"], [keys.all_states, keys.all_hellos, *own],
+                  ["egress"]),
+            _rule(f"{name}-serves", ["declare_queryable", "reply"], served),
+            _rule(f"{name}-is-asked", ["query"], [keys.all_costs, keys.all_hellos], ["egress"]),
+            _rule(f"{name}-subscribes", ["declare_subscriber"], heard),
+            _rule(f"{name}-hears", ["put"], heard, ["egress"]),
+            _rule(f"{name}-is-alive", ["liveliness_token"], [keys.alive(robot_id)], ["ingress"]),
+        ])
+    listened = [keys.tasks_events, keys.status]
+    role(SUBMITTER, [SUBMITTER], [
+        _rule("submitter-asks", ["query"], [keys.tasks_submit], ["ingress"]),
+        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit], ["egress"]),
+        _rule("submitter-subscribes", ["declare_subscriber"], listened),
+        _rule("submitter-hears", ["put"], listened, ["egress"]),
+    ])
+    role(VIEWER, [VIEWER], [
+        _rule("viewer-subscribes", ["declare_subscriber", "declare_liveliness_subscriber"],
+              [keys.everything]),
+        _rule("viewer-hears", ["put", "delete", "liveliness_token"], [keys.everything], ["egress"]),
+    ])
+    return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
+            "policies": policies}
+
+
+def write_client_config(path: Path, endpoint: str, user: str, password: str, lease_ms: int = 1000) -> Path:
+    """A Zenoh JSON5 client config (endpoint and credential) any Zenoh client can load; 0600."""
+    config = {
+        "mode": "client",
+        "connect": {"endpoints": [endpoint], "timeout_ms": 3000,
+                    "retry": {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}},
+        "listen": {"endpoints": []},
+        "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
+        "transport": {"link": {"tx": {"lease": lease_ms, "keep_alive": 4}},
+                      "auth": {"usrpwd": {"user": user, "password": password}}},
+    }
+    return _private_write(Path(path), json.dumps(config, indent=2) + "\n")
