@@ -163,7 +163,7 @@ def test_an_agent_drops_oversized_messages_on_every_listener_and_keeps_working(l
     [hello] = [RobotHello.decode(r.ok.payload.to_bytes()) for r in hub.get(keys.agent_hello(robot.id), timeout=5.0)
                if r.ok is not None]
     assert hello.robot_id == robot.id
-    hub.put(keys.clock, ClockTick(1).encode(), encoding=zenoh.Encoding(MSGPACK))
+    hub.put(keys.clock, ClockTick(1, "run-a").encode(), encoding=zenoh.Encoding(MSGPACK))   # binds it to run-a
     deadline = time.monotonic() + 10
     while not states and time.monotonic() < deadline:
         time.sleep(0.05)
