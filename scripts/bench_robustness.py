@@ -111,11 +111,18 @@ def wait_for(stream, words: str, timeout_s: float = 60.0) -> None:
     raise RuntimeError(f"never saw {words!r}")
 
 
-def open_observer(endpoint: str, deadline_s: float = 20.0) -> zenoh.Session:
+def client_options(out: Path, role: str, insecure: bool, **options) -> SessionOptions:
+    """An open hub's client, or a secured mission's `role` (the config `tsotan launch` wrote beside `out`)."""
+    if insecure:
+        return SessionOptions(**options)
+    return SessionOptions(config_file=str(out.with_name(f"{out.stem}.{role}.json5")), **options)
+
+
+def open_observer(endpoint: str, options: SessionOptions, deadline_s: float = 20.0) -> zenoh.Session:
     deadline = time.monotonic() + deadline_s
     while True:
         try:
-            return open_guarded(client_config([endpoint], SessionOptions(connect_timeout_ms=500)))
+            return open_guarded(client_config([endpoint], options))
         except zenoh.ZError:
             if time.monotonic() > deadline:
                 raise
@@ -161,7 +168,7 @@ def detect_trial(workdir: Path, trial: int, lease_ms: int, tick_s: float) -> dic
     session = None
     try:
         wait_for(process.stdout, "waiting for")
-        session = open_observer(endpoint)
+        session = open_observer(endpoint, client_options(out, "viewer", False, connect_timeout_ms=500))
 
         def on_alive(sample: zenoh.Sample) -> None:
             if sample.kind == zenoh.SampleKind.DELETE:
@@ -232,15 +239,16 @@ def run_load(args: argparse.Namespace, workdir: Path) -> None:
     endpoint = f"unixsock-stream/{workdir}/l.sock"
     out = workdir / "load.json"
     process = subprocess.Popen([*TSOTAN, "launch", str(config), "--listen", endpoint, "--mission", mission,
-                                "--out", str(out)], cwd=REPO, env=env(), stdout=subprocess.PIPE,
-                               stderr=subprocess.DEVNULL, text=True)
+                                "--out", str(out), *(["--insecure"] if args.insecure else [])], cwd=REPO, env=env(),
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         wait_for(process.stdout, "robots are up")
         pid = coordinator_pid(mission)
+        submitter = client_options(out, "submitter", args.insecure)
         before = rss_kb(pid)
         began = time.monotonic()
         submissions = submit_concurrently(endpoint, mission, cells, submitters=args.submitters,
-                                          within_s=args.within)
+                                          within_s=args.within, config_file=submitter.config_file)
         load_s = time.monotonic() - began
         after = rss_kb(pid)
         peak = {"VmHWM": 0}
@@ -296,6 +304,7 @@ def main() -> int:
     parser.add_argument("--method", default="greedy", choices=["tsotan", "complete", "greedy"])
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=900.0)
+    parser.add_argument("--insecure", action="store_true", help="launch with an open hub (default: authenticated)")
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="br", dir="/tmp"))
     try:

@@ -1,12 +1,17 @@
 """Robots killed (SIGKILL) or hung (SIGSTOP) mid-mission by `tsotan launch --kill/--hang/--resume` and [[faults]]."""
 
 import json
+import socket
 import time
 
 import numpy as np
 import pytest
 
-from launching import finish, mission_processes
+from tsotan_dist.protocol import MissionStatus
+from tsotan_dist.transport.load import submit_concurrently
+from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
+
+from launching import client_file, finish, mission_processes, wait_for_line
 from robustness_support import check_result, mission_toml
 
 pytestmark = pytest.mark.zenoh
@@ -100,11 +105,6 @@ def test_unknown_robot_in_config_faults_is_a_one_line_error(launcher, tmp_path, 
 
 def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_after_the_grace(
         launcher, tmp_path, endpoint, mission):
-    from tsotan_dist.protocol import MissionStatus
-    from tsotan_dist.transport.load import submit_concurrently
-    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
-    from launching import client_file, wait_for_line
-
     grace = 3
     config = mission_toml(robots=2, initial=4, queued=8, probability=0.05, tick_s=0.05,
                           faults=[("r0", 3, "kill"), ("r1", 4, "kill")])
@@ -139,7 +139,6 @@ def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_afte
 
 
 def _free_port() -> int:
-    import socket
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
@@ -156,7 +155,6 @@ def test_an_unusable_endpoint_is_a_one_line_error(launcher, mission, tmp_path):
 
 @pytest.mark.parametrize("same_name", [True, False])
 def test_a_second_mission_on_a_taken_port_leaves_the_first_alone(launcher, mission, tmp_path, same_name):
-    from launching import wait_for_line
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     config = tmp_path / "mission.toml"
     config.write_text(mission_toml(robots=3, initial=4, queued=2, probability=0.2, tick_s=0.8))

@@ -195,19 +195,29 @@ def coordinator_progress(process, timestep: int) -> None:
     raise AssertionError(f"the coordinator never reached t={timestep}")
 
 
-@pytest.mark.zenoh
-def test_a_sigkilled_coordinator_resumes_and_loses_no_task(launcher, endpoint, mission, tmp_path):
+def hand_started(tmp_path, endpoint: str, mission: str, config_text: str):
+    """A mission for a coordinator started by hand: its setup, result path and coordinator arguments."""
     config = tmp_path / "mission.toml"
-    config.write_text(mission_toml(robots=3, initial=4, queued=6, probability=0.25, tick_s=0.08))
-    setup = build_mission(load_config(config))
+    config.write_text(config_text)
     out, journal = tmp_path / "result.json", tmp_path / "mission.journal.sqlite"
-    coordinator = ["coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
-                   "--journal", str(journal), "--agent-wait", "30"]
-    first = launcher(*coordinator)
-    wait_for_line(first.stdout, "waiting for")
+    return build_mission(load_config(config)), out, [
+        "coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
+        "--journal", str(journal), "--agent-wait", "30"]
+
+
+def start_agents(launcher, setup, endpoint: str, mission: str) -> None:
     for robot in setup.robots:
         launcher("agent", *agent_command(mission, robot, [endpoint], generator={
             "family": "random", "width": 14, "height": 14, "obstacle_density": 0.15, "seed": 2})[3:])
+
+
+@pytest.mark.zenoh
+def test_a_sigkilled_coordinator_resumes_and_loses_no_task(launcher, endpoint, mission, tmp_path):
+    setup, out, coordinator = hand_started(tmp_path, endpoint, mission, mission_toml(
+        robots=3, initial=4, queued=6, probability=0.25, tick_s=0.08))
+    first = launcher(*coordinator)
+    wait_for_line(first.stdout, "waiting for")
+    start_agents(launcher, setup, endpoint, mission)
     wait_for_line(first.stdout, "robots are up")
     coordinator_progress(first, 10)
     # An outside task, accepted just before the crash, must survive it.
@@ -278,24 +288,18 @@ def test_the_command_line_refuses_a_journal_it_cannot_resume(tmp_path, capsys):
 
 @pytest.mark.zenoh
 def test_tasks_accepted_before_the_first_checkpoint_survive_a_kill(launcher, endpoint, mission, tmp_path):
-    config = tmp_path / "mission.toml"
-    config.write_text(mission_toml(robots=2, initial=2, queued=1, probability=0.3, tick_s=0.02))
-    setup = build_mission(load_config(config))
-    out, journal = tmp_path / "result.json", tmp_path / "mission.journal.sqlite"
-    coordinator = ["coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
-                   "--journal", str(journal), "--agent-wait", "30"]
+    setup, out, coordinator = hand_started(tmp_path, endpoint, mission, mission_toml(
+        robots=2, initial=2, queued=1, probability=0.3, tick_s=0.02))
     first = launcher(*coordinator)
     wait_for_line(first.stdout, "waiting for")                 # no robot yet: nothing checkpointed
     early = setup.grid.free_cells()[-1]
-    submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", "early-1", *map(str, early))   # no credentials: a hand-started coordinator
+    submit = launcher("submit", "--mission", mission, "--connect", endpoint, "--id", "early-1", *map(str, early))
     assert json.loads(submit.communicate(timeout=30)[0])["status"] == "accepted"
     first.send_signal(signal.SIGKILL)
     first.communicate(timeout=10)
     second = launcher(*coordinator, "--resume")
     wait_for_line(second.stdout, "waiting for")
-    for robot in setup.robots:
-        launcher("agent", *agent_command(mission, robot, [endpoint], generator={
-            "family": "random", "width": 14, "height": 14, "obstacle_density": 0.15, "seed": 2})[3:])
+    start_agents(launcher, setup, endpoint, mission)
     stdout, stderr = second.communicate(timeout=60)
     assert second.returncode == 0, stderr
     result = json.loads(out.read_text())
