@@ -32,6 +32,7 @@ EXAMPLES = [
     TaskEvent("rejected", "t4", (0, 0), 9, reason="unreachable"),
     MissionStatus(30, 4, 6, 1, 57.0, 41.0),
     MissionStatus(0, 0, 10, 0, math.inf, None),
+    MissionStatus(9, 1, 3, 0, 12.0, 10.0, 0, "no robot alive: the mission ends in 30 s unless one rejoins"),
     Shutdown("done"),
     # ... and with the mission run's instance id
     RobotHello("r0", (1, 2), (3, 4), instance="9f3a"), CostQuery(REQUEST, "9f3a"), Plan("r0", 3, 10, [(1, 1)], "9f3a"),

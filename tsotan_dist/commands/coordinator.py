@@ -59,14 +59,17 @@ def agent_map_source(spec: MissionSpec) -> dict:
                           "obstacle_density": spec.map.obstacle_density, "seed": spec.map.seed}}
 
 
-def agent_command_lines(spec: MissionSpec, setup, connect: str, instance: str | None = None) -> list[str]:
+def agent_command_lines(spec: MissionSpec, setup, connect: str, instance: str | None = None,
+                        credentials: str | None = None) -> list[str]:
     import shlex
 
     from agents.robot import agent_command
 
     lines = []
+    extra = ["--credentials", credentials] if credentials else []
     for robot in setup.robots:
-        command = agent_command(setup.name, robot, [connect], instance=instance, **agent_map_source(spec))
+        command = agent_command(setup.name, robot, [connect], instance=instance, extra=extra,
+                                **agent_map_source(spec))
         lines.append(shlex.join(["tsotan", "agent", *command[3:]]))
     return lines
 
@@ -97,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, KeyNameError, ValueError) as error:
         raise UserError(str(error)) from None
     if args.show_agents:
-        for line in agent_command_lines(spec, setup, f"tcp/{args.show_agents}", args.instance):
+        for line in agent_command_lines(spec, setup, f"tcp/{args.show_agents}", args.instance, args.credentials):
             print(line)
         return 0
     try:

@@ -1,0 +1,81 @@
+"""Per-mission credentials and the hub's access rules (tsotan_dist/transport/access.py)."""
+
+import json
+import stat
+import time
+
+import pytest
+import zenoh
+
+from tsotan_dist.keys import MissionKeys
+from tsotan_dist.transport.access import (SUBMITTER, VIEWER, CredentialsError, MissionCredentials, robot_user,
+                                          write_client_config)
+from tsotan_dist.transport.sessions import SessionOptions, client_config, hub_config, open_session
+
+
+@pytest.fixture
+def secrets_file(tmp_path, keys):
+    path = tmp_path / "m.secrets.json"
+    MissionCredentials.generate(keys.mission, ["r0", "r1"]).write(path)
+    return path
+
+
+def test_credentials_are_one_secret_per_role_in_owner_only_files(secrets_file, keys):
+    credentials = MissionCredentials.read(secrets_file)
+    assert sorted(credentials.passwords) == ["robot-r0", "robot-r1", SUBMITTER, VIEWER]
+    assert len(set(credentials.passwords.values())) == 4 and credentials.robot_ids == ["r0", "r1"]
+    assert credentials.dictionary == secrets_file.with_name("m.users.txt").resolve()
+    for path in (secrets_file, credentials.dictionary):
+        assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    lines = credentials.dictionary.read_text().splitlines()
+    assert f"robot-r0:{credentials.password('robot-r0')}" in lines
+    with pytest.raises(CredentialsError, match="no user"):
+        credentials.password("robot-r9")
+    with pytest.raises(CredentialsError, match="cannot read"):
+        MissionCredentials.read(secrets_file.with_name("missing.json"))
+
+
+def test_a_client_config_is_plain_zenoh_and_private(tmp_path):
+    path = write_client_config(tmp_path / "s.json5", "tcp/127.0.0.1:7447", SUBMITTER, "pw")
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    config = zenoh.Config.from_file(str(path))
+    assert json.loads(config.get_json("transport/auth/usrpwd/user")) == SUBMITTER
+    assert json.loads(config.get_json("mode")) == "client"
+
+
+@pytest.mark.zenoh
+def test_the_hub_admits_only_credentials_and_each_role_only_writes_its_keys(endpoint, keys, secrets_file):
+    secured = SessionOptions(credentials=str(secrets_file))
+    heard = []
+    with open_session(hub_config([endpoint], secured)) as hub:
+        hub.declare_subscriber(keys.everything, lambda s: heard.append(str(s.key_expr).split("/", 2)[2]))
+        with pytest.raises(zenoh.ZError):
+            with open_session(client_config([endpoint], SessionOptions(connect_timeout_ms=500))):
+                pass
+        robot = SessionOptions(credentials=str(secrets_file), user=robot_user("r0"))
+        submitter = SessionOptions(credentials=str(secrets_file), user=SUBMITTER)
+        with open_session(client_config([endpoint], robot)) as r0, \
+                open_session(client_config([endpoint], submitter)) as outsider:
+            time.sleep(0.3)
+            r0.put(keys.agent_state("r0"), b"own report")
+            for key in (keys.agent_state("r1"), keys.clock, keys.control, keys.agent_plan("r0")):
+                r0.put(key, b"forged by r0")
+            for key in (keys.tasks_submit, keys.clock, keys.occupied, keys.agent_state("r0")):
+                outsider.put(key, b"forged by the submitter")
+            deadline = time.monotonic() + 5
+            while "agents/r0/state" not in heard and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.3)
+    assert heard == ["agents/r0/state"]
+
+
+def test_rules_cover_every_robot_and_deny_by_default(keys):
+    from tsotan_dist.transport.access import access_rules
+    rules = access_rules(MissionKeys(keys.mission), ["r0", "r7"])
+    assert rules["default_permission"] == "deny"
+    users = sorted(u for subject in rules["subjects"] for u in subject["usernames"])
+    assert users == ["robot-r0", "robot-r7", SUBMITTER, VIEWER]
+    writes = {rule["id"]: rule["key_exprs"] for rule in rules["rules"] if rule["messages"] == ["put"]
+              and rule["flows"] == ["ingress"]}
+    assert writes == {"robot-r0-writes": [keys.agent_state("r0"), keys.agent_hello("r0")],
+                      "robot-r7-writes": [keys.agent_state("r7"), keys.agent_hello("r7")]}
