@@ -79,3 +79,31 @@ def test_rules_cover_every_robot_and_deny_by_default(keys):
               and rule["flows"] == ["ingress"]}
     assert writes == {"robot-r0-writes": [keys.agent_state("r0"), keys.agent_hello("r0")],
                       "robot-r7-writes": [keys.agent_state("r7"), keys.agent_hello("r7")]}
+
+
+@pytest.mark.zenoh
+def test_a_viewer_hears_everything_and_its_tokens_but_writes_nothing(endpoint, keys, secrets_file):
+    secured = SessionOptions(credentials=str(secrets_file))
+    heard, alive, at_hub = [], [], []
+    with open_session(hub_config([endpoint], secured)) as hub:
+        hub.declare_subscriber(keys.clock, lambda s: at_hub.append(s.payload.to_bytes()))
+        viewer = SessionOptions(credentials=str(secrets_file), user=VIEWER)
+        robot = SessionOptions(credentials=str(secrets_file), user=robot_user("r1"))
+        with open_session(client_config([endpoint], viewer)) as view, \
+                open_session(client_config([endpoint], robot)) as r1:
+            view.declare_subscriber(keys.everything, lambda s: heard.append(str(s.key_expr)))
+            view.liveliness().declare_subscriber(keys.all_alive, lambda s: alive.append(str(s.key_expr)),
+                                                 history=True)
+            token = r1.liveliness().declare_token(keys.alive("r1"))
+            time.sleep(0.3)
+            hub.put(keys.clock, b"tick")
+            r1.put(keys.agent_state("r1"), b"report")
+            view.put(keys.clock, b"forged by the viewer")
+            deadline = time.monotonic() + 5
+            while (len(heard) < 2 or not alive) and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.3)
+            token.undeclare()
+    # (The viewer's own put reaches its own subscriber inside its session, never the hub.)
+    assert set(heard) == {keys.agent_state("r1"), keys.clock} and alive == [keys.alive("r1")]
+    assert at_hub == [b"tick"]
