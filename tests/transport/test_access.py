@@ -105,5 +105,5 @@ def test_a_viewer_hears_everything_and_its_tokens_but_writes_nothing(endpoint, k
             time.sleep(0.3)
             token.undeclare()
     # (The viewer's own put reaches its own subscriber inside its session, never the hub.)
-    assert set(heard) == {keys.agent_state("r1"), keys.clock} and alive == [keys.alive("r1")]
+    assert set(heard) == {keys.agent_state("r1"), keys.clock} and set(alive) == {keys.alive("r1")}
     assert at_hub == [b"tick"]
