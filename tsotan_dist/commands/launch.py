@@ -16,10 +16,14 @@ configs) for outside programs; the hub authenticates every session and
 applies the mission's access rules (`tsotan_dist.transport.access`).
 ``--insecure`` keeps an open hub, with a warning.
 
-Agents are started only once the coordinator said that its hub listens (its
-stdout is relayed line by line): a coordinator that cannot start (its port is
-taken, say by another mission's hub) leaves no agents behind to join the
-wrong hub, and the launcher exits with the coordinator's one-line error.
+The launcher relays the coordinator's stdout line by line and waits until it
+says that its hub listens. A coordinator that cannot start (its port is taken,
+say by another mission's hub) makes the launcher stop its agents and exit with
+the coordinator's one-line error, so no agent is left to join the wrong hub.
+With authentication on, the agents start together with the coordinator (they
+could not log in to another mission's hub, and their start-up overlaps the
+coordinator's); on an open hub, or with faults to inject, only once the hub
+listens.
 
 Faults (``--kill``, ``--hang``, ``--resume`` and the config's ``[[faults]]``)
 are injected by the launcher: once the coordinator listens, it opens a Zenoh
@@ -106,6 +110,29 @@ def local_endpoint(listen: str) -> str:
 
 def _spawn(command: list[str], **kwargs) -> subprocess.Popen:
     return subprocess.Popen(command, start_new_session=True, preexec_fn=_die_with_parent, **kwargs)
+
+
+class HeldStderr:
+    """Forwards a child's stderr to ours once `gate` is set; what it wrote before is held until then, and
+    never shown if the gate stays shut (an agent started early complaining about a hub it may not join)."""
+
+    def __init__(self, process: subprocess.Popen, gate: threading.Event) -> None:
+        self._thread = threading.Thread(target=self._relay, args=(process.stderr, gate), daemon=True,
+                                        name="agent-stderr")
+        self._thread.start()
+
+    @staticmethod
+    def _relay(stream, gate: threading.Event) -> None:
+        held: list[str] = []
+        for line in stream:
+            if not gate.is_set():
+                held.append(line)
+                continue
+            if held:
+                sys.stderr.writelines(held)
+                held.clear()
+            sys.stderr.write(line)
+            sys.stderr.flush()
 
 
 class StdoutRelay:
@@ -267,14 +294,26 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(signum, _frame):
         stopping["signal"] = signum
 
+    def start_agents(held: bool = False) -> dict[str, subprocess.Popen]:
+        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
+                                                  **map_source), stdout=subprocess.DEVNULL,
+                                    **({"stderr": subprocess.PIPE, "text": True} if held else {}))
+                   for robot in setup.robots}
+        for process in started.values() if held else ():
+            HeldStderr(process, relay.ready)
+        return started
+
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
     relay = StdoutRelay(hub, HUB_READY)
+    agents = start_agents(held=True) if secrets_path is not None and not injections else {}
     while hub.poll() is None and stopping["signal"] is None and not relay.ready.wait(0.05):
         pass
     if not relay.ready.is_set():
         # It never listened (its one-line error is on stderr already), or we were stopped first.
-        _stop_all([hub], SHUTDOWN_GRACE_S)
+        for process in agents.values():
+            process.terminate()
+        _stop_all([hub, *agents.values()], SHUTDOWN_GRACE_S)
         relay.join(1.0)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
@@ -287,9 +326,7 @@ def run(args: argparse.Namespace) -> int:
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
-    agents = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
-                                             **map_source),
-                               stdout=subprocess.DEVNULL) for robot in setup.robots}
+    agents = agents or start_agents()
     injector.add_pids({robot_id: process.pid for robot_id, process in agents.items()})
     try:
         forwarded = False
