@@ -238,13 +238,17 @@ def run_load(args: argparse.Namespace, workdir: Path) -> None:
     mission = f"bench-load-{os.getpid()}"
     endpoint = f"unixsock-stream/{workdir}/l.sock"
     out = workdir / "load.json"
+    # A baseline checkout (--code) is launched as it is: an open hub, as before authentication.
+    code = Path(args.code).resolve() if args.code else REPO
+    open_hub = args.insecure or args.code is not None
+    flags = ["--insecure"] if args.insecure and args.code is None else []
     process = subprocess.Popen([*TSOTAN, "launch", str(config), "--listen", endpoint, "--mission", mission,
-                                "--out", str(out), *(["--insecure"] if args.insecure else [])], cwd=REPO, env=env(),
+                                "--out", str(out), *flags], cwd=workdir, env=dict(os.environ, PYTHONPATH=str(code)),
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         wait_for(process.stdout, "robots are up")
         pid = coordinator_pid(mission)
-        submitter = client_options(out, "submitter", args.insecure)
+        submitter = client_options(out, "submitter", open_hub)
         before = rss_kb(pid)
         began = time.monotonic()
         submissions = submit_concurrently(endpoint, mission, cells, submitters=args.submitters,
@@ -286,6 +290,9 @@ def run_load(args: argparse.Namespace, workdir: Path) -> None:
           f"refused -> {len(refused_in_result)} rejected tasks in the result; lost {len(lost)}")
     print(f"  mission: completed={result['completed']} ({result['stopped_reason']}), makespan {result['makespan']}, "
           f"{mission_s:.1f} s from the first submission to the result, computation {result['runtime_s']:.1f} s")
+    released = [tasks[s.task_id]["released_at"] for s in accepted if s.task_id in tasks]
+    print(f"  submitted tasks taken in at t = {min(released, default=0)}..{max(released, default=0)}; "
+          f"the mission loop's wall_s {result['wall_s']:.1f} s")
     print(f"  coordinator RSS: before {before['VmRSS'] / 1024:.1f} MiB, after the load {after['VmRSS'] / 1024:.1f} MiB, "
           f"peak {max(peak['VmHWM'], after['VmHWM']) / 1024:.1f} MiB")
 
@@ -305,6 +312,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--timeout", type=float, default=900.0)
     parser.add_argument("--insecure", action="store_true", help="launch with an open hub (default: authenticated)")
+    parser.add_argument("--code", help="launch another checkout's code instead (a baseline, e.g. /work/main: open hub)")
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="br", dir="/tmp"))
     try:
