@@ -62,11 +62,18 @@ def test_the_hub_admits_only_credentials_and_each_role_only_writes_its_keys(endp
                 r0.put(key, b"forged by r0")
             for key in (keys.tasks_submit, keys.clock, keys.occupied, keys.agent_state("r0")):
                 outsider.put(key, b"forged by the submitter")
+            # Tokens: r0 may hold its own only; a submitter none (a forged token would hide a death).
+            tokens = [r0.liveliness().declare_token(keys.alive("r0")), r0.liveliness().declare_token(keys.alive("r1")),
+                      outsider.liveliness().declare_token(keys.alive("r1"))]
             deadline = time.monotonic() + 5
             while "agents/r0/state" not in heard and time.monotonic() < deadline:
                 time.sleep(0.02)
             time.sleep(0.3)
+            alive = {str(r.ok.key_expr) for r in hub.liveliness().get(keys.all_alive, timeout=1.0) if r.ok}
+            for token in tokens:
+                token.undeclare()
     assert heard == ["agents/r0/state"]
+    assert alive == {keys.alive("r0")}
 
 
 def test_rules_cover_every_robot_and_deny_by_default(keys):
