@@ -124,7 +124,7 @@ class JournalCosts:
 class Journal:
     """One mission's journal file. Thread-safe: submissions are recorded from Zenoh's threads."""
 
-    def __init__(self, path: Path, setup: MissionSetup, *, fresh: bool) -> None:
+    def __init__(self, path: Path, setup: MissionSetup, *, fresh: bool, instance: str | None = None) -> None:
         self.path = Path(path)
         self.setup = setup
         self.plan_round = lambda: 0           # set by the coordinator: the world's last plan round
@@ -152,6 +152,8 @@ class Journal:
                 db.executemany("INSERT INTO meta VALUES (?, ?)", [
                     ("schema", JOURNAL_SCHEMA), ("mission", setup.name), ("seed", str(setup.seed)),
                     ("fingerprint", fingerprint), ("created", str(time.time()))])
+                if instance is not None:
+                    db.execute("INSERT INTO meta VALUES ('instance', ?)", (instance,))
         else:
             meta = self.meta()
             if meta.get("schema") != JOURNAL_SCHEMA:
@@ -163,9 +165,9 @@ class Journal:
                 raise JournalError(f"the mission in {self.path} already finished ({meta['finished']})")
 
     @classmethod
-    def create(cls, path: Path, setup: MissionSetup) -> Journal:
-        """A new journal for a mission that starts now (an old file at `path` is replaced)."""
-        return cls(path, setup, fresh=True)
+    def create(cls, path: Path, setup: MissionSetup, instance: str | None = None) -> Journal:
+        """A new journal for mission run `instance` that starts now (an old file at `path` is replaced)."""
+        return cls(path, setup, fresh=True, instance=instance)
 
     @classmethod
     def open(cls, path: Path, setup: MissionSetup) -> Journal:
@@ -179,6 +181,11 @@ class Journal:
     def meta(self) -> dict[str, str]:
         with self._lock:
             return dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+
+    @property
+    def instance(self) -> str | None:
+        """The id of the mission run this journal records (None in a journal from before run ids)."""
+        return self.meta().get("instance")
 
     # -- writing ----------------------------------------------------------------------------
     @contextlib.contextmanager
@@ -257,6 +264,11 @@ class Journal:
         with self._lock:
             return [t for (t,) in self._db.execute("SELECT t FROM resumes ORDER BY seq")]
 
+    def submissions(self) -> tuple[AcceptedTask, ...]:
+        """Every accepted submission journaled, in the order they were accepted."""
+        with self._lock:
+            return _submitted(self._db)
+
     def has_checkpoint(self) -> bool:
         """Whether the initial assignment (at least) was saved, so that `restore` has a policy to give."""
         with self._lock:
@@ -299,7 +311,7 @@ class Journal:
             steps = db.execute("SELECT t, cells, released, lost, back, plan_round FROM steps WHERE t > ? "
                                "ORDER BY t", (checkpoint_t,)).fetchall()
             last = db.execute("SELECT t, plan_round FROM steps ORDER BY t DESC LIMIT 1").fetchone()
-            submitted = db.execute("SELECT id, x, y FROM submissions ORDER BY rowid").fetchall()
+            submitted = _submitted(db)
             resumes = db.execute("SELECT COUNT(*) FROM resumes").fetchone()[0]
         policy.restore(state, paths, events, bounds)
         for t, cells, released, lost, back, _round in steps:
@@ -309,5 +321,9 @@ class Journal:
                 tuple(json.loads(lost)), {r: as_coord(c) for r, c in json.loads(back).items()}))
         self._events_written, self._bounds_written = state["events"], state["bounds"]
         self._path_written = {robot["id"]: robot["path_length"] for robot in state["robots"]}
-        pending = tuple(AcceptedTask(i, (x, y)) for i, x, y in submitted if i not in policy.tasks)
+        pending = tuple(task for task in submitted if task.task_id not in policy.tasks)
         return Restored(last[0], last[1], pending, resumes)
+
+
+def _submitted(db: sqlite3.Connection) -> tuple[AcceptedTask, ...]:
+    return tuple(AcceptedTask(i, (x, y)) for i, x, y in db.execute("SELECT id, x, y FROM submissions ORDER BY rowid"))

@@ -12,9 +12,11 @@ is sent, so the robots stand still.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
+import secrets
 import signal
 import sys
 import threading
@@ -24,6 +26,7 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+import zenoh
 
 from tsotan_dist import fields
 from tsotan_dist.coords import Coord
@@ -35,13 +38,17 @@ from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
-                                   SubmissionService, ZenohCostSource, hub_config, open_session)
+                                   SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
+from tsotan_dist.transport.sessions import zenoh_reason
 
 from .journal import Journal, JournalError, Restored
+from .reports import ReportCheck
 from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
 PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
+
+HUB_READY = "waiting for"   # in the line announcing that the hub listens (a launcher starts its agents then)
 
 
 class CoordinatorError(RuntimeError):
@@ -59,10 +66,18 @@ class CoordinatorOptions:
     journal: Path | None = None         # journal the mission here (SQLite), for --resume after a crash
     resume: bool = False                # continue the interrupted mission journaled at `journal`
     hello_timeout_s: float = 2.0        # asking the agents where they stand, on resume
+    instance: str | None = None         # this mission run's id (default: a new random one; a resume keeps its own)
 
     def __post_init__(self) -> None:
         if self.resume and self.journal is None:
             raise ValueError("resuming a mission needs its journal")
+        if self.instance is not None:
+            MissionKeys(self.instance)   # a key chunk, as on the wire
+
+
+def new_instance() -> str:
+    """A fresh mission-run id: random, so no two runs share one."""
+    return secrets.token_hex(8)
 
 
 class StaticReach:
@@ -125,7 +140,10 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
                     out: Path | None = None, announce: Callable[[str], None] | None = None) -> dict:
     """Run one mission to its end over Zenoh (or resume it) and return the result (also written to `out`)."""
     announce = announce or (lambda line: print(line, flush=True))
+    if options.instance is None:
+        options = dataclasses.replace(options, instance=new_instance())
     journal = None
+    carried: tuple = ()   # tasks accepted by a run killed before its first checkpoint
     if options.journal is not None:
         resume = options.resume and Path(options.journal).is_file()
         if options.resume and not resume:
@@ -133,16 +151,24 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
             log.warning("no journal at %s yet: starting the mission from the beginning", options.journal)
             options = dataclasses.replace(options, resume=False)
         try:
-            journal = (Journal.open if resume else Journal.create)(options.journal, setup)
+            journal = Journal.open(options.journal, setup) if resume else \
+                Journal.create(options.journal, setup, options.instance)
         except JournalError as error:
             raise CoordinatorError(str(error)) from None
+        if resume:
+            # The agents of the run being resumed only listen to its instance id.
+            options = dataclasses.replace(options, instance=journal.instance or options.instance)
         if resume and not journal.has_checkpoint():
-            log.warning("the journal holds no checkpoint yet (no robot has moved): starting the mission over")
+            carried = journal.submissions()
+            log.warning("the journal holds no checkpoint yet (no robot has moved): starting the mission over, "
+                        "with the %d submitted tasks it had accepted", len(carried))
             journal.close()
-            journal = Journal.create(options.journal, setup)
+            journal = Journal.create(options.journal, setup, options.instance)
+            for task in carried:
+                journal.record_submission(task)
             options = dataclasses.replace(options, resume=False)
     try:
-        result = _serve(setup, options, journal, announce)
+        result = _serve(setup, options, journal, announce, carried)
     finally:
         if journal is not None:
             journal.close()
@@ -153,18 +179,22 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
 
 
 def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | None,
-           announce: Callable[[str], None]) -> dict:
+           announce: Callable[[str], None], carried: tuple = ()) -> dict:
     keys = MissionKeys(setup.name)
     fields.set_budget(setup.params.field_cache_mib)
-    with open_session(hub_config(options.listen, options.session)) as session:
+    with _hub(options) as session:
         presence = Presence(session, keys)
-        bus = CoordinatorBus(session, keys)
+        reports = ReportCheck(setup.grid, setup.robots)
+        bus = CoordinatorBus(session, keys, instance=options.instance, check=reports)
         bus.serve_mission_info(mission_info(setup))
         clock = {"t": 0}
         budget = GatherBudget(base_s=options.gather_timeout_s, cells=setup.grid.width * setup.grid.height)
         policy = TsotanPolicy(setup.params, setup.grid, setup.robots,
-                              ZenohCostSource(session, keys, presence, budget=budget))
+                              ZenohCostSource(session, keys, presence, budget=budget, instance=options.instance))
         restored = journal.restore(policy) if options.resume else None
+        if restored is not None:
+            for robot in policy.robots.values():
+                reports.anchor(robot.id, restored.last_t, robot.cell)
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
                                         on_accept=journal.record_submission if journal is not None else None)
         for release in setup.releases:
@@ -172,9 +202,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         if restored is not None:
             for task in policy.tasks.values():
                 submissions.reserve(task.id, task.cell)
-            for task in restored.pending:
-                submissions.reserve(task.task_id, task.cell)
-                submissions.accepted.put(task)
+        for task in (restored.pending if restored is not None else carried):
+            submissions.reserve(task.task_id, task.cell)
+            submissions.accepted.put(task)
         submissions.serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
                            step_timeout_s=options.step_timeout_s)
@@ -186,7 +216,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             journal.plan_round = lambda: world.plan_round
         previous = _install_signal_handlers(world)
         try:
-            announce(f"mission {setup.name} on {', '.join(options.listen)}: waiting for "
+            announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): {HUB_READY} "
                      f"{len(setup.robots)} robots (submit tasks with: tsotan submit --mission {setup.name} X Y)")
             resume = None
             if restored is None:
@@ -229,6 +259,19 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             bus.close()
             presence.close()
     return result
+
+
+@contextlib.contextmanager
+def _hub(options: CoordinatorOptions):
+    """The mission's hub session; an endpoint it cannot listen on is a one-line `CoordinatorError`."""
+    try:
+        session = open_guarded(hub_config(options.listen, options.session))
+    except zenoh.ZError as error:
+        raise CoordinatorError(f"cannot listen on {', '.join(options.listen)}: {zenoh_reason(error)}") from None
+    try:
+        yield session
+    finally:
+        close_session(session)
 
 
 def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, bus: CoordinatorBus,

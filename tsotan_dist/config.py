@@ -138,6 +138,7 @@ class MissionConfig:
     # "lockstep": the mission waits for each window-end decision; "ahead": it is made while the robots move
     # (tsotan_dist/realtime.py); "auto": ahead when launched with tick_s > 0, lockstep otherwise.
     decisions: str = "auto"
+    no_robot_grace_s: float = 30.0      # distributed runs: with every robot failed, end after this long unless one rejoins
 
     def __post_init__(self) -> None:
         _check(isinstance(self.name, str) and self.name != "", "mission.name must be a non-empty string")
@@ -149,6 +150,8 @@ class MissionConfig:
                f"mission.decisions must be one of {', '.join(DECISIONS)}, got {self.decisions!r}")
         _check(not (self.decisions == "ahead" and self.planning_costs_time),
                "mission.planning_costs_time halts the robots for each decision; it cannot go with decisions = \"ahead\"")
+        _check(_number(self.no_robot_grace_s) and self.no_robot_grace_s >= 0,
+               f"mission.no_robot_grace_s must be >= 0, got {self.no_robot_grace_s!r}")
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,24 @@ result and tells the agents to shut down); each child also gets SIGTERM if the
 launcher dies, so nothing is left behind. A coordinator killed by a signal is
 started again with ``--resume``: it continues the mission from its journal.
 
+The hub is secure by default: the launcher makes the mission's credentials
+(one secret per role) and writes them owner-only beside the result:
+``<result>.secrets.json`` and ``<result>.users.txt`` for the coordinator and
+its agents (handed over by path, never on a command line),
+``<result>.submitter.json5`` and ``<result>.viewer.json5`` (Zenoh client
+configs) for outside programs; the hub authenticates every session and
+applies the mission's access rules (`tsotan_dist.transport.access`).
+``--insecure`` keeps an open hub, with a warning.
+
+The launcher relays the coordinator's stdout line by line and waits until it
+says that its hub listens. A coordinator that cannot start (its port is taken,
+say by another mission's hub) makes the launcher stop its agents and exit with
+the coordinator's one-line error, so no agent is left to join the wrong hub.
+With authentication on, the agents start together with the coordinator (they
+could not log in to another mission's hub, and their start-up overlaps the
+coordinator's); on an open hub, or with faults to inject, only once the hub
+listens.
+
 Faults (``--kill``, ``--hang``, ``--resume`` and the config's ``[[faults]]``)
 are injected by the launcher: once the coordinator listens, it opens a Zenoh
 client session of its own and listens to the mission ``clock``, and only then
@@ -54,6 +72,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--agent-wait", type=float, default=60.0, help="seconds to wait for every robot (default 60)")
     parser.add_argument("--view", type=int, metavar="PORT",
                         help="also serve the live web view on http://127.0.0.1:PORT/ (tsotan view); prints the URL")
+    parser.add_argument("--insecure", action="store_true",
+                        help="an open hub: no credentials, no access control (for experiments on a trusted machine)")
     for action, what in (("kill", "SIGKILL robot ROBOT's agent"), ("hang", "SIGSTOP (hang) robot ROBOT's agent"),
                          ("resume", "SIGCONT a hung robot's agent (it rejoins)")):
         parser.add_argument(f"--{action}", action="append", default=[], metavar="ROBOT@T",
@@ -97,6 +117,49 @@ def _spawn(command: list[str], **kwargs) -> subprocess.Popen:
     return subprocess.Popen(command, start_new_session=True, preexec_fn=_die_with_parent, **kwargs)
 
 
+class HeldStderr:
+    """Forwards a child's stderr to ours once `gate` is set; what it wrote before is held until then, and
+    never shown if the gate stays shut (an agent started early complaining about a hub it may not join)."""
+
+    def __init__(self, process: subprocess.Popen, gate: threading.Event) -> None:
+        self._thread = threading.Thread(target=self._relay, args=(process.stderr, gate), daemon=True,
+                                        name="agent-stderr")
+        self._thread.start()
+
+    @staticmethod
+    def _relay(stream, gate: threading.Event) -> None:
+        held: list[str] = []
+        for line in stream:
+            if not gate.is_set():
+                held.append(line)
+                continue
+            if held:
+                sys.stderr.writelines(held)
+                held.clear()
+            sys.stderr.write(line)
+            sys.stderr.flush()
+
+
+class StdoutRelay:
+    """Echoes a child's stdout line by line, and notes when a given line has gone by."""
+
+    def __init__(self, process: subprocess.Popen, ready_words: str) -> None:
+        self.ready = threading.Event()
+        self._thread = threading.Thread(target=self._relay, args=(process.stdout, ready_words),
+                                        name="coordinator-stdout", daemon=True)
+        self._thread.start()
+
+    def _relay(self, stream, ready_words: str) -> None:
+        for line in stream:
+            sys.stdout.write(line)
+            sys.stdout.flush()
+            if ready_words in line:
+                self.ready.set()
+
+    def join(self, timeout: float) -> None:
+        self._thread.join(timeout)
+
+
 def _stop_all(processes: list[subprocess.Popen], grace_s: float) -> None:
     deadline = time.monotonic() + grace_s
     for process in processes:
@@ -115,8 +178,11 @@ def _stop_all(processes: list[subprocess.Popen], grace_s: float) -> None:
 class ClockWatcher:
     """The launcher's own Zenoh client: it hears the mission clock and feeds the fault injector."""
 
-    def __init__(self, endpoint: str, keys: MissionKeys, injector: FaultInjector, lease_ms: int) -> None:
+    def __init__(self, endpoint: str, keys: MissionKeys, injector: FaultInjector, lease_ms: int,
+                 instance: str, credentials: Path | None) -> None:
         self.endpoint = endpoint
+        self.instance = instance
+        self.credentials = credentials
         self.keys = keys
         self.injector = injector
         self.lease_ms = lease_ms
@@ -129,7 +195,10 @@ class ClockWatcher:
         from ..protocol import ClockTick, ProtocolError
         from ..transport.sessions import SessionOptions, client_config, open_guarded
 
-        options = SessionOptions(lease_ms=self.lease_ms, connect_timeout_ms=CLOCK_CONNECT_TIMEOUT_MS)
+        from ..transport.access import VIEWER
+        options = SessionOptions(lease_ms=self.lease_ms, connect_timeout_ms=CLOCK_CONNECT_TIMEOUT_MS,
+                                 credentials=None if self.credentials is None else str(self.credentials),
+                                 user=VIEWER)
         try:
             self.session = open_guarded(client_config([self.endpoint], options))
         except zenoh.ZError:
@@ -140,7 +209,8 @@ class ClockWatcher:
                 tick = ClockTick.decode(sample.payload.to_bytes(), sample.encoding)
             except ProtocolError:
                 return
-            self.injector.on_tick(tick.t)
+            if tick.instance == self.instance:   # only this run's clock (a forged or foreign tick injects nothing)
+                self.injector.on_tick(tick.t)
 
         # Straight on Zenoh's thread: a signal is quick to send, and no Python thread is left behind.
         self.session.declare_subscriber(self.keys.clock, zenoh.handlers.Callback(on_clock, indirect=False))
@@ -153,12 +223,15 @@ class ClockWatcher:
             self.session = None
 
 
-def _start_view(name: str, endpoint: str, port: int, lease_ms: int) -> tuple[subprocess.Popen, str]:
+def _start_view(name: str, endpoint: str, port: int, lease_ms: int,
+                config: Path | None) -> tuple[subprocess.Popen, str]:
     """Start `tsotan view` on the mission and wait until it listens to the bus and serves its page.
 
     It is started before the agents, so it hears the whole mission from its first tick."""
     command = [sys.executable, "-m", "tsotan_dist", "view", "--mission", name, "--connect", endpoint,
                "--port", str(port), "--lease-ms", str(lease_ms), "--connect-timeout-ms", str(VIEW_CONNECT_TIMEOUT_MS)]
+    if config is not None:
+        command += ["--config", str(config)]     # the read-only viewer credential of a secure hub
     view = _spawn(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + VIEW_START_TIMEOUT_S
     while time.monotonic() < deadline:
@@ -183,6 +256,25 @@ def _copy_lines(stream, target) -> None:
         target.flush()
 
 
+def write_mission_credentials(out: Path, mission: str, robot_ids: list[str], endpoint: str,
+                              lease_ms: int) -> tuple[Path, Path]:
+    """The mission's secrets beside the result, and the submitter's and viewer's client configs (all 0600)."""
+    from ..transport.access import SUBMITTER, VIEWER, MissionCredentials, write_client_config
+
+    stem = out.with_name(out.stem)
+    secrets_path = Path(f"{stem}.secrets.json")
+    credentials = MissionCredentials.generate(mission, robot_ids).write(secrets_path)
+    submitter = write_client_config(Path(f"{stem}.submitter.json5"), endpoint, SUBMITTER,
+                                    credentials.password(SUBMITTER), lease_ms)
+    write_client_config(viewer_config(out), endpoint, VIEWER, credentials.password(VIEWER), lease_ms)
+    return secrets_path, submitter
+
+
+def viewer_config(out: Path) -> Path:
+    """The read-only viewer's client config written beside the result `out`."""
+    return out.with_name(f"{out.stem}.viewer.json5")
+
+
 def _add_faults_to_result(out: Path, records: list[dict]) -> None:
     if not out.is_file():
         return
@@ -201,6 +293,8 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 
 def run(args: argparse.Namespace) -> int:
     from agents.robot import agent_command
+    from coordinator.service import HUB_READY, new_instance
+    from ..transport.sessions import check_endpoints
 
     spec = load_spec(args.config)
     try:
@@ -209,44 +303,86 @@ def run(args: argparse.Namespace) -> int:
         injections = mission_injections(args, setup)
     except (ConfigError, KeyNameError, FaultSpecError) as error:
         raise UserError(str(error)) from None
-    listen = args.listen or [DEFAULT_LISTEN]
+    try:
+        listen = check_endpoints(args.listen or [DEFAULT_LISTEN], "--listen")
+    except ValueError as error:
+        raise UserError(str(error)) from None
     out = args.out or Path("results") / f"{name}-seed{setup.seed}.json"
+    instance = new_instance()   # this run's id: its agents act on nothing else (a restarted coordinator keeps it)
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
-                   "--agent-wait", str(args.agent_wait)]
+                   "--agent-wait", str(args.agent_wait), "--instance", instance]
     for endpoint in listen:
         coordinator += ["--listen", endpoint]
     if args.zenoh_config:
         coordinator += ["--zenoh-config", args.zenoh_config]
     connect = [local_endpoint(listen[0])]
     map_source = agent_map_source(spec)
+    secrets_path = None
+    agent_extra = ["--lease-ms", str(args.lease_ms)]
+    if args.insecure:
+        print(f"tsotan launch: warning: --insecure: the hub on {listen[0]} is open, anyone who reaches it can "
+              f"read and write mission {name}", file=sys.stderr, flush=True)
+        how = f"tsotan submit --mission {name} --connect {connect[0]} X Y"
+    else:
+        secrets_path, submitter = write_mission_credentials(out, name, [r.id for r in setup.robots], connect[0],
+                                                            args.lease_ms)
+        coordinator += ["--credentials", str(secrets_path)]
+        agent_extra += ["--credentials", str(secrets_path)]
+        how = f"tsotan submit --mission {name} --config {submitter} X Y"
     print(f"tsotan launch: mission {name}, {len(setup.robots)} robots, hub {listen[0]} "
-          f"(outside task generators connect there: tsotan submit --mission {name} --connect {connect[0]} X Y)",
-          flush=True)
+          f"(outside task generators connect there: {how})", flush=True)
     stopping = {"signal": None}
 
     def on_signal(signum, _frame):
         stopping["signal"] = signum
 
+    def start_agents(held: bool = False) -> dict[str, subprocess.Popen]:
+        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
+                                                  **map_source), stdout=subprocess.DEVNULL,
+                                    **({"stderr": subprocess.PIPE, "text": True} if held else {}))
+                   for robot in setup.robots}
+        for process in started.values() if held else ():
+            HeldStderr(process, relay.ready)
+        return started
+
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    hub = _spawn(coordinator)
+    hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
+    relay = StdoutRelay(hub, HUB_READY)
+    agents = start_agents(held=True) if secrets_path is not None and not injections else {}
+    while hub.poll() is None and stopping["signal"] is None and not relay.ready.wait(0.05):
+        pass
+
+    def give_up() -> None:
+        for process in agents.values():
+            process.terminate()
+        _stop_all([hub, *agents.values()], SHUTDOWN_GRACE_S)
+        relay.join(1.0)
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+    if not relay.ready.is_set():
+        # It never listened (its one-line error is on stderr already), or we were stopped first.
+        give_up()
+        return hub.returncode if hub.returncode not in (None, 0) else 1
     view = None
     if args.view is not None:
         try:
-            view, url = _start_view(name, connect[0], args.view, args.lease_ms)
+            view, url = _start_view(name, connect[0], args.view, args.lease_ms,
+                                    None if secrets_path is None else viewer_config(out))
         except UserError:
-            _stop_all([hub], 0.0)
+            give_up()
             raise
         print(f"tsotan launch: live view at {url}", flush=True)
     pids: dict[str, int] = {}
     injector = FaultInjector(injections, pids,
                              report=lambda line: print(f"tsotan launch: {line}", file=sys.stderr, flush=True))
-    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms) if injections else None
+    watcher = ClockWatcher(connect[0], MissionKeys(name), injector, args.lease_ms, instance,
+                           secrets_path) if injections else None
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
-    agents = {robot.id: _spawn(agent_command(name, robot, connect, extra=["--lease-ms", str(args.lease_ms)],
-                                             **map_source), stdout=subprocess.DEVNULL) for robot in setup.robots}
+    agents = agents or start_agents()
     injector.add_pids({robot_id: process.pid for robot_id, process in agents.items()})
     try:
         forwarded = False
@@ -266,7 +402,8 @@ def run(args: argparse.Namespace) -> int:
             restarts += 1
             print(f"tsotan launch: the coordinator died ({signal.Signals(-hub.returncode).name}); "
                   f"restarting it with --resume ({restarts}/{COORDINATOR_RESTARTS})", file=sys.stderr, flush=True)
-            hub = _spawn([*coordinator, "--resume"])
+            hub = _spawn([*coordinator, "--resume"], stdout=subprocess.PIPE, text=True)
+            relay = StdoutRelay(hub, HUB_READY)
     finally:
         if watcher is not None:
             watcher.close()
@@ -276,6 +413,7 @@ def run(args: argparse.Namespace) -> int:
         if view is not None:
             view.terminate()
             _stop_all([view], 5.0)
+        relay.join(2.0)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
     if injections:

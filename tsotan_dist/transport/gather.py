@@ -90,13 +90,15 @@ class ZenohCostSource:
     `timeout_s` alone is a fixed wait; with `budget`, the wait is `budget.seconds` of the request."""
 
     def __init__(self, session: zenoh.Session, keys: MissionKeys, presence: Presence | None = None,
-                 timeout_s: float = 1.0, budget: GatherBudget | None = None) -> None:
+                 timeout_s: float = 1.0, budget: GatherBudget | None = None,
+                 instance: str | None = None) -> None:
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
         self.session = session
         self.keys = keys
         self.presence = presence
         self.budget = budget or GatherBudget(base_s=timeout_s, seconds_per_cell_search=0.0)
+        self.instance = instance          # the mission run: agents of another run do not answer
         self.last_report: GatherReport | None = None
 
     @property
@@ -118,7 +120,7 @@ class ZenohCostSource:
         rejected: list[str] = []
         budget_s = self.budget_s(request)
         if expected:
-            replies = self.session.get(self.keys.all_costs, payload=CostQuery(request).encode(),
+            replies = self.session.get(self.keys.all_costs, payload=CostQuery(request, self.instance).encode(),
                                        encoding=zenoh.Encoding(MSGPACK), target=zenoh.QueryTarget.ALL,
                                        consolidation=zenoh.ConsolidationMode.NONE, timeout=budget_s)
             for reply in replies:
