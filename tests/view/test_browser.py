@@ -115,7 +115,9 @@ def _watch(launcher, endpoint, mission, tmp_path, *, name: str, robots: int, sid
                        stderr_to_file=True)
     url = re.search(r"live view at (\S+)", "".join(wait_for_line(process.stdout, "live view at", 120))).group(1)
     viewer = _viewer_pid(process.pid)
-    with open_session(client_config([endpoint], SessionOptions())) as session, \
+    # The test reads the mission clock as the page does: with the read-only viewer credential.
+    viewer_login = SessionOptions(config_file=str(tmp_path / "result.viewer.json5"))
+    with open_session(client_config([endpoint], viewer_login)) as session, \
             playwright.sync_playwright() as driver:
         clock = MissionClock(session, MissionKeys(mission))
         browser = driver.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])

@@ -18,8 +18,9 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
   queries;
 * ``submitter`` queries ``tasks/submit`` (and gets the reply) and hears
   ``tasks/events`` and ``status``;
-* ``viewer`` only subscribes: every key of the mission and its liveliness
-  tokens;
+* ``viewer`` only reads: it subscribes to every key of the mission and its
+  liveliness tokens, and may ask for ``mission`` (the map) and the robots'
+  hellos, as a display that joins late does;
 * the coordinator is the hub itself (its own session is not filtered): it
   alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status`` and
   ``tasks/events``.
@@ -151,6 +152,9 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
         _rule("viewer-subscribes", ["declare_subscriber", "declare_liveliness_subscriber"],
               [keys.everything]),
         _rule("viewer-hears", ["put", "delete", "liveliness_token"], [keys.everything], ["egress"]),
+        # A display that joins late asks for the map and the robots once (tsotan view): read-only too.
+        _rule("viewer-asks", ["query"], [keys.mission_info, keys.all_hellos], ["ingress"]),
+        _rule("viewer-is-answered", ["reply"], [keys.mission_info, keys.all_hellos], ["egress"]),
     ])
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
