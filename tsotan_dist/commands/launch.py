@@ -349,7 +349,9 @@ def run(args: argparse.Namespace) -> int:
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
     relay = StdoutRelay(hub, HUB_READY)
-    agents = start_agents(held=True) if secrets_path is not None and not injections else {}
+    # Agents of an authenticated hub cannot join another one, so they may start with it; but with a fault
+    # to inject or a live view to start, they wait for those, which must see the mission from its start.
+    agents = start_agents(held=True) if secrets_path is not None and not injections and args.view is None else {}
     while hub.poll() is None and stopping["signal"] is None and not relay.ready.wait(0.05):
         pass
 
