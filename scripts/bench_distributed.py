@@ -261,11 +261,17 @@ def bench_realtime(cases: list[str], seed: int) -> dict:
                                       stderr=subprocess.DEVNULL)
             arrivals: list[float] = []
             observer = None
+            # The observer logs in as the mission's read-only viewer (written beside the result at start).
+            viewer = out.with_name(f"{out.stem}.viewer.json5")
             while observer is None and launch.poll() is None:
                 try:
-                    observer = open_guarded(client_config([endpoint], SessionOptions(connect_timeout_ms=500)))
+                    if viewer.exists():
+                        login = SessionOptions(connect_timeout_ms=500, config_file=str(viewer))
+                        observer = open_guarded(client_config([endpoint], login))
+                        continue
                 except zenoh.ZError:
-                    time.sleep(0.2)
+                    pass
+                time.sleep(0.2)
             if observer is not None:
                 observer.declare_subscriber(MissionKeys(mission).clock, lambda _sample: arrivals.append(time.monotonic()))
             launch.wait()
