@@ -141,7 +141,6 @@ class AheadDecisions:
         self.runner = runner
         self.pending: _Pending | None = None
         self.late_ticks = 0
-        self.decisions = 0
         self._runtimes_s: deque[float] = deque(maxlen=RUNTIMES_KEPT)
 
     @property
@@ -189,8 +188,13 @@ class AheadDecisions:
         self.pending = None
         self.policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
         self._runtimes_s.append(pending.spent_s)
-        self.decisions += 1
         return True
+
+    def finish(self) -> None:
+        """The mission is over: let a decision still running end before its cost source and planner go."""
+        if self.pending is not None:
+            self.runner.wait()
+            self.pending = None
 
     @staticmethod
     def _strayed(fork: TsotanPolicy, t: int, cells: dict[str, Coord]) -> bool:

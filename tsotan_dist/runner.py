@@ -174,6 +174,8 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
         planned = {r.id: policy.planned_cell(r.id, t + 1) for r in policy.live_robots()}
         t += 1
         advance(t, world.step(t, planned, policy), {}, replan=False)
+    if decider is not None:
+        decider.finish()
     clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
              "max_tick_lateness_s": round(world.tick_lateness_s(), 6)}
     return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start, clock=clock)

@@ -11,8 +11,8 @@ The budget scales with the work asked (`GatherBudget`): a robot answers with
 one shortest-path search per task it has not met before, so a request of M
 tasks to N robots sharing W cores may take M·N/W searches before the last
 reply. A robot still silent at the budget is *missing* from the gather: the
-policy keeps its route as it is (tsotan_dist/policy.py says why that keeps
-Ω a proof), and the gather says so at WARNING.
+policy keeps its route as it is and says so at WARNING (tsotan_dist/policy.py
+says why that keeps Ω a proof); the gather logs which replies it threw away.
 
 Replies are validated: from a robot that was asked, for this round, of shape
 (M+1)x(M+1), entries >= 0 or inf. A reply that fails is dropped and counted.
@@ -101,10 +101,6 @@ class ZenohCostSource:
         self.instance = instance          # the mission run: agents of another run do not answer
         self.last_report: GatherReport | None = None
 
-    @property
-    def timeout_s(self) -> float:
-        return self.budget.base_s
-
     def budget_s(self, request: CostRequest) -> float:
         return self.budget.seconds(len(request.tasks), len(request.starts))
 
@@ -130,11 +126,10 @@ class ZenohCostSource:
         report = GatherReport(request.round, expected, frozenset(matrices), tuple(rejected),
                               time.perf_counter() - began, budget_s)
         self.last_report = report
-        if report.missing:
-            log.warning("gather round %d: no reply from %s within %.1f s (their routes are kept)%s", request.round,
-                        ", ".join(sorted(report.missing)), budget_s, f"; rejected {rejected}" if rejected else "")
-        elif rejected:
-            log.info("gather round %d: rejected %s", request.round, rejected)
+        if report.missing or rejected:
+            # The policy warns of the robots left out; this says what the gather saw of them.
+            log.info("gather round %d: no reply from %s within %.1f s, rejected %s", request.round,
+                     sorted(report.missing), budget_s, rejected)
         return matrices
 
     async def gather_async(self, request: CostRequest) -> dict[str, np.ndarray]:
