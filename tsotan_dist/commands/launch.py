@@ -22,7 +22,8 @@ say by another mission's hub) makes the launcher stop its agents and exit with
 the coordinator's one-line error, so no agent is left to join the wrong hub.
 With authentication on, the agents start together with the coordinator (they
 could not log in to another mission's hub, and their start-up overlaps the
-coordinator's); on an open hub, or with faults to inject, only once the hub
+coordinator's); on an open hub, with faults to inject or with a live view
+(`--view`, which must see the mission from its first tick), only once the hub
 listens.
 
 Faults (``--kill``, ``--hang``, ``--resume`` and the config's ``[[faults]]``)
@@ -140,20 +141,21 @@ class HeldStderr:
             sys.stderr.flush()
 
 
-class StdoutRelay:
-    """Echoes a child's stdout line by line, and notes when a given line has gone by."""
+class StreamRelay:
+    """Echoes a child's output stream to ours line by line, and notes when a line with `ready_words`
+    has gone by."""
 
-    def __init__(self, process: subprocess.Popen, ready_words: str) -> None:
+    def __init__(self, stream, target, ready_words: str | None = None) -> None:
         self.ready = threading.Event()
-        self._thread = threading.Thread(target=self._relay, args=(process.stdout, ready_words),
-                                        name="coordinator-stdout", daemon=True)
+        self._thread = threading.Thread(target=self._relay, args=(stream, target, ready_words),
+                                        name="child-output", daemon=True)
         self._thread.start()
 
-    def _relay(self, stream, ready_words: str) -> None:
+    def _relay(self, stream, target, ready_words: str | None) -> None:
         for line in stream:
-            sys.stdout.write(line)
-            sys.stdout.flush()
-            if ready_words in line:
+            target.write(line)
+            target.flush()
+            if ready_words is not None and ready_words in line:
                 self.ready.set()
 
     def join(self, timeout: float) -> None:
@@ -240,20 +242,14 @@ def _start_view(name: str, endpoint: str, port: int, lease_ms: int,
             line = view.stdout.readline()
             if line.startswith("tsotan view: http"):
                 # Its later output (Zenoh warnings, errors) still reaches the terminal.
-                for stream, target in ((view.stdout, sys.stdout), (view.stderr, sys.stderr)):
-                    threading.Thread(target=_copy_lines, args=(stream, target), daemon=True).start()
+                StreamRelay(view.stdout, sys.stdout)
+                StreamRelay(view.stderr, sys.stderr)
                 return view, line.split()[2]
             if not line and view.poll() is not None:
                 break
     _stop_all([view], 0.0)
     error = (view.stderr.read() or "").strip().splitlines()
     raise UserError(f"the live view did not start: {error[-1] if error else f'no page after {VIEW_START_TIMEOUT_S:g} s'}")
-
-
-def _copy_lines(stream, target) -> None:
-    for line in stream:
-        target.write(line)
-        target.flush()
 
 
 def write_mission_credentials(out: Path, mission: str, robot_ids: list[str], endpoint: str,
@@ -348,7 +344,7 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
-    relay = StdoutRelay(hub, HUB_READY)
+    relay = StreamRelay(hub.stdout, sys.stdout, HUB_READY)
     # Agents of an authenticated hub cannot join another one, so they may start with it; but with a fault
     # to inject or a live view to start, they wait for those, which must see the mission from its start.
     agents = start_agents(held=True) if secrets_path is not None and not injections and args.view is None else {}
@@ -405,7 +401,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"tsotan launch: the coordinator died ({signal.Signals(-hub.returncode).name}); "
                   f"restarting it with --resume ({restarts}/{COORDINATOR_RESTARTS})", file=sys.stderr, flush=True)
             hub = _spawn([*coordinator, "--resume"], stdout=subprocess.PIPE, text=True)
-            relay = StdoutRelay(hub, HUB_READY)
+            relay = StreamRelay(hub.stdout, sys.stdout, HUB_READY)
     finally:
         if watcher is not None:
             watcher.close()
