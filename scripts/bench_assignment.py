@@ -18,19 +18,30 @@ ends, a global span cost, PARALLEL_CHEAPEST_INSERTION then guided local search, 
 search limit; its model building comes on top and is in its wall time) and greedy.
 
     python scripts/bench_assignment.py --ladder --seeds 5 --budgets 1 10
+
+``--partial`` times partial reassignment at scale (default 50 robots × 300 open tasks on 128×128, seeds
+0..2): the first M − k tasks are assigned by greedy as the previous routes, k tasks are new (``--new``,
+default 10 and 1); each repetition builds a fresh ``AssignmentProblem`` from the raw matrices (as the
+policy does every round, so nothing cached carries over) and runs ``partial_assign``. With
+``--baseline DIR`` (a checkout of other code) the same instances are timed with that code too, in
+subprocesses interleaved with this code's, and printed side by side.
+
+    python scripts/bench_assignment.py --partial --baseline /tmp/base
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import sys
 import time
 
 import numpy as np
 
-from tsotan_dist.assignment import AssignmentProblem, evaluate, greedy_assign, solve
+from tsotan_dist.assignment import AssignmentProblem, evaluate, greedy_assign, partial_assign, solve
 from tsotan_dist.assignment.mip import mip_bisection
 from tsotan_dist.assignment.routing import routing_routes
 from tsotan_dist.costs import complete_matrix
@@ -123,6 +134,65 @@ def render_ladder(rows, command) -> str:
     return "\n".join(lines) + "\n"
 
 
+def partial_timings(spec: str, seeds: int, news: list[int], reps: int) -> list[dict]:
+    """This process's code: per (seed, new tasks), the build and ``partial_assign`` times of every repetition."""
+    n, m, side = (int(v) for v in spec.split("x"))
+    rows = []
+    for seed in range(seeds):
+        full = fleet_instance(n, m, side, seed)
+        raw = [np.array(c) for c in full.costs]       # writable copies, like matrices fresh from the robots
+        for new in news:
+            earlier = AssignmentProblem(tuple(c[:m - new + 1, :m - new + 1] for c in raw))
+            previous = greedy_assign(earlier).routes
+            build, total = [], []
+            for _ in range(reps):
+                began = time.perf_counter()
+                problem = AssignmentProblem(tuple(raw))
+                built = time.perf_counter()
+                result = partial_assign(problem, previous, mu=1.0, time_limit_s=10.0)
+                ended = time.perf_counter()
+                build.append(built - began)
+                total.append(ended - began)
+            rows.append(dict(seed=seed, new=new, build=build, total=total, makespan=result.makespan,
+                             bound=result.lower_bound))
+    return rows
+
+
+def partial_bench(args, command: str) -> str:
+    """Interleaved rounds of this code and (if given) the baseline's, each in its own subprocess."""
+    codes = {"this": os.path.dirname(os.path.dirname(os.path.abspath(__file__)))}
+    if args.baseline:
+        codes = {"baseline": os.path.abspath(args.baseline), **codes}
+    runs: dict[str, list[dict]] = {name: [] for name in codes}
+    for round_ in range(args.rounds):
+        for name, root in codes.items():
+            env = dict(os.environ, PYTHONPATH=root)
+            out = subprocess.run([sys.executable, os.path.abspath(__file__), "--partial-worker",
+                                  "--partial-size", args.partial_size, "--seeds", str(args.seeds),
+                                  "--reps", str(args.reps), "--new", *map(str, args.new)],
+                                 env=env, check=True, capture_output=True, text=True).stdout
+            runs[name].extend(json.loads(out))
+            print(f"round {round_ + 1}/{args.rounds}: {name} done", file=sys.stderr, flush=True)
+    n, m, side = args.partial_size.split("x")
+    header = " | ".join(f"{name}: total ms median (min) | {name}: of it, build | {name}: makespan / bound"
+                        for name in codes)
+    lines = [f"Command: `{command}`", "",
+             f"Partial reassignment, {n} robots × {m} open tasks ({side}×{side} random 20 %), "
+             f"{args.rounds} × {args.reps} repetitions each (a fresh problem each time):", "",
+             f"| seed | new tasks | {header} |", "|---|---|" + "---|---|---|" * len(codes)]
+    for seed in range(args.seeds):
+        for new in args.new:
+            cells = []
+            for name in codes:
+                group = [r for r in runs[name] if r["seed"] == seed and r["new"] == new]
+                total = [1000 * v for r in group for v in r["total"]]
+                build = [1000 * v for r in group for v in r["build"]]
+                cells.append(f"{statistics.median(total):.1f} ({min(total):.1f}) | {statistics.median(build):.1f} "
+                             f"| {group[0]['makespan']:g} / {group[0]['bound']:g}")
+            lines.append(f"| {seed} | {new} | {' | '.join(cells)} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--maps", nargs="+", default=["random", "office", "forest"])
@@ -141,7 +211,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ladder-sizes", nargs="+", default=["20x100x64", "50x200x128", "100x400x128"],
                         help="robots x tasks x map side")
     parser.add_argument("--budgets", nargs="+", type=float, default=[1.0, 10.0], help="ladder budgets, seconds")
+    parser.add_argument("--partial", action="store_true", help="time partial reassignment at scale (docstring)")
+    parser.add_argument("--partial-size", default="50x300x128", help="robots x open tasks x map side")
+    parser.add_argument("--new", nargs="+", type=int, default=[10, 1], help="new tasks per partial reassignment")
+    parser.add_argument("--reps", type=int, default=7, help="partial reassignments per instance and round")
+    parser.add_argument("--rounds", type=int, default=2, help="interleaved rounds per code")
+    parser.add_argument("--baseline", help="a checkout of other code, timed side by side (--partial)")
+    parser.add_argument("--partial-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    if args.partial_worker:
+        print(json.dumps(partial_timings(args.partial_size, args.seeds, args.new, args.reps)))
+        return 0
     if args.quick:
         args.maps, args.sizes, args.seeds = ["random"], [10, 20], 2
         args.time_limit = min(args.time_limit, 10.0)
@@ -150,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
     command = "python scripts/bench_assignment.py " + " ".join(argv if argv is not None else sys.argv[1:])
     if args.ladder:
         return _emit(ladder(args, command), args.out)
+    if args.partial:
+        return _emit(partial_bench(args, command), args.out)
     rows, costgen = [], {}
     for family in args.maps:
         for m in args.sizes:

@@ -116,3 +116,30 @@ def test_omega_restarts_when_a_robot_rejoins(tmp_path):
     kinds = [e.kind for e in policy.events]
     assert "omega_reset" in kinds
     assert policy.omega <= 10                        # with r1 back, the optimum is about 9, not 20
+
+
+def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copying_them(tmp_path, monkeypatch):
+    from tsotan_dist import policy as policy_module
+    from tsotan_dist import simulator
+    from tsotan_dist.cost_source import LocalCostSource
+    from tsotan_dist.graphs import RobotGraph
+    from tsotan_dist.mission import build_mission
+
+    setup = build_mission(corridor_mission(tmp_path, 12))
+    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    source = RecordingSource(LocalCostSource(graphs))
+    decided = []
+    for name in ("solve", "partial_assign"):
+        def recording(problem, *args, _inner=getattr(policy_module, name), **kwargs):
+            decided.append((len(source.rounds), problem))
+            return _inner(problem, *args, **kwargs)
+        monkeypatch.setattr(policy_module, name, recording)
+    policy = policy_module.TsotanPolicy(setup.params, setup.grid, setup.robots, source)
+    simulator.run_mission(setup, policy, simulator.SimulatedWorld(setup))
+    assert [rounds for rounds, _ in decided] == [1, 2]       # the initial solve and the partial one
+    for rounds, problem in decided:
+        request, matrices = source.rounds[rounds - 1]
+        gathered = [matrices[r] for r in request.starts]
+        for mine, theirs in zip(problem.costs, gathered):
+            assert np.shares_memory(mine, theirs) and np.array_equal(mine, theirs)
+        assert all(m.flags.writeable for m in gathered)        # the views are read-only, not the replies

@@ -45,7 +45,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .assignment import AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, solve
+from .assignment import (AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, read_only,
+                         solve)
 from .config import TsotanParams
 from .coords import Coord, as_coord
 from .cost_source import CostRequest, CostSource, RouteStart
@@ -493,8 +494,11 @@ class TsotanPolicy:
         tasks = [task_id for task_id in order if task_id not in held and task_id not in kept]
         if not tasks:
             return None
+        # Nothing held or kept: the matrices as gathered, not copied (at 100 robots × 300 tasks a copy of
+        # each was 72 MB a round). The views are read-only; nothing here writes the gathered matrices.
+        whole = len(tasks) == len(order)
         index = [0] + [column[task_id] for task_id in tasks]
-        problem = AssignmentProblem(tuple(m[np.ix_(index, index)] for m in costs))
+        problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs))
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
         if not self.unassigned or set(self.unassigned) <= held:

@@ -8,9 +8,9 @@ from .assigners import Assigner, GreedyAssigner, OptimalAssigner
 from .bounds import lp_bound, omega_bound, reach_bound
 from .greedy import greedy_assign
 from .partial import check_previous, modified_problem, partial_assign
-from .problem import AssignmentProblem, AssignmentResult, evaluate, route_cost
+from .problem import AssignmentProblem, AssignmentResult, evaluate, read_only, route_cost
 from .solve import solve
 
 __all__ = ["AssignmentProblem", "AssignmentResult", "Assigner", "GreedyAssigner", "OptimalAssigner",
            "check_previous", "evaluate", "greedy_assign", "lp_bound", "modified_problem", "omega_bound",
-           "partial_assign", "reach_bound", "route_cost", "solve"]
+           "partial_assign", "reach_bound", "read_only", "route_cost", "solve"]

@@ -22,16 +22,9 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
-from .problem import AssignmentProblem, is_integral, reach_costs
+from .problem import AssignmentProblem, is_integral, reach_costs, round_up_bound
 
 _TOL = 1e-7
-
-
-def _round_up(problem: AssignmentProblem, value: float) -> float:
-    # With integer costs J* is an integer, so any bound may be rounded up.
-    if math.isfinite(value) and is_integral(problem):
-        return float(math.ceil(value - 1e-9))
-    return float(value)
 
 
 def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> float:
@@ -49,7 +42,7 @@ def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> 
     # A robot's time is idle_cost if it gets nothing, else at least its cheapest reach.
     for idle, travel in zip(problem.idle_cost, least_travel):
         bound = max(bound, min(idle, float(travel)))
-    return _round_up(problem, bound)
+    return round_up_bound(problem, bound)
 
 
 def omega_bound(problem: AssignmentProblem) -> float:

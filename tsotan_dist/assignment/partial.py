@@ -16,7 +16,6 @@ over the chained costs. The bound of the modified (append-only) problem is in
 
 from __future__ import annotations
 
-import math
 import time
 from typing import Sequence
 
@@ -24,7 +23,7 @@ import numpy as np
 
 from .bounds import reach_bound
 from .greedy import unreachable
-from .problem import AssignmentProblem, AssignmentResult, is_integral, make_result, chain_costs, route_cost
+from .problem import AssignmentProblem, AssignmentResult, chain_costs, make_result, round_up_bound, route_cost
 from .solve import solve
 from .tsp import HELD_KARP_MAX, best_order
 
@@ -104,6 +103,11 @@ def partial_assign(problem: AssignmentProblem, previous: Sequence[Sequence[int]]
 def _restricted_bound(problem: AssignmentProblem, previous: Sequence[Sequence[int]]) -> float:
     """Proven lower bound for the restricted problem (see the module docstring)."""
     bound = reach_bound(problem)
+    # Each robot still has to reach each of its own previous tasks: vectorised, and it lets more robots
+    # skip the chained Held–Karp below.
+    for i, route in enumerate(previous):
+        if route:
+            bound = max(bound, float(problem.reach[i, list(route)].max()))
     # A robot's chained path over its tasks costs at most its current order's cost, so robots whose
     # current order costs no more than the bound so far cannot raise it: dearest first, and stop there
     # (at 50 robots × 300 tasks this leaves one or two chained Held–Karp runs instead of 50).
@@ -116,11 +120,7 @@ def _restricted_bound(problem: AssignmentProblem, previous: Sequence[Sequence[in
             chained = _chained(matrix, route)
             order, _ = best_order(chained, range(1, len(route) + 1))
             bound = max(bound, route_cost(chained, order))
-        else:
-            bound = max(bound, float(max(problem.reach[i][t] for t in route)))
-    if math.isfinite(bound) and is_integral(problem):
-        bound = float(math.ceil(bound - 1e-9))
-    return bound
+    return round_up_bound(problem, bound)
 
 
 def _chained(matrix: np.ndarray, route: Sequence[int]) -> np.ndarray:

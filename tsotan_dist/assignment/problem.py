@@ -26,7 +26,12 @@ _EPS = 1e-9
 
 @dataclass(frozen=True)
 class AssignmentProblem:
-    """N robots' cost matrices over the same M tasks; validates itself."""
+    """N robots' cost matrices over the same M tasks; validates itself.
+
+    Each matrix is copied, except a read-only float64 array, which is kept as it is: whoever made it
+    read-only promises not to change it (``read_only`` makes such a view; at 50 robots × 300 tasks a copy
+    of every matrix costs about 5 ms a round).
+    """
 
     costs: tuple[np.ndarray, ...]
     idle_cost: tuple[float, ...] = ()
@@ -34,15 +39,16 @@ class AssignmentProblem:
     def __post_init__(self) -> None:
         matrices = []
         for i, raw in enumerate(self.costs):
+            kept = isinstance(raw, np.ndarray) and raw.dtype == np.float64 and not raw.flags.writeable
             try:
-                matrix = np.array(raw, dtype=float)
+                matrix = raw if kept else np.array(raw, dtype=float)
             except (TypeError, ValueError):
                 raise ValueError(f"robot {i}: costs must be a numeric matrix") from None
             if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1] or matrix.shape[0] < 1:
                 raise ValueError(f"robot {i}: costs must be a square (M+1)x(M+1) matrix, got shape {matrix.shape}")
-            if np.isnan(matrix).any():
-                raise ValueError(f"robot {i}: costs contain NaN")
-            if (matrix < 0).any():
+            if not (matrix >= 0).all():       # one pass; NaN fails it too
+                if np.isnan(matrix).any():
+                    raise ValueError(f"robot {i}: costs contain NaN")
                 raise ValueError(f"robot {i}: costs must be >= 0")
             matrix.setflags(write=False)
             matrices.append(matrix)
@@ -67,9 +73,14 @@ class AssignmentProblem:
     @functools.cached_property
     def integral(self) -> bool:
         """Every finite cost and idle cost is a whole number; computed once (see ``is_integral``)."""
-        # inf rounds to itself, and NaN is rejected above, so no finiteness mask (a copy) is needed.
-        return all(np.array_equal(m, np.round(m)) for m in self.costs) and \
-            all(float(v).is_integer() for v in self.idle_cost)
+        # inf rounds to itself, and NaN is rejected above, so no finiteness mask is needed. One scratch
+        # buffer for every matrix: at 50 robots × 300 tasks a fresh rounded copy of each cost 5 ms.
+        scratch = np.empty_like(self.costs[0])
+        for matrix in self.costs:
+            np.round(matrix, out=scratch)
+            if not np.equal(scratch, matrix, out=scratch).all():
+                return False
+        return all(float(v).is_integer() for v in self.idle_cost)
 
     @property
     def n_robots(self) -> int:
@@ -114,6 +125,14 @@ class AssignmentProblem:
         return tuple(tuple(int(t) for t in r) for r in routes)
 
 
+def read_only(matrix: np.ndarray) -> np.ndarray:
+    """A read-only float64 view of ``matrix`` (a copy only if it is not float64): ``AssignmentProblem`` keeps
+    it without copying, so the caller must not change ``matrix`` while the problem is in use."""
+    view = np.asarray(matrix, dtype=np.float64).view()
+    view.setflags(write=False)
+    return view
+
+
 def reach_costs(matrix: np.ndarray, source: int = 0) -> np.ndarray:
     """Cheapest cost from ``source`` (default the route's start, index 0) to each index, chaining entries."""
     return chain_costs(matrix, [source])[0]
@@ -123,22 +142,32 @@ def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
     """(len(sources), M+1): cheapest chains of matrix entries from each source to each index.
 
     No chain passes through index 0 (routes never return to their start).
-    Bellman–Ford from all sources at once, one vectorised relaxation per round:
-    matrices of direct-path costs obey the triangle inequality, so the first
-    round already changes nothing and the loop stops after it (Floyd–Warshall's
-    O(M³) made this the bottleneck with hundreds of open tasks).
+    Bellman–Ford from all sources, one min-plus relaxation over every
+    intermediate index per round: matrices of direct-path costs obey the
+    triangle inequality, so the first round already changes nothing and the
+    loop stops after it (Floyd–Warshall's O(M³) made this the bottleneck with
+    hundreds of open tasks). The relaxation reads ``matrix`` as it is: its
+    column 0 and its diagonal cannot shorten a chain to a task (costs are
+    >= 0), so only column 0 of the result is set apart; one (M+1)² scratch
+    buffer per call, reused for every source, instead of a copy of the matrix
+    and an (S, M+1, M+1) temporary.
     """
-    dist = np.array(matrix, dtype=float)
-    dist[:, 0] = np.inf
-    np.fill_diagonal(dist, 0.0)
+    matrix = np.asarray(matrix, dtype=float)
     sources = np.asarray(sources, dtype=np.int64)
-    reach = dist[sources]
+    reach = matrix[sources]                   # a copy (fancy indexing)
+    reach[:, 0] = np.inf
     reach[np.arange(len(sources)), sources] = 0.0
-    for _ in range(dist.shape[0]):
-        relaxed = np.minimum(reach, np.min(reach[:, :, None] + dist[None, :, :], axis=1))
+    scratch = np.empty_like(matrix)
+    relaxed = np.empty_like(reach)
+    for _ in range(matrix.shape[0]):
+        for k, row in enumerate(reach):
+            np.add(row[:, None], matrix, out=scratch)
+            np.min(scratch, axis=0, out=relaxed[k])
+        np.minimum(relaxed, reach, out=relaxed)
+        relaxed[:, 0] = reach[:, 0]
         if np.array_equal(relaxed, reach):
             break
-        reach = relaxed
+        reach, relaxed = relaxed, reach
     return reach
 
 
@@ -241,6 +270,18 @@ def is_proven(makespan: float, lower_bound: float) -> bool:
     computed, so "within integrality" needs no extra slack here.
     """
     return makespan <= lower_bound * (1 + _EPS) + _EPS
+
+
+def round_up_bound(problem: AssignmentProblem, value: float) -> float:
+    """A proven lower bound rounded up to a whole number when J* is one (every cost integral).
+
+    A whole (or infinite) value stays as it is without looking at the costs: the integrality check reads
+    every matrix (7 ms at 50 robots × 300 tasks), and sums of integer costs are whole already.
+    """
+    value = float(value)
+    if not math.isfinite(value) or value.is_integer() or not is_integral(problem):
+        return value
+    return float(math.ceil(value - 1e-9))
 
 
 def is_integral(problem: AssignmentProblem) -> bool:

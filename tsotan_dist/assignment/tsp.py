@@ -7,6 +7,7 @@ assumed by the CP-SAT path (scaled like the assignment oracle otherwise).
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Sequence
 
@@ -41,24 +42,18 @@ def _held_karp(matrix: np.ndarray, tasks: list[int]) -> tuple[int, ...]:
     k = len(tasks)
     nodes = np.array([0, *tasks])
     c = matrix[np.ix_(nodes, nodes)]          # local indices: 0 start, 1..k tasks
+    into = c[1:, 1:].T                        # into[j, i]: cost of the arc from task i to task j
     full = 1 << k
     dp = np.full((full, k), np.inf)           # dp[S, j]: cheapest path from start over S ending at task j
     parent = np.full((full, k), -1, dtype=np.int64)
-    for j in range(k):
-        dp[1 << j, j] = c[0, j + 1]
-    masks = np.arange(full)
-    popcount = np.array([bin(m).count("1") for m in range(full)])
-    for size in range(2, k + 1):
-        layer = masks[popcount == size]
-        for j in range(k):
-            ending = layer[(layer >> j) & 1 == 1]
-            before = ending ^ (1 << j)
-            # candidates[m, i] = dp[before_m, i] + c[i, j] for every possible previous task i
-            candidates = dp[before] + c[1:, j + 1][None, :]
-            candidates[:, j] = np.inf
-            choice = np.argmin(candidates, axis=1)
-            dp[ending, j] = candidates[np.arange(len(ending)), choice]
-            parent[ending, j] = choice
+    dp[1 << np.arange(k), np.arange(k)] = c[0, 1:]
+    for ending, last, before in _subset_layers(k):
+        # candidates[p, i] = dp[before_p, i] + c[i, last_p]; i = last_p is inf already (dp[S, j] is
+        # finite only for j in S, and before_p lacks last_p), so no mask is needed.
+        candidates = dp[before] + into[last]
+        choice = np.argmin(candidates, axis=1)
+        dp[ending, last] = candidates[np.arange(len(ending)), choice]
+        parent[ending, last] = choice
     mask, last = full - 1, int(np.argmin(dp[full - 1]))
     order = []
     while last >= 0:
@@ -67,6 +62,21 @@ def _held_karp(matrix: np.ndarray, tasks: list[int]) -> tuple[int, ...]:
         mask ^= 1 << last
         last = previous
     return tuple(reversed(order))
+
+
+@functools.lru_cache(maxsize=HELD_KARP_MAX + 1)
+def _subset_layers(k: int) -> tuple[tuple[np.ndarray, np.ndarray, np.ndarray], ...]:
+    """Per subset size 2..k, every (subset S, task j in S, S without j): one vectorised DP step per size
+    (a step per size and task made re-sequencing 50 robots' routes cost tens of milliseconds)."""
+    masks = np.arange(1 << k)
+    bits = (masks[:, None] >> np.arange(k)) & 1
+    size = bits.sum(axis=1)
+    layers = []
+    for n in range(2, k + 1):
+        which, last = np.nonzero(bits[size == n])
+        ending = masks[size == n][which]
+        layers.append((ending, last, ending ^ (1 << last)))
+    return tuple(layers)
 
 
 def _circuit(matrix: np.ndarray, tasks: list[int], time_limit_s: float,
