@@ -47,8 +47,12 @@ class _State:
     def key(self) -> tuple[float, float]:
         return self.top[0][0] if self.top else 0.0, self.total
 
+    def others(self, changed) -> float:
+        """The largest finishing time among the robots not in ``changed``."""
+        return next((v for v, i in self.top if i not in changed), 0.0)
+
     def key_with(self, changed: dict[int, tuple[float, bool]]) -> tuple[float, float]:
-        makespan = next((v for v, i in self.top if i not in changed), 0.0)
+        makespan = self.others(changed)
         total = self.total
         for i, (travel, empty) in changed.items():
             makespan = max(makespan, self.time(i, travel, empty))
@@ -81,8 +85,23 @@ def improve(problem: AssignmentProblem, routes: Sequence[Sequence[int]], time_li
     return tuple(tuple(r) for r in state.routes)
 
 
+def _thresholds(best: tuple[float, float]) -> tuple[float, float, float]:
+    """(below, within, sum below): a key (m, s) beats ``best`` when m < below, or m <= within and s < sum below.
+
+    That is ``key < best`` by more than float noise: with fractional costs a move's O(1) delta and the
+    recomputed route cost differ in the last bits, so a move and its reverse could both look better and the
+    search cycled until its deadline. Integer costs differ by at least 1, so for them it is plain ``key < best``.
+    """
+    makespan, total = best
+    if not (math.isfinite(makespan) and math.isfinite(total)):
+        return makespan, makespan, total
+    slack = 1e-9 * max(1.0, abs(makespan))
+    return makespan - slack, makespan + slack, total - 1e-9 * max(1.0, abs(total))
+
+
 def _relocate(state: _State, best: tuple[float, float], deadline: float):
     c, routes = state.c, state.routes
+    below, within, sum_below = _thresholds(best)
     for a, route_a in enumerate(routes):
         for pos in range(state.fixed[a], len(route_a)):
             if time.perf_counter() > deadline:
@@ -94,6 +113,14 @@ def _relocate(state: _State, best: tuple[float, float], deadline: float):
                 base = rest if b == a else route_b
                 base_cost = rest_cost if b == a else state.travel[b]
                 ca = c[b]
+                # key_with's key, with what does not depend on the position q taken out of the loop
+                # (the same float operations in the same order, so the same key).
+                if b == a:
+                    others, total = state.others((a,)), state.total
+                else:
+                    others = max(state.others((a, b)), state.time(a, rest_cost, not rest))
+                    total = state.total + (rest_cost - state.travel[a])
+                travel_b = state.travel[b]
                 for q in range(state.fixed[b], len(base) + 1):
                     prev = base[q - 1] if q else 0
                     if q < len(base):
@@ -104,12 +131,8 @@ def _relocate(state: _State, best: tuple[float, float], deadline: float):
                     if not math.isfinite(delta):
                         continue
                     new_b = base_cost + delta
-                    if b == a:
-                        changed = {a: (new_b, False)}
-                    else:
-                        changed = {a: (rest_cost, not rest), b: (new_b, False)}
-                    key = state.key_with(changed)
-                    if key < best and key[0] <= best[0]:
+                    makespan = max(others, new_b)
+                    if makespan < below or (makespan <= within and total + (new_b - travel_b) < sum_below):
                         new_route = base[:q] + [task] + base[q:]
                         if b == a:
                             routes[a] = new_route
@@ -121,6 +144,7 @@ def _relocate(state: _State, best: tuple[float, float], deadline: float):
 
 def _swap(state: _State, best: tuple[float, float], deadline: float):
     c, routes = state.c, state.routes
+    below, within, sum_below = _thresholds(best)
     for a in range(len(routes)):
         for b in range(a + 1, len(routes)):
             ra, rb = routes[a], routes[b]
@@ -133,8 +157,8 @@ def _swap(state: _State, best: tuple[float, float], deadline: float):
                     cost_a, cost_b = _route_cost(c[a], new_a), _route_cost(c[b], new_b)
                     if not (math.isfinite(cost_a) and math.isfinite(cost_b)):
                         continue
-                    key = state.key_with({a: (cost_a, False), b: (cost_b, False)})
-                    if key < best:
+                    makespan, total = state.key_with({a: (cost_a, False), b: (cost_b, False)})
+                    if makespan < below or (makespan <= within and total < sum_below):
                         routes[a], routes[b] = new_a, new_b
                         return state.update((a, b))
     return None
