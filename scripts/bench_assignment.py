@@ -21,8 +21,10 @@ search limit; its model building comes on top and is in its wall time) and greed
 
 ``--partial`` times partial reassignment at scale (default 50 robots × 300 open tasks on 128×128, seeds
 0..2): the first M − k tasks are assigned by greedy as the previous routes, k tasks are new (``--new``,
-default 10 and 1); each repetition builds a fresh ``AssignmentProblem`` from the raw matrices (as the
-policy does every round, so nothing cached carries over) and runs ``partial_assign``. With
+default 10 and 1); each repetition builds a fresh ``AssignmentProblem`` from the raw matrices the way the policy of the code
+under test does every round (``policy_problem``; nothing cached carries over), then runs
+``partial_assign``: the total is what a round with nothing held costs after the gather, minus the
+policy's own ``reach_bound`` call, whose work ``partial_assign`` does anyway and shares through the cache. With
 ``--baseline DIR`` (a checkout of other code) the same instances are timed with that code too, in
 subprocesses interleaved with this code's, and printed side by side.
 
@@ -134,6 +136,17 @@ def render_ladder(rows, command) -> str:
     return "\n".join(lines) + "\n"
 
 
+def policy_problem(raw: list[np.ndarray]) -> AssignmentProblem:
+    """The problem as the policy of the code under test builds it from gathered matrices when no task is
+    held: read-only views where the code has them (assignment.read_only), else np.ix_ copies."""
+    try:
+        from tsotan_dist.assignment import read_only
+    except ImportError:
+        index = np.arange(raw[0].shape[0])
+        return AssignmentProblem(tuple(m[np.ix_(index, index)] for m in raw))
+    return AssignmentProblem(tuple(read_only(m) for m in raw))
+
+
 def partial_timings(spec: str, seeds: int, news: list[int], reps: int) -> list[dict]:
     """This process's code: per (seed, new tasks), the build and ``partial_assign`` times of every repetition."""
     n, m, side = (int(v) for v in spec.split("x"))
@@ -147,7 +160,7 @@ def partial_timings(spec: str, seeds: int, news: list[int], reps: int) -> list[d
             build, total = [], []
             for _ in range(reps):
                 began = time.perf_counter()
-                problem = AssignmentProblem(tuple(raw))
+                problem = policy_problem(raw)
                 built = time.perf_counter()
                 result = partial_assign(problem, previous, mu=1.0, time_limit_s=10.0)
                 ended = time.perf_counter()
@@ -178,7 +191,7 @@ def partial_bench(args, command: str) -> str:
                         for name in codes)
     lines = [f"Command: `{command}`", "",
              f"Partial reassignment, {n} robots × {m} open tasks ({side}×{side} random 20 %), "
-             f"{args.rounds} × {args.reps} repetitions each (a fresh problem each time):", "",
+             f"{args.rounds} × {args.reps} repetitions each (a fresh problem each time, built as the policy does):", "",
              f"| seed | new tasks | {header} |", "|---|---|" + "---|---|---|" * len(codes)]
     for seed in range(args.seeds):
         for new in args.new:

@@ -47,12 +47,8 @@ class _State:
     def key(self) -> tuple[float, float]:
         return self.top[0][0] if self.top else 0.0, self.total
 
-    def others(self, changed) -> float:
-        """The largest finishing time among the robots not in ``changed``."""
-        return next((v for v, i in self.top if i not in changed), 0.0)
-
     def key_with(self, changed: dict[int, tuple[float, bool]]) -> tuple[float, float]:
-        makespan = self.others(changed)
+        makespan = next((v for v, i in self.top if i not in changed), 0.0)
         total = self.total
         for i, (travel, empty) in changed.items():
             makespan = max(makespan, self.time(i, travel, empty))
@@ -109,17 +105,24 @@ def _relocate(state: _State, best: tuple[float, float], deadline: float):
             task = route_a[pos]
             rest = route_a[:pos] + route_a[pos + 1:]
             rest_cost = _route_cost(c[a], rest)
+            # key_with's key, with what does not depend on b or on the position q taken out of the loops
+            # (the same float operations in the same order, so the same key).
+            top = [(v, i) for v, i in state.top if i != a]
+            time_a = state.time(a, rest_cost, not rest)
+            moved_total = state.total + (rest_cost - state.travel[a])
             for b, route_b in enumerate(routes):
                 base = rest if b == a else route_b
                 base_cost = rest_cost if b == a else state.travel[b]
                 ca = c[b]
-                # key_with's key, with what does not depend on the position q taken out of the loop
-                # (the same float operations in the same order, so the same key).
                 if b == a:
-                    others, total = state.others((a,)), state.total
+                    others, total = (top[0][0] if top else 0.0), state.total
                 else:
-                    others = max(state.others((a, b)), state.time(a, rest_cost, not rest))
-                    total = state.total + (rest_cost - state.travel[a])
+                    # The largest finishing time of the robots other than a and b.
+                    if top and top[0][1] != b:
+                        others = top[0][0]
+                    else:
+                        others = top[1][0] if len(top) > 1 else 0.0
+                    others, total = max(others, time_a), moved_total
                 travel_b = state.travel[b]
                 for q in range(state.fixed[b], len(base) + 1):
                     prev = base[q - 1] if q else 0

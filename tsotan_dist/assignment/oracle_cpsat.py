@@ -82,10 +82,21 @@ def _integral(values: np.ndarray) -> bool:
 
 def scale_costs(problem: AssignmentProblem) -> ScaledCosts:
     scale, exact = cost_scale(problem)
-    matrices = tuple(tuple(tuple(int(round(v * scale)) if math.isfinite(v) else None for v in row)
-                           for row in m.tolist()) for m in problem.costs)
+    matrices = tuple(_scaled_rows(m, scale) for m in problem.costs)
     idle = tuple(int(round(v * scale)) for v in problem.idle_cost)
     return ScaledCosts(matrices, idle, scale, exact, problem.n_tasks)
+
+
+def _scaled_rows(matrix: np.ndarray, scale: int) -> tuple[tuple[int | None, ...], ...]:
+    """``int(round(v * scale))`` for every finite entry, None for the others; in numpy while the scaled
+    values are exact in float64 (a Python call per entry took 5 ms at 50 robots × 10 tasks)."""
+    finite = np.isfinite(matrix)
+    scaled = np.where(finite, matrix, 0.0) * scale
+    if np.abs(scaled).max(initial=0.0) >= 2.0 ** 52:
+        return tuple(tuple(int(round(v * scale)) if math.isfinite(v) else None for v in row) for row in matrix.tolist())
+    values = np.round(scaled).astype(np.int64).astype(object)
+    values[~finite] = None
+    return tuple(map(tuple, values.tolist()))
 
 
 @dataclass

@@ -16,6 +16,7 @@ over the chained costs. The bound of the modified (append-only) problem is in
 
 from __future__ import annotations
 
+import heapq
 import time
 from typing import Sequence
 
@@ -108,18 +109,25 @@ def _restricted_bound(problem: AssignmentProblem, previous: Sequence[Sequence[in
     for i, route in enumerate(previous):
         if route:
             bound = max(bound, float(problem.reach[i, list(route)].max()))
-    # A robot's chained path over its tasks costs at most its current order's cost, so robots whose
-    # current order costs no more than the bound so far cannot raise it: dearest first, and stop there
-    # (at 50 robots × 300 tasks this leaves one or two chained Held–Karp runs instead of 50).
-    order_cost = [route_cost(m, r) for m, r in zip(problem.costs, previous)]
-    for i in sorted(range(problem.n_robots), key=lambda j: -order_cost[j]):
+    # A robot's chained path over its tasks costs at most its best direct order, which costs at most its
+    # current order (chains are never dearer than direct entries). So robots are taken best-first by the
+    # tightest of these upper bounds known, each refined only when it is the largest left and above the
+    # bound: current order -> best direct order (Held–Karp) -> chained optimum (a relaxation over every
+    # task, then Held–Karp), and the search stops once no upper bound is above the bound. At 50 robots ×
+    # 300 tasks on metric costs this is a few direct runs and one chained run, instead of a chained run
+    # for every robot whose order is above the bound.
+    heap = [(-route_cost(matrix, route), i, False) for i, (matrix, route) in enumerate(zip(problem.costs, previous))
+            if 0 < len(route) <= HELD_KARP_MAX]
+    heapq.heapify(heap)
+    while heap and -heap[0][0] > bound:
+        _, i, direct = heapq.heappop(heap)
         matrix, route = problem.costs[i], previous[i]
-        if not route or order_cost[i] <= bound:
-            break
-        if len(route) <= HELD_KARP_MAX:
-            chained = _chained(matrix, route)
-            order, _ = best_order(chained, range(1, len(route) + 1))
-            bound = max(bound, route_cost(chained, order))
+        if not direct:
+            heapq.heappush(heap, (-route_cost(matrix, best_order(matrix, route)[0]), i, True))
+            continue
+        chained = _chained(matrix, route)
+        order, _ = best_order(chained, range(1, len(route) + 1))
+        bound = max(bound, route_cost(chained, order))
     return round_up_bound(problem, bound)
 
 
