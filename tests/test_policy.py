@@ -143,3 +143,23 @@ def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copy
         for mine, theirs in zip(problem.costs, gathered):
             assert np.shares_memory(mine, theirs) and np.array_equal(mine, theirs)
         assert all(m.flags.writeable for m in gathered)        # the views are read-only, not the replies
+
+
+def test_initial_and_complete_decisions_say_whether_mu_is_proven(tmp_path, monkeypatch):
+    result = mission_result(simulate(corridor_mission(tmp_path, 0)))
+    initial, complete = result["bounds"][:2]
+    assert initial["decision"] == "initial" and initial["within_mu"] is True      # both proven optimal
+    assert complete["decision"] == "complete" and complete["within_mu"] is True
+
+    # A solve whose budget ran out before its bound met μ: its weaker bound becomes Ω, and the flag says so.
+    import dataclasses
+    from tsotan_dist import policy as policy_module
+    real = policy_module.solve
+    monkeypatch.setattr(policy_module, "solve", lambda problem, *args, **kwargs: dataclasses.replace(
+        real(problem, *args, **kwargs), lower_bound=1.0, optimal=False))
+    result = mission_result(simulate(corridor_mission(tmp_path, 0)))
+    initial, complete = result["bounds"][:2]
+    assert initial["omega"] == 1.0 and initial["assignment_makespan"] == 10 and initial["within_mu"] is False
+    assert complete["decision"] == "complete" and "within_mu" in complete
+    partial = mission_result(simulate(corridor_mission(tmp_path, 12)))["bounds"][1]
+    assert partial["decision"] == "partial" and "within_mu" not in partial     # μ there is the append's

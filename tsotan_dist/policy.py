@@ -524,6 +524,14 @@ class TsotanPolicy:
         entry = {"t": t, "omega": round(float(self.omega), 6), "assignment_makespan": round(makespan, 6),
                  "decision": decision, "reason": reason, "missing": missing,
                  "split": {"gather": round(gather_s, 6), "solve": round(solve_s, 6)}}
+        if decision in ("initial", "complete") and not missing:
+            # μ's promise, checked: Ω is now the solve's proven bound (Ω <= J*), so J <= μ·Ω proves
+            # J <= μ·J*. False when the budget ran out first (the answer is then the best found).
+            entry["within_mu"] = bool(makespan <= self.params.mu * self.omega * (1 + 1e-12) + 1e-9)
+            if not entry["within_mu"]:
+                log.info("t=%d: %s assignment J = %g is not proven within mu = %g of the optimum (Omega = %g) "
+                         "in its %g s budget", t, decision, makespan, self.params.mu, self.omega,
+                         self.params.solve_time_limit_s)
         self.bounds.append(entry)
         self._log(t, "assignment", decision=decision, reason=reason, makespan=makespan,
                   omega=float(self.omega), routes={r.id: list(r.route) for r in answered})
