@@ -151,10 +151,16 @@ def vrp_bisection(problem: AssignmentProblem, scale: int, proven: float, incumbe
         left = deadline - time.perf_counter()
         if high <= (low if mu == 1.0 else mu * low) or left <= 0.02:
             break
-        if high - floor <= 1:
-            cap, seconds = high - 1, left if stuck else min(left, max(0.1, left / 3))
+        # With μ > 1 any makespan <= μ·low ends the search, so no probe goes below that target: a cap
+        # under it is harder and proves nothing more. A probe that failed at the target (a heuristic
+        # failure: too little time) is repeated there with more time, as only the target can meet μ.
+        target = math.floor(mu * low + 1e-9) if mu > 1.0 else -1
+        at_target = mu > 1.0 and (floor == target or target == high - 1)
+        if at_target or high - floor <= 1:
+            cap = target if at_target else high - 1
+            seconds = left if stuck else min(left, max(0.1, left / 3))
         else:
-            cap = (floor + high) // 2
+            cap = max((floor + high) // 2, target)
             seconds = min(left, max(0.05, left / (2 + math.log2(max(2, high - floor)))))
         began = time.perf_counter()
         found = model.probe(cap, best, seconds)
@@ -168,7 +174,7 @@ def vrp_bisection(problem: AssignmentProblem, scale: int, proven: float, incumbe
             stuck = 0
         else:
             floor = max(floor, cap)
-            stuck += high - floor <= 1
+            stuck += high - floor <= 1 or at_target
     return best, probes
 
 
