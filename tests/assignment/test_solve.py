@@ -93,6 +93,17 @@ def test_exact_matches_brute_force_without_triangle_inequality(problem, oracle):
     assert result.makespan == best and result.sum_of_costs == total and result.optimal
 
 
+@settings(max_examples=60, deadline=None)
+@given(arbitrary_problem(max_robots=5, max_tasks=1, with_idle=True), st.sampled_from([1.0, 1.5]))
+def test_one_task_is_solved_by_enumeration_exactly(problem, mu):
+    # Ties (equal idle costs, equal reaches) are frequent with these small integers.
+    best, total = optimum(problem.costs, problem.idle_cost)
+    result = solve(problem, mu=mu, time_limit_s=5)
+    _valid(problem, result)
+    assert (result.makespan, result.sum_of_costs) == (best, total)
+    assert result.optimal and result.lower_bound == best
+
+
 @settings(max_examples=30, deadline=None)
 @given(metric_problem(max_robots=3, max_tasks=6, min_tasks=1), st.sampled_from([1.05, 1.2, 1.5, 2.0]),
        st.sampled_from(ORACLES))

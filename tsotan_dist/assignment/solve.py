@@ -20,6 +20,7 @@ it with the bound proven so far.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import Sequence
@@ -122,6 +123,8 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     if problem.n_tasks == 0:
         routes = tuple(() for _ in problem.costs)
         return make_result(problem, routes, evaluate(problem, routes)[0], time.perf_counter() - began, name, **stats)
+    if problem.n_tasks == 1:
+        return _one_task(problem, began, name, stats)
     routes = upper_bound_routes(problem, min(0.2, 0.05 * time_limit_s), hint, rng)
     if routes is None:
         return _without_incumbent(problem, bound, mu, deadline, circuit, began, stats)
@@ -189,6 +192,21 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
     outcome = ORACLES[circuit](problem, scaled, bound, routes, cap, mu, deadline)
     stats.update(outcome.stats)
     return finish(outcome.routes, max(bound, outcome.lower_bound), outcome.min_sum)
+
+
+def _one_task(problem: AssignmentProblem, began: float, name: str, stats: dict) -> AssignmentResult:
+    """One task (a partial reassignment's usual window): every assignment tried, the best by (makespan,
+    sum, robot) is optimal and has the least sum, proven by the enumeration itself."""
+    idle = np.array(problem.idle_cost)
+    reach = np.array([m[0, 1] for m in problem.costs])
+    # Robot i takes the task: it finishes at reach[i], every other robot at its idle cost.
+    top = np.sort(idle)[::-1]
+    others = np.where(idle == top[0], top[1] if len(top) > 1 else 0.0, top[0])
+    makespan = np.maximum(reach, others)
+    best = min((i for i in range(problem.n_robots) if np.isfinite(reach[i])), key=lambda i: (makespan[i], reach[i], i))
+    routes = tuple((1,) if i == best else () for i in range(problem.n_robots))
+    result = make_result(problem, routes, evaluate(problem, routes)[0], time.perf_counter() - began, name, **stats)
+    return dataclasses.replace(result, optimal=True)
 
 
 def _without_incumbent(problem, bound, mu, deadline, name, began, stats) -> AssignmentResult:
