@@ -136,8 +136,9 @@ def main(argv=None) -> int:
     parser.add_argument("--planners", nargs="+", default=["cbs", "pbs"], choices=PLANNERS)
     parser.add_argument("--time-limit", type=float, default=1.0, help="per-window budget before falling back")
     parser.add_argument("--lacam-time-limit", type=float, default=60.0, help="LaCAM's budget for one search")
-    parser.add_argument("--lacam-refine", type=float, default=1.0,
-                        help="seconds LaCAM spends improving a solution it found (robots pushed off goals)")
+    parser.add_argument("--lacam-refine", type=float, default=None,
+                        help="seconds LaCAM spends improving a solution it found (robots pushed off goals); "
+                             "default: the planner's own (as long as the search, at least 0.6 s)")
     parser.add_argument("--ladder", action="store_true",
                         help="one-shot: the first K agents of each map's .scen file (random-32-32-20, ost003d)")
     parser.add_argument("--radius", type=float, default=0.3)

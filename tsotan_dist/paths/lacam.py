@@ -32,6 +32,10 @@ from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorit
 from .refine import refine
 
 
+# The least time the default refinement gets after a search (seconds; see `LaCAMPlanner`).
+REFINE_FLOOR_S = 0.6
+
+
 @dataclass(eq=False)
 class _Node:
     cells: tuple[int, ...]
@@ -102,17 +106,20 @@ class LaCAMPlanner:
     agents follow it; a window it cannot solve within ``time_limit_s`` (or ``node_limit``
     configurations) is planned by PIBT, which always answers.
 
-    The solution is then improved for up to ``refine_s`` seconds (`refine`: robots PIBT pushed off
-    goals they had reached). Windowed callers execute a prefix of each plan and call again: when the agents stand where the
+    The solution is then improved (`refine`: robots PIBT pushed off goals they had reached) for
+    ``refine_s`` seconds, by default (None) for as long as the search took but at least
+    `REFINE_FLOOR_S`: what refinement can gain grows with the crowd much as the search time does,
+    and small instances still get a useful pass. It never runs past the search's own deadline
+    (``time_limit_s`` from the start of the search), and stops earlier when a pass changes nothing. Windowed callers execute a prefix of each plan and call again: when the agents stand where the
     cached solution says they should, with the same remaining targets, its continuation is returned.
     """
 
     def __init__(self, time_limit_s: float = 10.0, rng: np.random.Generator | None = None,
-                 node_limit: int = 2_000_000, refine_s: float = 1.0) -> None:
+                 node_limit: int = 2_000_000, refine_s: float | None = None) -> None:
         if not time_limit_s > 0:
             raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
-        if not refine_s >= 0:
-            raise ValueError(f"refine_s must be >= 0, got {refine_s!r}")
+        if refine_s is not None and not refine_s >= 0:
+            raise ValueError(f"refine_s must be >= 0 or None (as long as the search), got {refine_s!r}")
         self.time_limit_s = time_limit_s
         self.refine_s = refine_s
         self.node_limit = node_limit
@@ -131,14 +138,17 @@ class LaCAMPlanner:
         if paths is None:
             crowd = Crowd(agents)
             starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
-            deadline = time.perf_counter() + self.time_limit_s
+            began = time.perf_counter()
+            deadline = began + self.time_limit_s
             found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
             if found is None:
                 self._solution = None
                 return self._record("pibt", self.pibt.plan(agents, window))
             paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
-            if self.refine_s:
-                paths = refine(agents, paths, min(deadline, time.perf_counter() + self.refine_s))
+            searched = time.perf_counter()
+            budget = self.refine_s if self.refine_s is not None else max(REFINE_FLOOR_S, searched - began)
+            if budget:
+                paths = refine(agents, paths, min(deadline, searched + budget))
             self._remember(agents, paths)
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)

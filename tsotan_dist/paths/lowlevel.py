@@ -148,10 +148,12 @@ def lower_bound(agent: PlanningAgent) -> int:
 
 
 def plan_single(agent: PlanningAgent, window: int, restrictions: Restrictions | None = None,
-                expansion_limit: int = 200_000) -> SinglePath | None:
+                expansion_limit: int = 200_000, max_cost: float = math.inf) -> SinglePath | None:
     """The cheapest path visiting the agent's targets in order under ``restrictions``.
 
-    Returns None when no path exists (or the expansion limit is hit). The path
+    Returns None when no path exists, none costs at most ``max_cost`` (a caller that only
+    wants cheaper paths stops early: the heuristic is a lower bound, so states are popped in
+    non-decreasing cost) or the expansion limit is hit. The path
     is padded with waits to at least ``window + 1`` cells and ends on the last target.
     """
     table, fields, indices, suffix = _leg_fields(agent)
@@ -188,6 +190,8 @@ def plan_single(agent: PlanningAgent, window: int, restrictions: Restrictions | 
         # Each state is pushed once (same t, same g), so nothing popped is stale.
         f, _, _, state = heapq.heappop(heap)
         cell, visited, t = state
+        if f > max_cost:
+            return None
         if t == horizon or (visited == count and cell == last_index and waits_freely(cell, t)):
             return _finish(agent, table, parents, state, f, window)
         expansions += 1

@@ -178,18 +178,25 @@ class PIBTStep:
                     found.append(j)
         return found
 
-    def _candidates(self, i: int, pusher: int | None) -> list[Move]:
+    def _candidates(self, i: int, pusher: int | None):
         moves = self.crowd.moves(i, self.here[i])
         field = self.fields[i]
-        away = self.fields[pusher] if pusher is not None else None
         noise = self.rng.random(len(moves))
+        if pusher is None and field[self.here[i]] == 0:
+            # On its target and not pushed: waiting is the nearest move by far (every other is at
+            # least one away), so the rest is only ordered if waiting fails. Most of a crowd that
+            # has arrived takes this path at every step.
+            yield moves[0]
+            moves, noise = moves[1:], noise[1:]
+        away = self.fields[pusher] if pusher is not None else None
         # Nearest to the target first; among equals, cells nobody stands on, then (when pushed) out
         # of the pusher's way, i.e. farther from its target, so that it is not pushed again next
         # step; then a seeded coin.
         keys = [(float(field[m.dest]), bool(self.standing.get(m.dest)) and m.dest != self.here[i],
                  -float(away[m.dest]) if away is not None else 0.0, float(noise[k]))
                 for k, m in enumerate(moves)]
-        return [moves[k] for k in sorted(range(len(moves)), key=keys.__getitem__)]
+        for k in sorted(range(len(moves)), key=keys.__getitem__):
+            yield moves[k]
 
     # -- the search ----------------------------------------------------------------
     def push(self, i: int, pusher: int | None = None) -> bool:
@@ -200,9 +207,13 @@ class PIBTStep:
                 if not self._free(i, move):
                     continue
                 mark = len(self.journal)
+                blockers = self._blockers(i, move)
+                if not blockers:
+                    self._decide(i, move)
+                    return True
                 self._claim(i, move)
                 blocked = None
-                for j in self._blockers(i, move):
+                for j in blockers:
                     # A blocker decided meanwhile (pushed by an earlier one) is checked by `_free` below.
                     if self.decided[j] is None and (self.failed[j] or not self.push(j, i)):
                         blocked = j

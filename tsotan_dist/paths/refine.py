@@ -23,13 +23,16 @@ from ..coords import Coord
 from .agent import PlanningAgent
 from .conflicts import ConflictFinder
 from .geometry import step_conflict
-from .lowlevel import plan_single
+from .lowlevel import lower_bound, plan_single
 from .motion import chain_between, move_table
 
 # Extra timesteps a replanned robot may take beyond the solution's length.
 SLACK = 10
-# Robots in a displaced robot's way replanned at most, pass by pass: the cheap neighbourhoods first.
-BLOCKER_LIMITS = (3, 6)
+# Stages of passes, the cheap neighbourhoods first: (robots in a displaced robot's way replanned at
+# most, A* expansions per replanned robot in multiples of the horizon). A replanning that fails
+# explores all of space-time up to the horizon (~100 times a typical success), so small searches go
+# first: most of the gain is found by them, and the big ones only get the time that is left.
+STAGES = ((3, 8), (6, 8), (3, 80), (6, 80), (6, 2_000))
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -51,33 +54,64 @@ def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]
 
 
 class _Trajectories:
-    """Every robot's chains per timestep, indexed by cell, kept up to date as paths change; `for_robot`
-    gives the `lowlevel.Restrictions` of one robot: all the others' exact trajectories."""
+    """Every robot's chains per timestep, kept up to date as paths change; `for_robot` gives the
+    `lowlevel.Restrictions` of one robot: all the others' exact trajectories.
+
+    A chain is listed under its own cells; a query looks at the cells within the widest reach of its
+    chain (a cached tuple per chain), and the exact checks are remembered (robots standing still
+    are met at every timestep)."""
 
     def __init__(self, agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], horizon: int) -> None:
         self.agents = agents
+        self.radii = [float(agent.radius) for agent in agents]
         self.tables = [move_table(agent.graph) for agent in agents]
         self.width = agents[0].graph.grid.width
         self.horizon = horizon
-        self._by_time: list[dict[int, list[tuple[int, tuple[Coord, ...]]]]] = [{} for _ in range(horizon)]
-        self.widest = max(agent.radius for agent in agents)
+        self._by_time: list[dict[int, list[tuple]]] = [{} for _ in range(horizon)]
+        # Two chains come within r + r' only if some of their cells are within Chebyshev distance
+        # < r + r' + 1 (every point of a chain is within 1/2 of one of its cells).
+        reach = math.ceil(2 * max(self.radii) + 1) - 1
+        self._offsets = tuple(dy * self.width + dx for dy in range(-reach, reach + 1) for dx in range(-reach, reach + 1))
+        self._near: dict[tuple[int, ...], tuple[int, ...]] = {}
+        self._chains: dict[tuple, tuple[tuple[Coord, ...], tuple[int, ...]]] = {}   # (table, a, b) -> chain, cells
+        self._conflicts: dict[tuple, bool] = {}
         for i, path in enumerate(paths):
             self.add(i, path)
 
     def _entries(self, i: int, path: Sequence[Coord]):
         last = len(path) - 1
+        table = self.tables[i]
+        chains = self._chains
         for t in range(self.horizon):
-            chain = chain_between(self.tables[i], path[min(t, last)], path[min(t + 1, last)])
-            for cell in chain:
-                yield t, cell[1] * self.width + cell[0], (i, chain)
+            a, b = path[min(t, last)], path[min(t + 1, last)]
+            found = chains.get((table, a, b))
+            if found is None:
+                chain = chain_between(table, a, b)
+                found = chains[(table, a, b)] = (chain, tuple(c[1] * self.width + c[0] for c in chain))
+            yield t, found[1], (i, *found)
+
+    def near(self, cells: tuple[int, ...]) -> tuple[int, ...]:
+        """The cells within which another robot's chain could touch a chain over ``cells``."""
+        found = self._near.get(cells)
+        if found is None:
+            found = self._near[cells] = tuple({c + o for c in cells for o in self._offsets})
+        return found
 
     def add(self, i: int, path: Sequence[Coord]) -> None:
-        for t, cell, entry in self._entries(i, path):
-            self._by_time[t].setdefault(cell, []).append(entry)
+        for t, cells, entry in self._entries(i, path):
+            slot = self._by_time[t]
+            for cell in cells:
+                found = slot.get(cell)
+                if found is None:
+                    slot[cell] = [entry]
+                else:
+                    found.append(entry)
 
     def remove(self, i: int, path: Sequence[Coord]) -> None:
-        for t, cell, entry in self._entries(i, path):
-            self._by_time[t][cell].remove(entry)
+        for t, cells, entry in self._entries(i, path):
+            slot = self._by_time[t]
+            for cell in cells:
+                slot[cell].remove(entry)
 
     def for_robot(self, i: int) -> _Others:
         return _Others(self, i)
@@ -90,21 +124,25 @@ class _Others:
         self.trajectories = trajectories
         self.me = me
         self.horizon = trajectories.horizon
-        self.radius = trajectories.agents[me].radius
-        width = trajectories.width
-        reach = math.ceil(self.radius + trajectories.widest + 1) - 1
-        self._offsets = [dy * width + dx for dy in range(-reach, reach + 1) for dx in range(-reach, reach + 1)]
+        self.radius = trajectories.radii[me]
 
     def allows(self, t, source, target, chain, chain_cells) -> bool:
         if t >= self.horizon:
             return True
         slot = self.trajectories._by_time[t]
-        agents = self.trajectories.agents
-        for cell in chain_cells:
-            for offset in self._offsets:
-                for other, other_chain in slot.get(cell + offset, ()):
-                    if other != self.me and step_conflict(chain, self.radius, other_chain, agents[other].radius):
-                        return False
+        known = self.trajectories._conflicts
+        radii = self.trajectories.radii
+        radius, me = self.radius, self.me
+        for cell in self.trajectories.near(chain_cells):
+            for other, other_chain, other_cells in slot.get(cell, ()):
+                if other == me:
+                    continue
+                key = (chain_cells, radius, other_cells, radii[other])
+                hit = known.get(key)
+                if hit is None:
+                    hit = known[key] = step_conflict(chain, radius, other_chain, radii[other])
+                if hit:
+                    return False
         return True
 
 
@@ -115,27 +153,30 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     finder = ConflictFinder(agents, horizon)
     trajectories = _Trajectories(agents, paths, horizon)
     costs = [classic_cost(agent, path) for agent, path in zip(agents, paths)]
-    for limit in BLOCKER_LIMITS:
+    for limit, expansions in STAGES:
         improved = True
+        failed = set()   # tried in this stage without success: the next stage's larger budget retries them
         # Passes over the displaced robots, most costly first, until one changes nothing (or time is up).
         while improved and time.perf_counter() <= deadline:
             improved = False
-            displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first),
+            displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first and i not in failed),
                                key=lambda i: (costs[i][1] - costs[i][0], i))
             for d in displaced:
                 if time.perf_counter() > deadline:
                     break
                 if costs[d][0] == costs[d][1]:
                     continue   # home for good since an earlier change in this pass
-                trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs, limit)
-                if trial is not None:
+                trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs, limit, expansions * horizon)
+                if trial is None:
+                    failed.add(d)
+                else:
                     paths = trial
                     improved = True
     return paths
 
 
 def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, trajectories: _Trajectories,
-              costs: list[tuple[int, int]], limit: int) -> list[list[Coord]] | None:
+              costs: list[tuple[int, int]], limit: int, expansions: int) -> list[list[Coord]] | None:
     """``paths`` with robot d staying on its last goal from its first completed arrival and the robots
     in its way replanned, if that is complete and cheaper (``costs`` and ``trajectories`` updated);
     None (nothing changed) otherwise."""
@@ -150,9 +191,16 @@ def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, traje
     changed = [d]
     trajectories.remove(d, paths[d])
     trajectories.add(d, trial[d])
+    # What the blockers not yet replanned will cost at least (each its own shortest goal sequence).
+    still = sum(lower_bound(agents[j]) for j in blockers)
     for j in blockers:
+        still -= lower_bound(agents[j])
         trajectories.remove(j, paths[j])
-        found = plan_single(agents[j], horizon, trajectories.for_robot(j))
+        # Only a path that can still make the neighbourhood cheaper is worth finding: a search that
+        # would fail (or find a useless path) stops at that cost instead of exhausting space-time.
+        # A parked robot counts in no sum of costs, hence has no such cap.
+        cap = before - 1 - after - still if agents[j].goals else horizon
+        found = plan_single(agents[j], horizon, trajectories.for_robot(j), expansions, min(cap, horizon))
         if found is None or found.cost > horizon:
             trajectories.add(j, paths[j])
             after = None

@@ -95,12 +95,12 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
                 break
         now += steps
         if deadlock is not None:
-            # Distances read from the goal's cached field (the graph is undirected).
+            # Distances read from the goal's cached compact field (the graph is undirected; a float
+            # view of a large map's field per robot and window cost more than the planning).
             progress = {}
             for i in unsettled():
                 target = remaining[i][0] if remaining[i] else finals[i]
-                x, y = executed[i][-1]
-                progress[agents[i].id] = (len(remaining[i]), float(agents[i].graph.distance_field(target)[y, x]))
+                progress[agents[i].id] = (len(remaining[i]), agents[i].graph.moves_between(executed[i][-1], target))
             for i, final in enumerate(finals):
                 if final is not None and settled[i] is not None:
                     deadlock.forget(agents[i].id)   # home: its next displacement starts a fresh record
