@@ -147,6 +147,19 @@ def test_cell_constraint_moves_a_finished_agent_off_its_goal_and_back():
     assert found.cells[4] != (1, 0) and found.cells[-1] == (1, 0) and found.cost == 5
 
 
+def test_low_level_stops_at_max_cost():
+    graph = ascii_graph("""
+...
+...
+""")
+    a = agent("a", graph, (0, 0), (1, 0))
+    # Kept off its goal at t = 4, the agent's best path costs 5: no path costs at most 4.
+    constraints = MoveConstraints(cells={4: frozenset({1})})
+    assert plan_single(a, 6, constraints, max_cost=4) is None
+    found = plan_single(a, 6, constraints, max_cost=5)
+    assert found.cost == 5 and validate_paths([a], [found.cells]) == []
+
+
 @pytest.mark.parametrize("planner", [CBSPlanner(time_limit_s=0.0), PBSPlanner(time_limit_s=0.0)])
 def test_out_of_budget_falls_back_without_raising(planner):
     graph = ascii_graph("""

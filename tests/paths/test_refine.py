@@ -1,6 +1,7 @@
 import time
 
 import numpy as np
+import pytest
 
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.paths import validate_paths
@@ -53,3 +54,9 @@ def test_a_recurring_configuration_does_not_replay_the_solution_forever():
         moved = agent("a", graph, plan[0][2], (3, 0))   # the caller executes two steps
     # Standing at (1, 0) again after two steps is t = 3, not t = 1 once more.
     assert starts == [1, 3, 5]
+
+
+def test_refinement_budget_is_validated():
+    with pytest.raises(ValueError, match="refine_s"):
+        LaCAMPlanner(5.0, refine_s=-1.0)
+    assert LaCAMPlanner(5.0).refine_s is None   # default: as long as the search, at least REFINE_FLOOR_S
