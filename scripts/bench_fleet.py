@@ -36,19 +36,11 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
+from tsotan_dist.generators import warehouse_map  # noqa: E402
+from tsotan_dist.maps import to_movingai  # noqa: E402
 from tsotan_dist.result_validation import executed_path_violations  # noqa: E402
 
 MOVINGAI = REPO.parent / "shared" / "benchmarks" / "movingai"
-
-
-def warehouse_map(width: int = 200, height: int = 120, border: int = 4) -> str:
-    """A warehouse floor in MovingAI format: rows of 10x2 shelf blocks with 2-cell aisles."""
-    rows = [["."] * width for _ in range(height)]
-    for y in range(border, height - border - 1, 4):
-        for x in range(border, width - border - 9, 12):
-            for yy in (y, y + 1):
-                rows[yy][x:x + 10] = ["@"] * 10
-    return f"type octile\nheight {height}\nwidth {width}\nmap\n" + "\n".join("".join(r) for r in rows) + "\n"
 
 
 def config_text(name: str, map_lines: str, robots: int, initial: int, queued: int) -> str:
@@ -57,7 +49,7 @@ def config_text(name: str, map_lines: str, robots: int, initial: int, queued: in
 
 
 def scenarios(folder: Path) -> dict[str, Path]:
-    (folder / "warehouse-200x120.map").write_text(warehouse_map())
+    (folder / "warehouse-200x120.map").write_text(to_movingai(warehouse_map(200, 120)))
     texts = {
         "warehouse-100": config_text("warehouse-100", f'file = "{folder / "warehouse-200x120.map"}"', 100, 200, 400),
         "den520d-50": config_text("den520d-50", f'file = "{MOVINGAI / "den520d.map"}"', 50, 100, 200),

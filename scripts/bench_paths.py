@@ -10,7 +10,9 @@ p95), success rate, and makespan and sum of costs over their lower bounds
     python scripts/bench_paths.py --maps random-32-32-20 --agents 50 --planners pbs --seeds 0 1 2
 
 The dense ladder (``--ladder``) is the one-shot MAPF benchmark instead: the
-first K agents of a MovingAI ``.scen`` file (one goal each, 4-connected,
+first K agents of a MovingAI ``.scen`` file (or, on ``warehouse-96-64``, of a
+`generators.warehouse_scenario` drawn with the first seed: starts anywhere,
+goals on pick cells beside the shelves; one goal each, 4-connected,
 radius 0.3, so our conflicts are vertex and swap conflicts), classic goal
 semantics, every planner side by side in one run, with makespan and sum of
 costs over their bounds (each agent's own shortest path) and the wall time of
@@ -18,6 +20,7 @@ the whole run:
 
     python scripts/bench_paths.py --ladder --maps random-32-32-20 --agents 25 50 100 200 300 \
         --planners pbs pibt lacam
+    python scripts/bench_paths.py --ladder --maps warehouse-96-64 --agents 300 400 500 --planners pibt lacam
 """
 
 from __future__ import annotations
@@ -30,13 +33,13 @@ from pathlib import Path
 
 import numpy as np
 
-from tsotan_dist.generators import random_map
+from tsotan_dist.generators import random_map, warehouse_map, warehouse_scenario
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.maps import largest_component, read_map
 from tsotan_dist.paths import DeadlockDetector, PlanningAgent, lower_bound, make_planner, run_windowed, validate_paths
 
 MOVINGAI = Path("/work/shared/benchmarks/movingai")
-MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d", "ost003d")
+MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d", "ost003d", "warehouse-96-64")
 SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen", "ost003d": "ost003d-random-1.scen"}
 PLANNERS = ("cbs", "pbs", "pibt", "lacam", "lacam+pbs")
 
@@ -44,6 +47,8 @@ PLANNERS = ("cbs", "pbs", "pibt", "lacam", "lacam+pbs")
 def load_map(name: str, seed: int):
     if name == "random-50-50-20-generated":
         return random_map(50, 50, 0.2, seed=seed)
+    if name == "warehouse-96-64":
+        return warehouse_map(96, 64)   # shelf blocks 10 x 2, 2-cell aisles, a 4-cell border
     path = MOVINGAI / f"{name}.map"
     if not path.exists():
         return None
@@ -91,9 +96,10 @@ def make_agents(grid, name: str, count: int, seed: int, radius: float) -> list[P
     return agents
 
 
-def scenario_agents(grid, name: str, count: int, radius: float) -> list[PlanningAgent] | None:
-    """The first ``count`` start/goal pairs of the map's .scen file (None if it has fewer)."""
-    pairs = scenario_pairs(name)
+def scenario_agents(grid, name: str, count: int, radius: float, generated: list | None = None) -> list[PlanningAgent] | None:
+    """The first ``count`` start/goal pairs of the map's .scen file, or of ``generated`` pairs (None if
+    there are fewer)."""
+    pairs = generated if generated is not None else scenario_pairs(name)
     if len(pairs) < count:
         return None
     graph = RobotGraph(grid)
@@ -130,7 +136,8 @@ def percentile(values, q):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--maps", nargs="+", default=list(MAPS), choices=MAPS)
+    parser.add_argument("--maps", nargs="+", default=[m for m in MAPS if m != "warehouse-96-64"], choices=MAPS,
+                        help="default: all but the generated warehouse (which the --ladder runs ask for)")
     parser.add_argument("--agents", nargs="+", type=int, default=[6, 25, 50, 100])
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
     parser.add_argument("--planners", nargs="+", default=["cbs", "pbs"], choices=PLANNERS)
@@ -140,7 +147,8 @@ def main(argv=None) -> int:
                         help="seconds LaCAM spends improving a solution it found (robots pushed off goals); "
                              "default: the planner's own (as long as the search, at least 0.6 s)")
     parser.add_argument("--ladder", action="store_true",
-                        help="one-shot: the first K agents of each map's .scen file (random-32-32-20, ost003d)")
+                        help="one-shot: the first K agents of each map's .scen file (random-32-32-20, ost003d) "
+                             "or of a generated warehouse scenario (warehouse-96-64)")
     parser.add_argument("--radius", type=float, default=0.3)
     parser.add_argument("--max-timesteps", type=int, default=2000)
     parser.add_argument("--quick", action="store_true", help="one seed, 6 and 25 agents, two small maps")
@@ -187,12 +195,17 @@ def ladder(args) -> int:
                  f"{'cpu s':>7}")
     total_violations = 0
     for name in args.maps:
-        if name not in SCENARIOS:
+        generated = None
+        if name == "warehouse-96-64":
+            # A generated scenario, drawn once for the largest K: smaller K take its first pairs, as
+            # the .scen rows are taken for the MovingAI maps.
+            generated = warehouse_scenario(load_map(name, 0), max(args.agents), np.random.default_rng(args.seeds[0]))
+        elif name not in SCENARIOS:
             print(f"{name:<16} skipped: no .scen file")
             continue
         grid = load_map(name, 0)
         for count in args.agents:
-            agents = scenario_agents(grid, name, count, args.radius) if grid is not None else None
+            agents = scenario_agents(grid, name, count, args.radius, generated) if grid is not None else None
             if agents is None:
                 print(f"{name:<16} {count:>4} skipped: map or scenario missing under {MOVINGAI}")
                 continue

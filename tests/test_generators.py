@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from tsotan_dist.generators import FAMILIES, generate, office_map, random_map
+from tsotan_dist.generators import FAMILIES, generate, office_map, random_map, warehouse_map, warehouse_scenario
 
 SIZES = [(40, 30), (32, 32), (45, 37)]
 
@@ -12,7 +12,7 @@ def free_regions(free: np.ndarray) -> int:
     return count
 
 
-@pytest.mark.parametrize("family", FAMILIES)
+@pytest.mark.parametrize("family", [f for f in FAMILIES if f != "warehouse"])   # a warehouse has no randomness
 def test_same_seed_same_map_and_different_seeds_differ(family):
     first = generate(family, 40, 30, seed=11)
     assert generate(family, 40, 30, seed=11) == first
@@ -84,3 +84,35 @@ def test_unknown_family_and_tiny_maps_are_rejected():
         generate("random", 1, 10)
     with pytest.raises(ValueError, match="room"):
         office_map(20, 20, room=2)
+
+
+def test_warehouse_is_rows_of_shelf_blocks_between_two_cell_aisles():
+    grid = warehouse_map(40, 20, border=4)
+    assert generate("warehouse", 40, 20) == grid
+    blocked = ~grid.passable()
+    labels, count = ndimage.label(blocked)
+    # Shelves start at x = 4, 16 and y = 4, 8, 12 (a 10 x 2 block every 12 columns and every 4 rows).
+    assert count == 2 * 3
+    for k in range(1, count + 1):
+        ys, xs = np.nonzero(labels == k)
+        assert (xs.max() - xs.min() + 1, ys.max() - ys.min() + 1) == (10, 2) and len(xs) == 20
+        assert (xs.min() - 4) % 12 == 0 and (ys.min() - 4) % 4 == 0
+    assert blocked[:4].sum() == blocked[:, :4].sum() == 0   # the free border
+    with pytest.raises(ValueError, match="aisle"):
+        warehouse_map(40, 20, aisle=0)
+
+
+def test_warehouse_scenario_distinct_starts_goals_on_pick_cells_and_seeded():
+    grid = warehouse_map(40, 20)
+    pairs = warehouse_scenario(grid, 50, np.random.default_rng(3))
+    assert pairs == warehouse_scenario(grid, 50, np.random.default_rng(3))
+    assert pairs != warehouse_scenario(grid, 50, np.random.default_rng(4))
+    free = grid.passable()
+    starts, goals = [s for s, _ in pairs], [g for _, g in pairs]
+    assert len(set(starts)) == len(set(goals)) == 50
+    assert all(free[y, x] for x, y in starts + goals)
+    for x, y in goals:
+        around = [(x + dx, y + dy) for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+        assert any(0 <= a < 40 and 0 <= b < 20 and not free[b, a] for a, b in around)
+    with pytest.raises(ValueError, match="pick cells"):
+        warehouse_scenario(grid, 10_000, np.random.default_rng(0))

@@ -1,16 +1,18 @@
-"""Map generators for the paper's three map families: office, forest and random.
+"""Map generators: the paper's three map families (office, forest, random) and a warehouse floor.
 
 Every generator is deterministic in its seed and keeps only the largest
 4-connected free region, so any two free cells are mutually reachable.
+`warehouse_scenario` draws start/goal pairs for a warehouse crowd.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .coords import Coord
 from .maps import GridMap, largest_component
 
-FAMILIES = ("office", "forest", "random")
+FAMILIES = ("office", "forest", "random", "warehouse")
 
 
 def _finish(free: np.ndarray) -> GridMap:
@@ -78,6 +80,42 @@ def office_map(width: int, height: int, seed: int = 0, room: int = 6, corridor: 
     return _finish(free)
 
 
+def warehouse_map(width: int, height: int, border: int = 4, shelf: tuple[int, int] = (10, 2),
+                  aisle: int = 2) -> GridMap:
+    """A warehouse floor: rows of ``shelf`` (width x height) blocks separated by ``aisle``-wide aisles
+    both ways, inside a free ``border`` (where robots can pass around the rows and park).
+    Deterministic: the layout has no randomness (the defaults are scripts/bench_fleet.py's floor)."""
+    shelf_w, shelf_h = shelf
+    if shelf_w < 1 or shelf_h < 1 or aisle < 1 or border < 1:
+        raise ValueError(f"a warehouse needs shelves, aisles and border >= 1, got shelf {shelf}, "
+                         f"aisle {aisle}, border {border}")
+    free = np.ones((height, width), dtype=bool)
+    for top in range(border, height - border - shelf_h + 1, shelf_h + aisle):
+        for left in range(border, width - border - shelf_w + 1, shelf_w + aisle):
+            free[top:top + shelf_h, left:left + shelf_w] = False
+    return _finish(free)
+
+
+def warehouse_scenario(grid: GridMap, count: int, rng: np.random.Generator) -> list[tuple[Coord, Coord]]:
+    """``count`` (start, goal) pairs: distinct starts anywhere free, distinct goals on the pick cells
+    (free cells beside a shelf, i.e. next to a blocked cell). Raises ValueError when the map is too small."""
+    free = grid.passable()
+    blocked = ~free
+    beside = np.zeros_like(free)
+    beside[1:] |= blocked[:-1]
+    beside[:-1] |= blocked[1:]
+    beside[:, 1:] |= blocked[:, :-1]
+    beside[:, :-1] |= blocked[:, 1:]
+    cells = [(int(x), int(y)) for y, x in zip(*np.nonzero(free))]
+    picks = [(int(x), int(y)) for y, x in zip(*np.nonzero(free & beside))]
+    if count > len(picks) or count > len(cells):
+        raise ValueError(f"{count} robots need {count} free cells and pick cells; the map has "
+                         f"{len(cells)} free, {len(picks)} pick cells")
+    starts = rng.choice(len(cells), size=count, replace=False)
+    goals = rng.choice(len(picks), size=count, replace=False)
+    return [(cells[int(s)], picks[int(g)]) for s, g in zip(starts, goals)]
+
+
 def generate(family: str, width: int, height: int, seed: int = 0, obstacle_density: float = 0.2) -> GridMap:
     if width < 2 or height < 2:
         raise ValueError(f"a generated map needs width and height >= 2, got {width}x{height}")
@@ -87,4 +125,6 @@ def generate(family: str, width: int, height: int, seed: int = 0, obstacle_densi
         return forest_map(width, height, seed)
     if family == "office":
         return office_map(width, height, seed)
+    if family == "warehouse":
+        return warehouse_map(width, height)
     raise ValueError(f"unknown map generator {family!r}; choose one of {', '.join(FAMILIES)}")
