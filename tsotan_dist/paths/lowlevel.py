@@ -198,11 +198,12 @@ def plan_single(agent: PlanningAgent, window: int, restrictions: Restrictions | 
         if expansions > expansion_limit:
             return None
         for target, chain, chain_cells in table.moves_from(cell):
-            if restrictions is not None and not restrictions.allows(t, cell, target, chain, chain_cells):
-                continue
             nxt = (target, advance(visited, target), t + 1)
             if nxt in parents:
-                # Reached before at the same t, hence with the same g: keep the first parent.
+                # Reached before at the same t, hence with the same g: keep the first parent (and
+                # skip the restriction check, the search's most costly part).
+                continue
+            if restrictions is not None and not restrictions.allows(t, cell, target, chain, chain_cells):
                 continue
             parents[nxt] = state
             sequence += 1
