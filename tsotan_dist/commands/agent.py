@@ -57,7 +57,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--id", required=True, help="robot id (letters, digits, '-', '_')")
     source = parser.add_mutually_exclusive_group(required=True)
     source.add_argument("--map", metavar="FILE", help="a MovingAI .map file")
-    source.add_argument("--generator", choices=("office", "forest", "random"), help="generate the map instead")
+    # generators.FAMILIES, spelled out: the CLI builds every parser without importing numpy.
+    source.add_argument("--generator", choices=("office", "forest", "random", "warehouse"),
+                        help="generate the map instead")
     parser.add_argument("--width", type=int, default=50, help="generated map width (default 50)")
     parser.add_argument("--height", type=int, default=50, help="generated map height (default 50)")
     parser.add_argument("--density", type=float, default=0.2, help="obstacle density, random maps (default 0.2)")
