@@ -116,3 +116,16 @@ def test_warehouse_scenario_distinct_starts_goals_on_pick_cells_and_seeded():
         assert any(0 <= a < 40 and 0 <= b < 20 and not free[b, a] for a, b in around)
     with pytest.raises(ValueError, match="pick cells"):
         warehouse_scenario(grid, 10_000, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize("family", FAMILIES)
+def test_agent_command_generates_every_family(family):
+    # `tsotan agent` spells the families out (its parser is built without numpy): it must know them all.
+    import argparse
+
+    from tsotan_dist.commands.agent import add_arguments, load_grid
+    parser = argparse.ArgumentParser()
+    add_arguments(parser)
+    args = parser.parse_args(["--mission", "m", "--id", "r0", "--generator", family, "--width", "40",
+                              "--height", "20", "--map-seed", "3", "--start", "0", "0"])
+    assert load_grid(args) == generate(family, 40, 20, seed=3)
