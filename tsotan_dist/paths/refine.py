@@ -151,6 +151,7 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     horizon = max(len(path) for path in paths) - 1 + SLACK
     paths = [list(path) + [path[-1]] * (horizon + 1 - len(path)) for path in paths]
     finder = ConflictFinder(agents, horizon)
+    positions = finder.positions(paths)   # kept up to date with `paths`, for the conflict queries
     trajectories = _Trajectories(agents, paths, horizon)
     costs = [classic_cost(agent, path) for agent, path in zip(agents, paths)]
     for limit, expansions in STAGES:
@@ -166,7 +167,8 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
                     break
                 if costs[d][0] == costs[d][1]:
                     continue   # home for good since an earlier change in this pass
-                trial = _relieved(agents, paths, d, horizon, finder, trajectories, costs, limit, expansions * horizon)
+                trial = _relieved(agents, paths, d, horizon, finder, positions, trajectories, costs, limit,
+                                  expansions * horizon)
                 if trial is None:
                     failed.add(d)
                 else:
@@ -175,15 +177,19 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     return paths
 
 
-def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, trajectories: _Trajectories,
+def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, positions, trajectories: _Trajectories,
               costs: list[tuple[int, int]], limit: int, expansions: int) -> list[list[Coord]] | None:
     """``paths`` with robot d staying on its last goal from its first completed arrival and the robots
-    in its way replanned, if that is complete and cheaper (``costs`` and ``trajectories`` updated);
-    None (nothing changed) otherwise."""
+    in its way replanned, if that is complete and cheaper (``costs``, ``positions`` and ``trajectories``
+    updated); None (nothing changed) otherwise."""
     last, first = costs[d]
     trial = list(paths)
     trial[d] = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
-    blockers = sorted({c.b if c.a == d else c.a for c in finder.involving(trial, d, range(len(agents)))})
+    kept = positions[d].copy()
+    positions[d] = finder.positions([trial[d]])[0]
+    blockers = sorted({c.b if c.a == d else c.a
+                       for c in finder.involving(trial, d, range(len(agents)), positions=positions)})
+    positions[d] = kept
     if len(blockers) > limit:
         return None
     before = sum(costs[i][0] for i in (d, *blockers))
@@ -212,6 +218,7 @@ def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, traje
     if after is not None and after < before:
         for i in changed:
             costs[i] = classic_cost(agents[i], trial[i])
+            positions[i] = finder.positions([trial[i]])[0]
         return trial
     for i in changed:   # put the neighbourhood back as it was
         trajectories.remove(i, trial[i])
