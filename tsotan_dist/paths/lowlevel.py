@@ -148,10 +148,12 @@ def lower_bound(agent: PlanningAgent) -> int:
 
 
 def plan_single(agent: PlanningAgent, window: int, restrictions: Restrictions | None = None,
-                expansion_limit: int = 200_000) -> SinglePath | None:
+                expansion_limit: int = 200_000, max_cost: float = math.inf) -> SinglePath | None:
     """The cheapest path visiting the agent's targets in order under ``restrictions``.
 
-    Returns None when no path exists (or the expansion limit is hit). The path
+    Returns None when no path exists, none costs at most ``max_cost`` (a caller that only
+    wants cheaper paths stops early: the heuristic is a lower bound, so states are popped in
+    non-decreasing cost) or the expansion limit is hit. The path
     is padded with waits to at least ``window + 1`` cells and ends on the last target.
     """
     table, fields, indices, suffix = _leg_fields(agent)
@@ -188,17 +190,20 @@ def plan_single(agent: PlanningAgent, window: int, restrictions: Restrictions | 
         # Each state is pushed once (same t, same g), so nothing popped is stale.
         f, _, _, state = heapq.heappop(heap)
         cell, visited, t = state
+        if f > max_cost:
+            return None
         if t == horizon or (visited == count and cell == last_index and waits_freely(cell, t)):
             return _finish(agent, table, parents, state, f, window)
         expansions += 1
         if expansions > expansion_limit:
             return None
         for target, chain, chain_cells in table.moves_from(cell):
-            if restrictions is not None and not restrictions.allows(t, cell, target, chain, chain_cells):
-                continue
             nxt = (target, advance(visited, target), t + 1)
             if nxt in parents:
-                # Reached before at the same t, hence with the same g: keep the first parent.
+                # Reached before at the same t, hence with the same g: keep the first parent (and
+                # skip the restriction check, the search's most costly part).
+                continue
+            if restrictions is not None and not restrictions.allows(t, cell, target, chain, chain_cells):
                 continue
             parents[nxt] = state
             sequence += 1
