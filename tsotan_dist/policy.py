@@ -14,7 +14,21 @@ now until every known task is done):
 * adding tasks or losing robots can only raise the optimum, so Ω stays valid;
 * the reach bound (the farthest task from its nearest robot) is a lower bound
   at any time, so Ω is raised to it when that is higher;
-* after a μ-bounded complete solve, Ω is reset to that solve's proven bound.
+* after a μ-bounded complete solve, Ω is reset to that solve's proven bound;
+* a bound Ω_bg proven by a background solve for the state at an earlier
+  timestep t0 (`BackgroundSolve`, deciding ahead) is taken at t1 as
+  max(Ω, Ω_bg − (t1 − t0)), provided the team is the same one and no robot
+  failed, came back or deadlocked since t0. Proof: let S0, S1 be the states at
+  t0 and t1, and σ an optimal schedule from S1. Every task open at t0 is either
+  done by t1 or still open at t1 (tasks added since are extra). Prefix σ with
+  what the robots actually did between t0 and t1: a schedule from S0 that does
+  every task of S0 — those done on the way, the others in σ (a route that skips
+  the extra tasks is never longer: direct-path costs obey the triangle
+  inequality) — in (t1 − t0) + OPT(S1). So OPT(S0) ≤ (t1 − t0) + OPT(S1), and
+  OPT(S1) ≥ OPT(S0) − (t1 − t0) ≥ Ω_bg − (t1 − t0). New tasks never lower
+  OPT(S1); a robot lost or deadlocked since (fewer robots, one obstacle more)
+  would not either, but one back, or unparked, could (more robots, one obstacle
+  less), so any of these changes drops the answer and its bound together.
 
 The partial assignment's makespan O is compared with γ·Ω; above it, a complete
 reassignment searches within Ω ≤ J ≤ O.
@@ -46,6 +60,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from .assignment import AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, solve
+from .background import BackgroundSolve, late_bound
 from .config import TsotanParams
 from .coords import Coord, as_coord
 from .cost_source import CostRequest, CostSource, RouteStart
@@ -157,6 +172,13 @@ class TsotanPolicy:
         self.detector = DeadlockDetector(patience_windows=params.deadlock_patience)
         self._team: frozenset[str] | None = None
         self._started = False
+        # Deciding ahead (realtime.py) sets these on a fork: a complete reassignment left without its
+        # proof asks for a background solve of `background_limit_s` (0: never); an answer handed in is
+        # weighed at the next reassignment, which leaves what it weighed in `background_verdict`.
+        self.background_limit_s = 0.0
+        self.background_request: BackgroundSolve | None = None
+        self.background_answer: tuple[BackgroundSolve, AssignmentResult] | None = None
+        self.background_verdict: dict | None = None
 
     # -- what the driver reads --------------------------------------------------
     @property
@@ -497,13 +519,16 @@ class TsotanPolicy:
         problem = AssignmentProblem(tuple(m[np.ix_(index, index)] for m in costs))
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
-        if not self.unassigned or set(self.unassigned) <= held:
-            return None
         position = {task_id: k + 1 for k, task_id in enumerate(tasks)}
-        previous = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
         solving = self.clock()
-        result, decision, reason = self._decide(problem, previous, initial, missing)
+        adopted, weighed = self._weigh_background(t, problem, position, answered, missing)
+        if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
+            return None
+        previous = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+        result, decision, reason = adopted or self._decide(problem, previous, initial, missing)
         solve_s = self.clock() - solving
+        if decision == "complete":
+            self._ask_background(t, problem, tasks, answered, result)
         for robot, route in zip(answered, result.routes):
             robot.route = [tasks[k - 1] for k in route]
             for task_id in robot.route:
@@ -520,6 +545,8 @@ class TsotanPolicy:
         entry = {"t": t, "omega": round(float(self.omega), 6), "assignment_makespan": round(makespan, 6),
                  "decision": decision, "reason": reason, "missing": missing,
                  "split": {"gather": round(gather_s, 6), "solve": round(solve_s, 6)}}
+        if weighed is not None:
+            entry["background"] = weighed
         self.bounds.append(entry)
         self._log(t, "assignment", decision=decision, reason=reason, makespan=makespan,
                   omega=float(self.omega), routes={r.id: list(r.route) for r in answered})
@@ -624,6 +651,77 @@ class TsotanPolicy:
         self.omega = max(self.omega, complete.lower_bound)
         best = complete if complete.makespan <= partial.makespan else partial
         return best, "complete", f"O = {partial.makespan:g} > gamma*Omega = {limit:g}"
+
+    def _ask_background(self, t: int, problem: AssignmentProblem, tasks: list[str], answered: list[Robot],
+                        result: AssignmentResult) -> None:
+        """A complete reassignment its budget left without the μ-proof, while a longer solve is
+        allowed (deciding ahead): its problem, to go on in the background (tsotan_dist/background.py)."""
+        if self.background_limit_s <= self.params.solve_time_limit_s:
+            return
+        if result.makespan <= self.params.mu * self.omega + 1e-9:
+            return          # proven: a longer solve cannot do better than μ
+        self.background_request = BackgroundSolve(
+            t, problem, tuple(robot.id for robot in answered), tuple(tasks), float(self.omega),
+            float(result.makespan), tuple(tuple(route) for route in result.routes), self.params.mu,
+            self.background_limit_s)
+
+    def _weigh_background(self, t: int, problem: AssignmentProblem, position: dict[str, int],
+                          answered: list[Robot], missing: list[str]
+                          ) -> tuple[tuple[AssignmentResult, str, str] | None, dict | None]:
+        """The background answer handed in, if any: when the state it was solved for still holds
+        (see `_background_changed`), its bound raises Ω (`late_bound`, proved in the module
+        docstring) and its routes — tasks done since dropped, tasks added since joined by partial
+        reassignment, costed on this round's matrices — replace the plan in force (with the same
+        tasks joined the same way) if their makespan is lower. Returns that decision, or None, and
+        what was weighed (for the decision's `bounds` entry)."""
+        if self.background_answer is None:
+            return None, None
+        job, answer = self.background_answer
+        self.background_answer = None
+        weighed = {"from_t": job.t, "omega": round(float(answer.lower_bound), 6),
+                   "makespan_then": round(float(answer.makespan), 6)}
+        why_not = self._background_changed(job, t, answered, missing)
+        if why_not is None:
+            self.omega = late_bound(self.omega, float(answer.lower_bound), t - job.t)
+            routes = job.routes_by_robot(answer)
+            theirs = [tuple(position[task_id] for task_id in routes[robot.id] if task_id in position)
+                      for robot in answered]
+            ours = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+            budget, mu = self.params.solve_time_limit_s, self.params.mu
+            theirs_result = partial_assign(problem, theirs, mu=mu, time_limit_s=budget)
+            ours_result = partial_assign(problem, ours, mu=mu, time_limit_s=budget)
+            weighed.update(makespan=round(float(theirs_result.makespan), 6),
+                           in_force=round(float(ours_result.makespan), 6), omega_now=round(float(self.omega), 6))
+            if theirs_result.makespan < ours_result.makespan - 1e-9:
+                weighed["adopted"] = True
+                self.background_verdict = weighed
+                reason = (f"background complete reassignment from t={job.t}: J = {theirs_result.makespan:g} beats "
+                          f"{ours_result.makespan:g} of the plan in force; Omega = max(Omega, "
+                          f"{answer.lower_bound:g} - {t - job.t})")
+                log.info("t=%d: %s", t, reason)
+                self._log(t, "background_adopted", from_t=job.t, makespan=float(theirs_result.makespan),
+                          in_force=float(ours_result.makespan), omega=float(self.omega))
+                return (theirs_result, "background", reason), weighed
+            why_not = (f"its J = {theirs_result.makespan:g} does not beat {ours_result.makespan:g} of the plan in "
+                       f"force (its bound was taken: Omega = {self.omega:g})")
+        weighed.update(adopted=False, why_not=why_not)
+        self.background_verdict = weighed
+        log.info("t=%d: background answer from t=%d discarded: %s", t, job.t, why_not)
+        self._log(t, "background_discarded", from_t=job.t, reason=why_not)
+        return None, weighed
+
+    def _background_changed(self, job: BackgroundSolve, t: int, answered: list[Robot],
+                            missing: list[str]) -> str | None:
+        """Why the state a background solve started from no longer holds at t, or None if it does:
+        the same team answered, and no robot failed, came back or deadlocked since."""
+        if missing:
+            return f"no costs from {', '.join(missing)}"
+        if sorted(robot.id for robot in answered) != sorted(job.robots):
+            return "the team changed"
+        for event in self.events:
+            if event.t > job.t and event.kind in ("robot_failed", "robot_rejoined", "deadlock"):
+                return f"{event.kind.replace('_', ' ')}: {event.detail['robot']} at t={event.t}"
+        return None
 
     def _plan(self, t: int) -> None:
         occupied = self.occupied

@@ -36,14 +36,20 @@ Tasks released after the fork was made join the pool and the next decision.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 import threading
+import time
 from collections import deque
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Callable, Protocol
 
+from .assignment import AssignmentResult
+from .background import BackgroundSolve, SolverProcess
 from .coords import Coord
-from .policy import TsotanPolicy
+from .policy import Event, TsotanPolicy
+
+log = logging.getLogger("tsotan.realtime")
 
 
 class DecisionRunner(Protocol):
@@ -63,6 +69,18 @@ class DecisionRunner(Protocol):
         """Block until the decision started last is finished."""
         ...
 
+    def start_solve(self, t: int, job: BackgroundSolve) -> None:
+        """Start a background solve at tick t (one at a time)."""
+        ...
+
+    def solved(self, t: int) -> AssignmentResult | None:
+        """The background solve's answer if it is back by tick t (once), else None."""
+        ...
+
+    def close(self) -> None:
+        """The mission is over: drop a background solve still running."""
+        ...
+
 
 class ThreadedDecisions:
     """The decision runs in a thread of its own while the mission loop goes on ticking."""
@@ -73,6 +91,7 @@ class ThreadedDecisions:
         self.tick_s = tick_s
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
+        self._solver = SolverProcess()    # a process: a solve in a thread would hold the GIL against the clock
 
     def start(self, t: int, decide) -> None:
         def run() -> None:
@@ -99,15 +118,29 @@ class ThreadedDecisions:
             error, self._error = self._error, None
             raise error
 
+    def start_solve(self, t: int, job: BackgroundSolve) -> None:
+        self._solver.submit(job)
+
+    def solved(self, t: int) -> AssignmentResult | None:
+        return self._solver.answer()
+
+    def close(self) -> None:
+        self._solver.close()
+
 
 class ChargedDecisions:
-    """The simulator's model: the decision runs at once, and is ready ceil(runtime / step_s) ticks later."""
+    """The simulator's model: the decision runs at once, and is ready ceil(runtime / step_s) ticks later.
 
-    def __init__(self, step_s: float) -> None:
+    A background solve too runs at once, timed on `clock`, and is back ceil(its time / step_s)
+    ticks later."""
+
+    def __init__(self, step_s: float, clock: Callable[[], float] = time.perf_counter) -> None:
         if not step_s > 0:
             raise ValueError(f"step_s must be > 0, got {step_s!r}")
         self.tick_s = step_s
+        self.clock = clock
         self._ready_at = -1
+        self._solved: tuple[int, AssignmentResult] | None = None
 
     def start(self, t: int, decide) -> None:
         self._ready_at = t + math.ceil(decide() / self.tick_s)
@@ -117,6 +150,20 @@ class ChargedDecisions:
 
     def wait(self) -> None:
         return None
+
+    def start_solve(self, t: int, job: BackgroundSolve) -> None:
+        began = self.clock()
+        answer = job.solve()
+        self._solved = (t + math.ceil((self.clock() - began) / self.tick_s), answer)
+
+    def solved(self, t: int) -> AssignmentResult | None:
+        if self._solved is None or t < self._solved[0]:
+            return None
+        answer, self._solved = self._solved[1], None
+        return answer
+
+    def close(self) -> None:
+        self._solved = None
 
 
 RUNTIMES_KEPT = 8      # decisions the lead is sized on
@@ -131,6 +178,7 @@ class _Pending:
     events_from: int       # the fork's events from here on are its decision's
     valid: bool = True     # every robot did what the fork assumed
     spent_s: float = 0.0
+    answer: bool = False   # a background answer was handed to the fork
 
 
 class AheadDecisions:
@@ -142,6 +190,10 @@ class AheadDecisions:
         self.pending: _Pending | None = None
         self.late_ticks = 0
         self._runtimes_s: deque[float] = deque(maxlen=RUNTIMES_KEPT)
+        # The background solve (one at a time) and its answer until a spliced decision weighed it.
+        self.solving: BackgroundSolve | None = None
+        self.answer: tuple[BackgroundSolve, AssignmentResult] | None = None
+        self.background = {"started": 0, "adopted": 0, "discarded": 0, "gained": 0.0}
 
     @property
     def horizon(self) -> int:
@@ -159,6 +211,10 @@ class AheadDecisions:
 
     def after_step(self, t: int, cells: dict[str, Coord], urgent: bool) -> bool:
         """Called once the policy took in timestep t; returns True when a decision was spliced in."""
+        if self.solving is not None:
+            answer = self.runner.solved(t)
+            if answer is not None:
+                self.answer, self.solving = (self.solving, answer), None
         pending = self.pending
         if pending is not None and (urgent or self._strayed(pending.fork, t, cells)):
             pending.valid = False
@@ -188,13 +244,41 @@ class AheadDecisions:
         self.pending = None
         self.policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
         self._runtimes_s.append(pending.spent_s)
+        self._background(t, pending)
         return True
 
     def finish(self) -> None:
-        """The mission is over: let a decision still running end before its cost source and planner go."""
+        """The mission is over: let a decision still running end before its cost source and planner go;
+        a background solve still running is dropped."""
         if self.pending is not None:
             self.runner.wait()
             self.pending = None
+        self.runner.close()
+
+    def _background(self, t: int, spliced: _Pending) -> None:
+        """After a splice: count the background answer the decision weighed, and start the solve it
+        asked for (from the state it decided from, which the fleet stood in while the splice was late)."""
+        fork = spliced.fork
+        if spliced.answer and fork.background_answer is None:
+            verdict = fork.background_verdict or {}
+            if verdict.get("adopted"):
+                self.background["adopted"] += 1
+                self.background["gained"] += verdict["in_force"] - verdict["makespan"]
+            else:
+                self.background["discarded"] += 1
+            self.answer = None
+        job = fork.background_request
+        if job is None or self.solving is not None or self.answer is not None:
+            return
+        job = dataclasses.replace(job, t=t)
+        self.runner.start_solve(t, job)
+        self.solving = job
+        self.background["started"] += 1
+        detail = {"robots": len(job.robots), "tasks": len(job.tasks), "makespan": job.upper, "omega": job.omega,
+                  "time_limit_s": job.time_limit_s}
+        log.info("t=%d: complete reassignment unproven within its budget (J = %g, Omega = %g): solving it in the "
+                 "background for up to %g s", t, job.upper, job.omega, job.time_limit_s)
+        self.policy.events.append(Event(t, "background_started", detail))
 
     @staticmethod
     def _strayed(fork: TsotanPolicy, t: int, cells: dict[str, Coord]) -> bool:
@@ -212,11 +296,15 @@ class AheadDecisions:
         # then grows to fit a decision that takes its whole budget.)
         budget_s = max(MIN_SOLVE_S, SOLVE_SHARE * self.horizon * self.runner.tick_s)
         if budget_s < fork.params.solve_time_limit_s:
+            # A complete reassignment this budget leaves unproven may go on in the background (one at a time).
+            if self.solving is None and self.answer is None:
+                fork.background_limit_s = fork.params.solve_time_limit_s
             fork.params = dataclasses.replace(fork.params, solve_time_limit_s=budget_s)
+        fork.background_answer = self.answer
         # Advance the fork along the plan in force to the timestep it decides for.
         for step in range(t + 1, target + 1):
             fork.observe(step, {robot.id: fork.planned_cell(robot.id, step) for robot in fork.live_robots()})
-        pending = _Pending(fork, target, len(fork.events))
+        pending = _Pending(fork, target, len(fork.events), answer=self.answer is not None)
 
         def decide() -> float:
             pending.spent_s = fork.end_window(target)

@@ -104,7 +104,7 @@ class MissionOutcome:
     stopped: str | None              # None when every task was done; otherwise why the mission stopped
     wall_s: float
     progress: list[dict] = field(default_factory=list)
-    clock: dict = field(default_factory=dict)    # tick_s, ticks, late_ticks, max_tick_lateness_s
+    clock: dict = field(default_factory=dict)    # tick_s, ticks, late_ticks, max_tick_lateness_s, background
 
 
 ProgressHook = Callable[[dict], None]
@@ -177,7 +177,11 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
     if decider is not None:
         decider.finish()
     clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
-             "max_tick_lateness_s": round(world.tick_lateness_s(), 6)}
+             "max_tick_lateness_s": round(world.tick_lateness_s(), 6),
+             # Complete reassignments solved beside the mission (deciding ahead): started, adopted,
+             # discarded, and the makespan the adopted ones gained over the plan in force.
+             "background": dict(decider.background) if decider is not None else
+             {"started": 0, "adopted": 0, "discarded": 0, "gained": 0.0}}
     return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start, clock=clock)
 
 
