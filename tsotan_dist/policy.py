@@ -716,11 +716,12 @@ class TsotanPolicy:
         the same team answered, and no robot failed, came back or deadlocked since."""
         if missing:
             return f"no costs from {', '.join(missing)}"
-        if sorted(robot.id for robot in answered) != sorted(job.robots):
-            return "the team changed"
         for event in self.events:
             if event.t > job.t and event.kind in ("robot_failed", "robot_rejoined", "deadlock"):
                 return f"{event.kind.replace('_', ' ')}: {event.detail['robot']} at t={event.t}"
+        team, then = {robot.id for robot in answered}, set(job.robots)
+        if team != then:
+            return f"the team changed (joined: {sorted(team - then)}, gone: {sorted(then - team)})"
         return None
 
     def _plan(self, t: int) -> None:
