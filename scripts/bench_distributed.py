@@ -292,13 +292,15 @@ def bench_realtime(cases: list[str], seed: int) -> dict:
                "max_tick_lateness_s": clock["max_tick_lateness_s"],
                "jitter_p99_ms": float(1000 * np.percentile(jitter, 99)), "jitter_max_ms": float(1000 * jitter.max()),
                "loop_wall_s": launched["wall_s"], "ideal_s": ideal, "startup_s": launch_wall - launched["wall_s"],
-               "decisions_max_s": max((b.get("runtime_s", 0.0) for b in launched["bounds"][1:]), default=0.0)}
+               "decisions_max_s": max((b.get("runtime_s", 0.0) for b in launched["bounds"][1:]), default=0.0),
+               "background": clock.get("background")}
         results[name] = row
         print(f"{name}: {row['robots']} robots, completed {row['completed']}, makespan {row['makespan']} "
               f"(lockstep {row['lockstep_makespan']}), late ticks {row['late_ticks']}/{row['ticks']}, "
               f"tick jitter p99 {row['jitter_p99_ms']:.1f} ms (max {row['jitter_max_ms']:.1f}), mission loop "
               f"{row['loop_wall_s']:.1f} s vs makespan x tick_s {ideal:.1f} s (start-up {row['startup_s']:.1f} s), "
-              f"longest window decision {row['decisions_max_s']:.2f} s", flush=True)
+              f"longest window decision {row['decisions_max_s']:.2f} s, background solves {row['background']}",
+              flush=True)
     return results
 
 

@@ -169,6 +169,10 @@ class ChargedDecisions:
 RUNTIMES_KEPT = 8      # decisions the lead is sized on
 SOLVE_SHARE = 0.5      # of the time before the splice, what the assignment solves may take
 MIN_SOLVE_S = 0.05
+# A background solve gets this many windows' time (at most solve_time_limit_s), so that its answer is
+# back for the window after next (the next fork starts before it): an answer much older
+# than that is for a state long gone (tasks done, robots elsewhere) and its bound worth that much less.
+BACKGROUND_WINDOWS = 1.5
 
 
 @dataclass
@@ -298,7 +302,8 @@ class AheadDecisions:
         if budget_s < fork.params.solve_time_limit_s:
             # A complete reassignment this budget leaves unproven may go on in the background (one at a time).
             if self.solving is None and self.answer is None:
-                fork.background_limit_s = fork.params.solve_time_limit_s
+                window_s = self.horizon * self.runner.tick_s
+                fork.background_limit_s = min(fork.params.solve_time_limit_s, BACKGROUND_WINDOWS * window_s)
             fork.params = dataclasses.replace(fork.params, solve_time_limit_s=budget_s)
         fork.background_answer = self.answer
         # Advance the fork along the plan in force to the timestep it decides for.
