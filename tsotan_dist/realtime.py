@@ -31,6 +31,18 @@ still bounds it. When it is spliced in k ticks late, the fleet stood still
 for those k ticks: the state is the same one (plus new tasks), so Ω holds
 without subtracting k, and the next window's Ω − T_e counts from the splice.
 Tasks released after the fork was made join the pool and the next decision.
+
+A complete reassignment that needs longer than its budget (it came back
+without its μ-proof) goes on in the background: the splice that puts the
+fork's decision in force starts the same solve with 1.5 windows' time
+(`BACKGROUND_WINDOWS`, at most `solve_time_limit_s`) from the state the fork
+decided from (the fleet stood in it while the splice was late), in a process
+of its own (`ThreadedDecisions`; `background.SolverProcess`) or at once with
+its wall time charged in ticks (`ChargedDecisions`). One runs at a time. Its
+answer is handed to the next fork made after it is back, which weighs it
+(`TsotanPolicy._weigh_background`: still valid? bound taken as
+max(Ω, Ω_bg − elapsed), routes adopted if better); counts go into the
+result's `clock.background`.
 """
 
 from __future__ import annotations
