@@ -37,7 +37,12 @@ makespan x tick_s, start-up, and the makespan against lockstep ``simulate``.
 Targets: 0 late ticks and jitter p99 <= 20 ms at 20 robots, late ticks <= 1 %
 and makespan within 3 % of lockstep at 50, 0 late ticks on the paper setup.
 
-    python scripts/bench_distributed.py --part realtime [--cases 20x140@0.2 50x300@0.5 paper@0.1]
+    python scripts/bench_distributed.py --part realtime [--cases 20x140@0.2 50x300@0.5 paper@0.1] [--no-background]
+
+The case 10x160@0.1 (10 robots, 60 + 100 tasks, tick_s = 0.1) is one whose
+complete reassignments a window's 0.25 s budget leaves unproven: the row's
+``background`` shows the background solves started, adopted, discarded and
+the makespan they gained (against ``--no-background``).
 """
 
 from __future__ import annotations
@@ -220,10 +225,12 @@ REALTIME_CASES = {
     "20x140@0.2": (20, 40, 100, "random-64-64-20.map", 0.2),
     "50x300@0.5": (50, 100, 200, "random-64-64-20.map", 0.5),
     "paper@0.1": (6, 10, 20, None, 0.1),
+    # Complete reassignments its 0.25 s window budget leaves unproven: background solves (not a target case).
+    "10x160@0.1": (10, 60, 100, "random-64-64-20.map", 0.1),
 }
 
 
-def _realtime_config(folder: Path, name: str, seed: int) -> Path:
+def _realtime_config(folder: Path, name: str, seed: int, background: bool) -> Path:
     robots, initial, queued, map_file, tick_s = REALTIME_CASES[name]
     where = (f'file = "{REPO.parent / "shared" / "benchmarks" / "movingai" / map_file}"' if map_file else
              'generator = "random"\nwidth = 50\nheight = 50\nobstacle_density = 0.2\nseed = 1')
@@ -231,11 +238,12 @@ def _realtime_config(folder: Path, name: str, seed: int) -> Path:
     config = folder / f"{name.replace('@', '-')}.toml"
     config.write_text(f"seed = {seed}\n[map]\n{where}\n[robots]\ncount = {robots}\n[tasks]\ninitial = {initial}\n"
                       f"queued = {queued}\nprobability = {probability}\n[mission]\ntick_s = {tick_s}\n"
+                      f"background_solves = {str(background).lower()}\n"
                       f"[tsotan]\ngamma = 1.5\n")
     return config
 
 
-def bench_realtime(cases: list[str], seed: int) -> dict:
+def bench_realtime(cases: list[str], seed: int, background: bool = True) -> dict:
     """Launched missions on a wall clock, decisions made ahead: late ticks, tick jitter seen by an
     observer on the hub, wall time against makespan x tick_s, makespan against lockstep simulate."""
     import tempfile
@@ -251,7 +259,7 @@ def bench_realtime(cases: list[str], seed: int) -> dict:
         tick_s = REALTIME_CASES[name][4]
         with tempfile.TemporaryDirectory() as scratch:
             folder = Path(scratch)
-            config = _realtime_config(folder, name, seed)
+            config = _realtime_config(folder, name, seed, background)
             endpoint = f"tcp/127.0.0.1:{_free_port()}"
             mission = f"rt-{uuid.uuid4().hex[:8]}"
             out, simulated_out = folder / "launch.json", folder / "simulate.json"
@@ -315,12 +323,14 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=100)
     parser.add_argument("--tasks", type=int, default=30)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--no-background", action="store_true",
+                        help="--part realtime: background_solves = false (the baseline for background solves)")
     parser.add_argument("--out", help="write the figures as JSON here")
     args = parser.parse_args()
     if args.part == "mission":
         results = bench_mission(args.configs, args.repeat, args.seed)
     elif args.part == "realtime":
-        results = bench_realtime(args.cases, args.seed)
+        results = bench_realtime(args.cases, args.seed, not args.no_background)
     else:
         results = bench_gather(args.agents, args.rounds, args.tasks, args.seed)
     if args.out:

@@ -61,3 +61,20 @@ def tiny_mission(seed: int, method: str, robots: int = 2, queued: int = 2, proba
                            "tsotan": {"method": method, "execution_horizon": 3, "planning_window": 6}})
     setup = build_mission(spec, seed)
     return setup, {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+
+
+def optimum_now(policy, grid, t: int):
+    """Brute-force optimum of the policy's real state at t (every open task, every robot that can take
+    tasks, from where it stands), or None with no robot or no task."""
+    import numpy as np
+
+    from tsotan_dist.cost_source import CostRequest, LocalCostSource, RouteStart
+    from tsotan_dist.graphs import RobotGraph
+
+    robots = [r for r in policy.live_robots() if r.parked_until <= t]
+    tasks = [task.cell for task in policy.open_tasks]
+    if not robots or not tasks:
+        return None
+    source = LocalCostSource({r.id: RobotGraph.for_robot(grid, r.spec) for r in robots})
+    matrices = source.gather(CostRequest(0, tuple(tasks), {r.id: RouteStart(r.cell) for r in robots}, policy.occupied))
+    return brute_force_makespan([np.asarray(matrices[r.id]) for r in robots])

@@ -9,7 +9,6 @@ is the real one, with the full `solve_time_limit_s`.
 import contextlib
 import dataclasses
 
-import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
@@ -17,14 +16,13 @@ import tsotan_dist.policy as policy_module
 from tsotan_dist.assignment.problem import make_result
 from tsotan_dist.background import BackgroundSolve, SolverProcess, late_bound
 from tsotan_dist.config import spec_from_dict
-from tsotan_dist.cost_source import CostRequest, LocalCostSource, RouteStart
-from tsotan_dist.graphs import RobotGraph
+from tsotan_dist.cost_source import LocalCostSource
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.realtime import ChargedDecisions
 from tsotan_dist.runner import StepInputs, apply_step, mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld, simulate
 
-from policy_support import assert_sound, brute_force_makespan, tiny_mission
+from policy_support import assert_sound, optimum_now, tiny_mission
 from test_realtime import SMALL, TickingClock
 
 NEEDS_S = 1.0
@@ -132,11 +130,7 @@ def test_an_answer_whose_robot_failed_since_is_discarded_with_its_bound():
     assert not verdict["adopted"] and "r1" in verdict["why_not"], verdict
     assert [e for e in policy.events if e.kind == "background_discarded"]
     # The bound was not taken: Ω is what this window alone proves (never above the brute-force optimum).
-    robots = policy.live_robots()
-    source = LocalCostSource({r.id: RobotGraph.for_robot(setup.grid, r.spec) for r in robots})
-    tasks = [task.cell for task in policy.open_tasks]
-    matrices = source.gather(CostRequest(0, tuple(tasks), {r.id: RouteStart(r.cell) for r in robots}, policy.occupied))
-    assert policy.omega <= brute_force_makespan([np.asarray(matrices[r.id]) for r in robots]) + 1e-9
+    assert policy.omega <= optimum_now(policy, setup.grid, 6) + 1e-9
 
 
 def test_an_answer_no_better_than_the_plan_in_force_is_discarded_but_its_bound_is_taken():
@@ -206,13 +200,9 @@ def test_omega_with_background_bounds_adopted_late_never_exceeds_the_optimum(see
     checks = []
 
     def check(snapshot):
-        robots = [r for r in policy.live_robots() if r.parked_until <= snapshot["t"]]
-        tasks = [task.cell for task in policy.open_tasks]
-        if robots and tasks:
-            source = LocalCostSource({r.id: RobotGraph.for_robot(setup.grid, r.spec) for r in robots})
-            matrices = source.gather(CostRequest(0, tuple(tasks), {r.id: RouteStart(r.cell) for r in robots},
-                                                 policy.occupied))
-            checks.append((policy.omega, brute_force_makespan([np.asarray(matrices[r.id]) for r in robots])))
+        optimum = optimum_now(policy, setup.grid, snapshot["t"])
+        if optimum is not None:
+            checks.append((policy.omega, optimum))
 
     with needing_longer():
         # The background solve is timed on a clock whose every reading is `slowness` s after the last:

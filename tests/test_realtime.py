@@ -2,12 +2,11 @@
 
 import itertools
 
-import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.config import ConfigError, spec_from_dict
-from tsotan_dist.cost_source import CostRequest, LocalCostSource, RouteStart
+from tsotan_dist.cost_source import LocalCostSource
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.mission import build_mission
 from tsotan_dist.policy import TsotanPolicy
@@ -16,7 +15,7 @@ from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld, simulate
 
-from policy_support import assert_sound, brute_force_makespan, tiny_mission
+from policy_support import assert_sound, optimum_now, tiny_mission
 
 SMALL = {"map": {"generator": "random", "width": 16, "height": 16, "seed": 2, "obstacle_density": 0.1},
          "robots": {"count": 4}, "tasks": {"initial": 5, "queued": 8, "probability": 0.4},
@@ -110,14 +109,9 @@ def test_omega_decided_ahead_never_exceeds_the_optimum(seed, slowness, method):
     checks = []
 
     def check(snapshot):
-        # The real state now: every open task, every robot that can take tasks, from where it stands.
-        robots = [r for r in policy.live_robots() if r.parked_until <= snapshot["t"]]
-        tasks = [task.cell for task in policy.open_tasks]
-        if robots and tasks:
-            source = LocalCostSource({r.id: RobotGraph.for_robot(setup.grid, r.spec) for r in robots})
-            matrices = source.gather(CostRequest(0, tuple(tasks), {r.id: RouteStart(r.cell) for r in robots},
-                                                 policy.occupied))
-            checks.append((policy.omega, brute_force_makespan([np.asarray(matrices[r.id]) for r in robots])))
+        optimum = optimum_now(policy, setup.grid, snapshot["t"])
+        if optimum is not None:
+            checks.append((policy.omega, optimum))
 
     run_mission(setup, policy, SimulatedWorld(setup), check, ahead=ChargedDecisions(0.1))
     for omega, optimum in checks:

@@ -138,6 +138,8 @@ class MissionConfig:
     # "lockstep": the mission waits for each window-end decision; "ahead": it is made while the robots move
     # (tsotan_dist/realtime.py); "auto": ahead when launched with tick_s > 0, lockstep otherwise.
     decisions: str = "auto"
+    # Deciding ahead: a complete reassignment its budget leaves unproven goes on in the background.
+    background_solves: bool = True
     no_robot_grace_s: float = 30.0      # distributed runs: with every robot failed, end after this long unless one rejoins
 
     def __post_init__(self) -> None:
@@ -148,6 +150,7 @@ class MissionConfig:
         _check(_number(self.step_s) and self.step_s > 0, f"mission.step_s must be > 0, got {self.step_s!r}")
         _check(self.decisions in DECISIONS,
                f"mission.decisions must be one of {', '.join(DECISIONS)}, got {self.decisions!r}")
+        _check(isinstance(self.background_solves, bool), "mission.background_solves must be true or false")
         _check(not (self.decisions == "ahead" and self.planning_costs_time),
                "mission.planning_costs_time halts the robots for each decision; it cannot go with decisions = \"ahead\"")
         _check(_number(self.no_robot_grace_s) and self.no_robot_grace_s >= 0,

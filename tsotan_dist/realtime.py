@@ -34,8 +34,9 @@ Tasks released after the fork was made join the pool and the next decision.
 
 A complete reassignment that needs longer than its budget (it came back
 without its μ-proof) goes on in the background: the splice that puts the
-fork's decision in force starts the same solve with 1.5 windows' time
-(`BACKGROUND_WINDOWS`, at most `solve_time_limit_s`) from the state the fork
+fork's decision in force starts the same solve, with the time until the
+fork for the window after next starts (`BACKGROUND_WINDOWS`; at most
+`solve_time_limit_s`), from the state the fork
 decided from (the fleet stood in it while the splice was late), in a process
 of its own (`ThreadedDecisions`; `background.SolverProcess`) or at once with
 its wall time charged in ticks (`ChargedDecisions`). One runs at a time. Its
@@ -181,10 +182,10 @@ class ChargedDecisions:
 RUNTIMES_KEPT = 8      # decisions the lead is sized on
 SOLVE_SHARE = 0.5      # of the time before the splice, what the assignment solves may take
 MIN_SOLVE_S = 0.05
-# A background solve gets this many windows' time (at most solve_time_limit_s), so that its answer is
-# back for the window after next (the next fork starts before it): an answer much older
-# than that is for a state long gone (tasks done, robots elsewhere) and its bound worth that much less.
-BACKGROUND_WINDOWS = 1.5
+# A background solve's answer is meant for the fork of the window this many windows after it starts
+# (the next fork starts about when it does): an answer much older than that is for a state long gone
+# (tasks done, robots elsewhere), and its bound is worth that much less.
+BACKGROUND_WINDOWS = 2
 
 
 @dataclass
@@ -200,9 +201,10 @@ class _Pending:
 class AheadDecisions:
     """Drives the policy's window-end decisions ahead of time (see the module docstring)."""
 
-    def __init__(self, policy: TsotanPolicy, runner: DecisionRunner) -> None:
+    def __init__(self, policy: TsotanPolicy, runner: DecisionRunner, background: bool = True) -> None:
         self.policy = policy
         self.runner = runner
+        self.background_solves = background     # False: an unproven complete reassignment stays as it is
         self.pending: _Pending | None = None
         self.late_ticks = 0
         self._runtimes_s: deque[float] = deque(maxlen=RUNTIMES_KEPT)
@@ -313,9 +315,8 @@ class AheadDecisions:
         budget_s = max(MIN_SOLVE_S, SOLVE_SHARE * self.horizon * self.runner.tick_s)
         if budget_s < fork.params.solve_time_limit_s:
             # A complete reassignment this budget leaves unproven may go on in the background (one at a time).
-            if self.solving is None and self.answer is None:
-                window_s = self.horizon * self.runner.tick_s
-                fork.background_limit_s = min(fork.params.solve_time_limit_s, BACKGROUND_WINDOWS * window_s)
+            if self.background_solves and self.solving is None and self.answer is None:
+                fork.background_limit_s = min(fork.params.solve_time_limit_s, self._background_s())
             fork.params = dataclasses.replace(fork.params, solve_time_limit_s=budget_s)
         fork.background_answer = self.answer
         # Advance the fork along the plan in force to the timestep it decides for.
@@ -329,6 +330,12 @@ class AheadDecisions:
 
         self.pending = pending
         self.runner.start(t, decide)
+
+    def _background_s(self) -> float:
+        """A background solve's time: it starts at a window's start and must be back before the fork
+        for the window `BACKGROUND_WINDOWS` later starts (`lead` ticks before that window's end)."""
+        ticks = BACKGROUND_WINDOWS * self.horizon - self.lead() - 1
+        return max(ticks, 0) * self.runner.tick_s
 
     def _hold(self, t: int) -> None:
         self.policy.stand_still(t)

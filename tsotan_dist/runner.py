@@ -119,7 +119,7 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
     beside execution (tsotan_dist/realtime.py)."""
     params, mission = setup.params, setup.mission
     wall_start = time.perf_counter()
-    decider = AheadDecisions(policy, ahead) if ahead is not None else None
+    decider = AheadDecisions(policy, ahead, mission.background_solves) if ahead is not None else None
 
     def advance(t: int, cells: dict[str, Coord], back: dict[str, Coord], replan: bool) -> None:
         step = StepInputs(t, cells, tuple(world.releases(t)), tuple(world.failures(t)), {**world.rejoins(t), **back})
