@@ -8,6 +8,7 @@ is the real one, with the full `solve_time_limit_s`.
 
 import contextlib
 import dataclasses
+import time
 
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -17,8 +18,10 @@ from tsotan_dist.assignment.problem import make_result
 from tsotan_dist.background import BackgroundSolve, SolverProcess, late_bound
 from tsotan_dist.config import spec_from_dict
 from tsotan_dist.cost_source import LocalCostSource
+from tsotan_dist.graphs import RobotGraph
+from tsotan_dist.mission import build_mission
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.realtime import ChargedDecisions
+from tsotan_dist.realtime import ChargedDecisions, ThreadedDecisions
 from tsotan_dist.runner import StepInputs, apply_step, mission_result, run_mission
 from tsotan_dist.simulator import SimulatedWorld, simulate
 
@@ -211,3 +214,29 @@ def test_omega_with_background_bounds_adopted_late_never_exceeds_the_optimum(see
                     ahead=ChargedDecisions(0.1, clock=TickingClock(slowness)))
     for omega, optimum in checks:
         assert omega <= optimum + 1e-9
+
+
+class PacedWorld(SimulatedWorld):
+    """The simulator on a wall clock: timestep t is not taken before t × tick_s seconds have passed."""
+
+    def __init__(self, setup, tick_s: float) -> None:
+        super().__init__(setup)
+        self.tick_s, self.began = tick_s, time.perf_counter()
+
+    def step(self, t, planned, policy):
+        time.sleep(max(0.0, self.began + t * self.tick_s - time.perf_counter()))
+        return super().step(t, planned, policy)
+
+
+def test_on_a_wall_clock_the_background_solve_runs_in_its_process_and_is_weighed():
+    spec = spec_from_dict({**SMALL, "tasks": {"initial": 5, "queued": 40, "probability": 0.4},
+                           "tsotan": {**SMALL["tsotan"], "gamma": 1.0}})
+    setup = build_mission(spec, 0)
+    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs))
+    with needing_longer():
+        result = mission_result(run_mission(setup, policy, PacedWorld(setup, 0.05), ahead=ThreadedDecisions(0.05)))
+    assert_sound(result)
+    background = result["clock"]["background"]
+    # The child process starts at the first solve (about a second); the mission lasts several.
+    assert background["started"] >= 1 and background["adopted"] + background["discarded"] >= 1, background

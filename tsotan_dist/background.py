@@ -10,7 +10,8 @@ window end (`TsotanPolicy` does that, see its `_weigh_background`).
 On a wall clock the solve runs in a `SolverProcess` (a process of its own:
 the solvers are largely Python, and in a thread they would hold the GIL
 against the ticking clock). Run as ``python -m tsotan_dist.background`` it is
-that process: pickled jobs in on stdin, pickled answers out on stdout.
+that process: pickled jobs in on stdin, pickled answers out on stdout; it
+runs at a lower priority (`NICENESS`) than the mission's processes.
 """
 
 from __future__ import annotations
@@ -23,6 +24,9 @@ import threading
 from dataclasses import dataclass
 
 from .assignment import AssignmentProblem, AssignmentResult, solve
+
+
+NICENESS = 10   # the solver process's priority, below the mission's
 
 
 @dataclass(frozen=True)
@@ -120,6 +124,8 @@ def serve() -> None:
     """The child's loop: a job in, its answer (or the error) out, until stdin closes."""
     import traceback
 
+    # Opportunistic work: the mission (coordinator and robots, on the same cores) goes first.
+    os.nice(NICENESS)
     jobs = os.fdopen(os.dup(0), "rb")
     answers = os.fdopen(os.dup(1), "wb")
     os.dup2(2, 1)          # anything a solver prints goes to stderr, never into the answers
