@@ -113,8 +113,10 @@ def test_a_better_background_answer_is_adopted_with_its_bound_less_the_elapsed_t
     assert verdict["adopted"], verdict
     assert verdict["makespan"] < verdict["in_force"]
     assert policy.omega >= answer.lower_bound - 3 - 1e-9
+    # The window still decides from the adopted routes: with method complete, a complete reassignment.
     entry = policy.bounds[-1]
-    assert entry["decision"] == "background" and entry["background"]["from_t"] == 3
+    assert entry["decision"] == "complete" and entry["reason"].startswith("background complete reassignment")
+    assert entry["background"]["from_t"] == 3
     assert [e for e in policy.events if e.kind == "background_adopted"]
     # Every open task is on exactly one route, the new one too; done ones on none.
     routed = [task_id for robot in policy.live_robots() for task_id in robot.route]
@@ -182,8 +184,10 @@ def test_simulate_adopts_a_background_answer_and_stays_sound():
     assert background["started"] >= 1 and background["adopted"] >= 1 and background["gained"] > 0, background
     kinds = [e["type"] for e in result["events"]]
     assert "background_started" in kinds and "background_adopted" in kinds
-    adopted = [b for b in result["bounds"] if b["decision"] == "background"]
+    adopted = [b for b in result["bounds"] if b.get("background", {}).get("adopted")]
     assert adopted and all(b["background"]["makespan"] < b["background"]["in_force"] for b in adopted)
+    # Adopted, the routes are the plan the window decides from: kept (decision "background") unless O > γ·Ω.
+    assert all(b["decision"] in ("background", "complete") for b in adopted)
 
 
 def test_lockstep_never_solves_in_the_background():

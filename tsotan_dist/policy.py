@@ -524,8 +524,11 @@ class TsotanPolicy:
         adopted, weighed = self._weigh_background(t, problem, position, answered, missing)
         if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
             return None
-        previous = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
-        result, decision, reason = adopted or self._decide(problem, previous, initial, missing)
+        previous = adopted[0] if adopted else [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+        result, decision, reason = self._decide(problem, previous, initial, missing)
+        if adopted:
+            # The background answer is the plan in force now; the window still decides from it (γ test).
+            decision, reason = ("background" if decision == "partial" else decision), f"{adopted[1]}; then {reason}"
         solve_s = self.clock() - solving
         if decision == "complete":
             self._ask_background(t, problem, tasks, answered, result)
@@ -667,13 +670,13 @@ class TsotanPolicy:
 
     def _weigh_background(self, t: int, problem: AssignmentProblem, position: dict[str, int],
                           answered: list[Robot], missing: list[str]
-                          ) -> tuple[tuple[AssignmentResult, str, str] | None, dict | None]:
+                          ) -> tuple[tuple[tuple[tuple[int, ...], ...], str] | None, dict | None]:
         """The background answer handed in, if any: when the state it was solved for still holds
         (see `_background_changed`), its bound raises Ω (`late_bound`, proved in the module
         docstring) and its routes — tasks done since dropped, tasks added since joined by partial
         reassignment, costed on this round's matrices — replace the plan in force (with the same
-        tasks joined the same way) if their makespan is lower. Returns that decision, or None, and
-        what was weighed (for the decision's `bounds` entry)."""
+        tasks joined the same way) if their makespan is lower. Returns those routes (every task on
+        one) and why, or None, and what was weighed (for the decision's `bounds` entry)."""
         if self.background_answer is None:
             return None, None
         job, answer = self.background_answer
@@ -701,7 +704,7 @@ class TsotanPolicy:
                 log.info("t=%d: %s", t, reason)
                 self._log(t, "background_adopted", from_t=job.t, makespan=float(theirs_result.makespan),
                           in_force=float(ours_result.makespan), omega=float(self.omega))
-                return (theirs_result, "background", reason), weighed
+                return (theirs_result.routes, reason), weighed
             why_not = (f"its J = {theirs_result.makespan:g} does not beat {ours_result.makespan:g} of the plan in "
                        f"force (its bound was taken: Omega = {self.omega:g})")
         weighed.update(adopted=False, why_not=why_not)
