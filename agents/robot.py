@@ -42,12 +42,13 @@ from typing import Mapping, Sequence
 import zenoh
 
 from tsotan_dist.coords import Coord
-from tsotan_dist.cost_source import CostRequest, robot_matrix
+from tsotan_dist.cost_delta import AnswerMemory, CostDelta
+from tsotan_dist.cost_source import CostRequest
 from tsotan_dist.graphs import RobotGraph, RobotSpec
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
-from tsotan_dist.protocol import (MAX_ROBOTS, MSGPACK, ClockTick, CostQuery, CostReply, OccupiedCells, Plan,
-                                  ProtocolError, RobotHello, RobotState, Shutdown)
+from tsotan_dist.protocol import (COST_REPLY_VERSION, MAX_ROBOTS, MSGPACK, ClockTick, CostQuery, CostReply,
+                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown)
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.liveliness import declare_presence
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session, open_guarded
@@ -78,6 +79,7 @@ class RobotAgent:
         self.occupied: frozenset[Coord] = frozenset()
         self.instance = instance                # None: bound to the first run it hears from (see `ours`)
         self._jump: int | None = None           # a far-ahead tick waiting for the next one to confirm it
+        self.answers = AnswerMemory()           # the last cost answer: what the next one may be a delta against
 
     def hello(self) -> RobotHello:
         return RobotHello.from_spec(self.spec, self.cell, self.instance)
@@ -116,18 +118,25 @@ class RobotAgent:
         self._jump = t
         return False
 
-    def answer(self, request: CostRequest) -> CostReply | None:
+    def answer(self, request: CostRequest, base: int | None = None, reply_version: int = 1) -> CostReply | None:
         """This robot's matrix for ``request``, or None if it was not asked.
 
         The request's occupied cells and the broadcast ones both block: a
         coordinator that sends neither still gets matrices on the graph the
-        robot was last told about.
+        robot was last told about. A coordinator that reads reply layout 2
+        gets integer arrays, and a delta against round ``base`` when the
+        robot's last answer was that round and a delta is smaller
+        (`AnswerMemory`).
         """
         if self.spec.id not in request.starts:
             return None
         if not self.occupied <= set(request.occupied):
             request = dataclasses.replace(request, occupied=tuple(set(request.occupied) | self.occupied))
-        return CostReply(self.spec.id, request.round, robot_matrix(self.graph, request, self.spec.id))
+        layout = min(reply_version, COST_REPLY_VERSION)
+        answer = self.answers.answer(self.graph, request, self.spec.id, base if layout >= 2 else None)
+        if isinstance(answer, CostDelta):
+            return CostReply(self.spec.id, request.round, delta=answer, compact=True)
+        return CostReply(self.spec.id, request.round, answer, compact=layout >= 2)
 
     def take_plan(self, plan: Plan) -> bool:
         """Adopt ``plan`` unless it is older than the current one (plans may be re-sent) or its round is
@@ -233,7 +242,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 query_message = CostQuery.decode_for(payload, robot_id)
                 if not robot.ours(query_message.instance):
                     return   # another mission run's coordinator: not ours to answer
-                reply = robot.answer(query_message.request)
+                reply = robot.answer(query_message.request, query_message.bases.get(robot_id),
+                                     query_message.reply_version)
             except ProtocolError as error:
                 log.warning("robot %s: bad cost request: %s", robot_id, error.reason)
                 query.reply_err(error.reason.encode())

@@ -56,15 +56,20 @@ class CostSource(Protocol):
         ...
 
 
-def robot_matrix(graph: RobotGraph, request: CostRequest, robot_id: str) -> np.ndarray:
-    """One robot's answer to `request`, computed on its own graph.
+def occupy(graph: RobotGraph, request: CostRequest, robot_id: str) -> RouteStart:
+    """Apply the request's occupied cells to the robot's graph; returns its route start.
 
-    Occupied cells are applied to the graph first; the robot's own current
-    cell is never blocked for itself (it may be listed as occupied by a robot
-    that failed next to it a moment ago, but not where it stands).
-    """
+    The robot's own current cell is never blocked for itself (it may be listed
+    as occupied by a robot that failed next to it a moment ago, but not where
+    it stands)."""
     start = request.starts[robot_id]
     graph.set_occupied(c for c in request.occupied if c != start.standing)
+    return start
+
+
+def robot_matrix(graph: RobotGraph, request: CostRequest, robot_id: str) -> np.ndarray:
+    """One robot's answer to `request`, computed on its own graph (occupied cells applied first, `occupy`)."""
+    start = occupy(graph, request, robot_id)
     if start.modified:
         return modified_matrix(graph, start.cell, start.remaining_cost, request.tasks)
     return complete_matrix(graph, start.cell, request.tasks)

@@ -25,6 +25,17 @@ from .fields import to_travel_time
 from .graphs import RobotGraph
 
 
+def outside_map_error(graph: RobotGraph, start: Coord) -> ValueError:
+    return ValueError(f"route start {list(start)} is outside the {graph.grid.width}x{graph.grid.height} map")
+
+
+def check_remaining_cost(remaining_cost: float) -> float:
+    """A modified matrix's remaining path cost: finite and >= 0."""
+    if not (math.isfinite(remaining_cost) and remaining_cost >= 0):
+        raise ValueError(f"remaining cost must be finite and >= 0, got {remaining_cost!r}")
+    return remaining_cost
+
+
 def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> np.ndarray:
     """The complete matrix for a robot with no assignment, standing at ``start``."""
     topology = graph.topology
@@ -32,7 +43,7 @@ def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> 
     fields, _ = topology.moves_block(tasks)
     here = topology.flat(as_coord(start))
     if here < 0:
-        raise ValueError(f"route start {list(start)} is outside the {graph.grid.width}x{graph.grid.height} map")
+        raise outside_map_error(graph, start)
     matrix = np.empty((len(tasks) + 1, len(tasks) + 1))
     matrix[1:, 1:] = topology.travel_block(tasks, graph.speed)
     row = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
@@ -54,8 +65,7 @@ def modified_matrix(graph: RobotGraph, last_task: Coord, remaining_cost: float,
     path it still has to travel to get there, so a route's cost is the robot's
     whole finishing time.
     """
-    if not (math.isfinite(remaining_cost) and remaining_cost >= 0):
-        raise ValueError(f"remaining cost must be finite and >= 0, got {remaining_cost!r}")
+    check_remaining_cost(remaining_cost)
     matrix = complete_matrix(graph, last_task, tasks)
     matrix[0, 1:] += remaining_cost
     return matrix

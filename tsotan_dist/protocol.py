@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from numbers import Integral, Real
 from typing import TYPE_CHECKING, Any, ClassVar, Mapping, Self
 
@@ -34,6 +34,7 @@ from .coords import Coord
 from .keys import KeyNameError, check_chunk
 
 if TYPE_CHECKING:
+    from .cost_delta import CostDelta
     from .cost_source import CostRequest
 
 # The same letters as maps.TERRAIN and maps.KNOWN; not imported from there so that a submitter does not load scipy.
@@ -56,7 +57,14 @@ MAX_TEXT = 256                        # reasons
 MAX_SPEED = 64
 MAX_RADIUS = 1000.0
 MAX_COUNT = 2**31
-MATRIX_DTYPES = ("<f8", "<f4")
+# Cost arrays travel as little-endian floats, or (cost reply layout 2) as unsigned integers whose
+# dtype's largest value stands for inf; task indices of a delta as signed integers.
+MATRIX_DTYPES = ("<f8", "<f4", "<u1", "<u2", "<u4")
+UNSIGNED_DTYPES = ("<u1", "<u2", "<u4")
+INDEX_DTYPES = ("<i2", "<i4")
+# Cost reply layouts: 1, a whole float matrix; 2, also integer arrays and deltas against a held
+# matrix (tsotan_dist/cost_delta.py). A coordinator names the newest it reads in its request.
+COST_REPLY_VERSION = 2
 
 TASK_EVENTS = ("accepted", "assigned", "completed", "rejected")
 REPLY_STATUSES = ("accepted", "rejected")
@@ -142,14 +150,20 @@ def _cells(value: Any, name: str, max_count: int = MAX_CELLS) -> tuple[Coord, ..
     return tuple(_cell(c, f"{name}[{i}]") for i, c in enumerate(value))
 
 
-def _matrix(value: Any, name: str) -> np.ndarray:
-    """A square float matrix of travel times: entries finite and >= 0, or +inf (unreachable)."""
+def _values(value: Any, name: str, square: bool = True) -> np.ndarray:
+    """A float array of travel times, read-only: entries finite and >= 0, or +inf (unreachable).
+
+    ``square``: a cost matrix (side 1..MAX_MATRIX_SIDE); otherwise any 2-d array
+    of at most MAX_MATRIX_SIDE rows and columns (a delta's rows and columns)."""
     if not isinstance(value, np.ndarray):
         raise ProtocolError(f"{name} must be a numpy array, got {type(value).__name__}")
-    if value.ndim != 2 or value.shape[0] != value.shape[1]:
-        raise ProtocolError(f"{name} must be a square matrix, got shape {value.shape}")
-    if not 1 <= value.shape[0] <= MAX_MATRIX_SIDE:
-        raise ProtocolError(f"{name} side must be in [1, {MAX_MATRIX_SIDE}], got {value.shape[0]}")
+    if square:
+        if value.ndim != 2 or value.shape[0] != value.shape[1]:
+            raise ProtocolError(f"{name} must be a square matrix, got shape {value.shape}")
+        if not 1 <= value.shape[0] <= MAX_MATRIX_SIDE:
+            raise ProtocolError(f"{name} side must be in [1, {MAX_MATRIX_SIDE}], got {value.shape[0]}")
+    elif value.ndim != 2 or max(value.shape) > MAX_MATRIX_SIDE:
+        raise ProtocolError(f"{name} must be 2-d with at most {MAX_MATRIX_SIDE} rows and columns, got {value.shape}")
     if value.dtype.kind not in "fiu":
         raise ProtocolError(f"{name} must hold numbers, got dtype {value.dtype}")
     matrix = np.array(value, dtype=np.float64)
@@ -161,26 +175,62 @@ def _matrix(value: Any, name: str) -> np.ndarray:
     return matrix
 
 
-def _matrix_to_wire(matrix: np.ndarray) -> dict[str, Any]:
-    little = np.ascontiguousarray(matrix, dtype="<f8")
-    return {"dtype": "<f8", "shape": list(little.shape), "data": little.tobytes()}
+def _matrix(value: Any, name: str) -> np.ndarray:
+    return _values(value, name, square=True)
 
 
-def _matrix_from_wire(value: Any, name: str) -> np.ndarray:
+def _as_unsigned(values: np.ndarray) -> tuple[str, np.ndarray] | None:
+    """``(dtype, values)`` in the smallest unsigned dtype whose largest value (inf) exceeds every
+    finite entry, when every finite entry is a whole number; else None."""
+    finite = np.isfinite(values)
+    entries = values[finite]
+    if not np.array_equal(entries, np.floor(entries)):
+        return None
+    top = float(entries.max(initial=0.0))
+    for dtype in UNSIGNED_DTYPES:
+        mark = np.iinfo(dtype).max
+        if top < mark:
+            return dtype, np.where(finite, values, mark).astype(dtype)
+    return None
+
+
+def _array_to_wire(values: np.ndarray, compact: bool = False) -> dict[str, Any]:
+    """``{"dtype", "shape", "data"}``: little-endian float64, or with ``compact`` unsigned integers when
+    the entries allow (`_as_unsigned`)."""
+    dtype, packed = (_as_unsigned(values) if compact else None) or ("<f8", np.ascontiguousarray(values, "<f8"))
+    return {"dtype": dtype, "shape": list(packed.shape), "data": packed.tobytes()}
+
+
+def _array_to_wire_index(indices: np.ndarray) -> dict[str, Any]:
+    """A delta's task indices (-1 and 1..MAX_TASKS) as little-endian int16."""
+    little = np.ascontiguousarray(indices, dtype="<i2")
+    return {"dtype": "<i2", "shape": list(little.shape), "data": little.tobytes()}
+
+
+def _array_from_wire(value: Any, name: str, dtypes: tuple[str, ...] = MATRIX_DTYPES, ndim: int = 2,
+                     least: int = 1) -> np.ndarray:
+    """A raw array ``{"dtype", "shape", "data"}``; each side in [least, MAX_MATRIX_SIDE]. Unsigned
+    cost arrays come back as floats with inf where their dtype's largest value stood."""
     if not isinstance(value, dict):
         raise ProtocolError(f"{name} must be a map with dtype, shape and data")
-    dtype = _choice(value.get("dtype"), f"{name}.dtype", MATRIX_DTYPES)
+    dtype = _choice(value.get("dtype"), f"{name}.dtype", dtypes)
     shape = value.get("shape")
-    if not isinstance(shape, (list, tuple)) or len(shape) != 2:
-        raise ProtocolError(f"{name}.shape must be [rows, columns]")
-    rows, cols = (_int(s, f"{name}.shape", 1, MAX_MATRIX_SIDE) for s in shape)
+    if not isinstance(shape, (list, tuple)) or len(shape) != ndim:
+        raise ProtocolError(f"{name}.shape must be {ndim} sizes" if ndim != 2 else f"{name}.shape must be [rows, columns]")
+    sides = tuple(_int(s, f"{name}.shape", least, MAX_MATRIX_SIDE) for s in shape)
     data = value.get("data")
     if not isinstance(data, (bytes, bytearray)):
         raise ProtocolError(f"{name}.data must be raw bytes, got {type(data).__name__}")
-    expected = rows * cols * np.dtype(dtype).itemsize
+    expected = math.prod(sides) * np.dtype(dtype).itemsize
     if len(data) != expected:
-        raise ProtocolError(f"{name}.data has {len(data)} bytes, shape {rows}x{cols} {dtype} needs {expected}")
-    return np.frombuffer(bytes(data), dtype=dtype).reshape(rows, cols)
+        shown = "x".join(map(str, sides))
+        raise ProtocolError(f"{name}.data has {len(data)} bytes, shape {shown} {dtype} needs {expected}")
+    array = np.frombuffer(bytes(data), dtype=dtype).reshape(sides)
+    if dtype in UNSIGNED_DTYPES:
+        floats = array.astype(np.float64)
+        floats[array == np.iinfo(dtype).max] = np.inf
+        return floats
+    return array
 
 
 def _instance(value: Any) -> str | None:
@@ -386,12 +436,19 @@ class RobotHello(Message):
 
 @dataclass(frozen=True)
 class CostQuery(Message):
-    """A `CostRequest` on the wire: the payload of a get on ``agents/*/cost``."""
+    """A `CostRequest` on the wire: the payload of a get on ``agents/*/cost``.
+
+    ``reply_version`` is the newest cost reply layout the coordinator reads (1:
+    a whole float matrix; 2: also unsigned integer arrays and deltas);
+    ``bases[robot]`` the round of that robot's matrix it holds, which the robot
+    may answer a delta against (layout 2 only)."""
 
     TYPE: ClassVar[str] = "cost_request"
 
     request: CostRequest
     instance: str | None = None
+    bases: Mapping[str, int] = field(default_factory=dict)
+    reply_version: int = 1
 
     def __post_init__(self) -> None:
         from .cost_source import CostRequest   # cost generation pulls in scipy: only the cost path pays
@@ -409,13 +466,28 @@ class CostQuery(Message):
             _cell(start.cell, f"starts[{robot_id}].cell")
             _cell(start.standing, f"starts[{robot_id}].standing")
             _float(start.remaining_cost, f"starts[{robot_id}].remaining")
+        _set(self, "reply_version", _int(self.reply_version, "reply_version", 1, MAX_COUNT))
+        bases = dict(self.bases)
+        for robot_id, base in bases.items():
+            if robot_id not in request.starts:
+                raise ProtocolError(f"a base for robot {robot_id!r}, which is not asked")
+            _int(base, f"starts[{robot_id}].base")
+        _set(self, "bases", bases)
 
     def _fields(self) -> dict[str, Any]:
         r = self.request
-        return _with_instance({
-            "round": r.round, "tasks": [list(c) for c in r.tasks], "occupied": [list(c) for c in r.occupied],
-            "starts": {rid: {"cell": list(s.cell), "standing": list(s.standing), "remaining": s.remaining_cost,
-                             "modified": s.modified} for rid, s in r.starts.items()}}, self.instance)
+        starts = {}
+        for rid, s in r.starts.items():
+            start = {"cell": list(s.cell), "standing": list(s.standing), "remaining": s.remaining_cost,
+                     "modified": s.modified}
+            if rid in self.bases:
+                start["base"] = self.bases[rid]
+            starts[rid] = start
+        fields = {"round": r.round, "tasks": [list(c) for c in r.tasks], "occupied": [list(c) for c in r.occupied],
+                  "starts": starts}
+        if self.reply_version != 1:
+            fields["reply_version"] = self.reply_version
+        return _with_instance(fields, self.instance)
 
     @classmethod
     def decode_for(cls, data: Any, robot_id: str) -> CostQuery:
@@ -436,7 +508,7 @@ class CostQuery(Message):
             raise ProtocolError(f"starts has {len(starts_in)} robots, more than {MAX_ROBOTS}")
         if only is not None:
             starts_in = {only: starts_in[only]} if only in starts_in else {}
-        starts = {}
+        starts, bases = {}, {}
         for robot_id, start in starts_in.items():
             _chunk(robot_id, "starts robot id")
             if not isinstance(start, dict):
@@ -447,37 +519,84 @@ class CostQuery(Message):
                 remaining_cost=_float(s.optional("remaining", 0.0), f"starts[{robot_id}].remaining"),
                 modified=_bool(s.optional("modified", False), f"starts[{robot_id}].modified"),
                 standing=_cell(s.optional("standing", s.required("cell")), f"starts[{robot_id}].standing"))
+            if s.optional("base") is not None:
+                bases[robot_id] = _int(s.optional("base"), f"starts[{robot_id}].base")
         request = CostRequest(round=_int(body.required("round"), "round"),
                               tasks=_cells(body.required("tasks"), "tasks", MAX_TASKS),
                               starts=starts, occupied=_cells(body.optional("occupied", []), "occupied"))
-        return cls(request, body.optional("instance"))
+        return cls(request, body.optional("instance"), bases, body.optional("reply_version", 1))
 
 
 @dataclass(frozen=True, eq=False)
 class CostReply(Message):
-    """One robot's answer to a cost request: its (M+1)x(M+1) travel-time matrix."""
+    """One robot's answer to a cost request: its (M+1)x(M+1) travel-time matrix, whole (``matrix``)
+    or, in reply layout 2, as a `CostDelta` against the matrix the coordinator holds (``delta``).
+
+    ``compact`` (layout 2) sends whole-number arrays as unsigned integers; it
+    is how the reply is encoded, not part of what it says."""
 
     TYPE: ClassVar[str] = "cost_reply"
 
     robot_id: str
     round: int
-    matrix: np.ndarray
+    matrix: np.ndarray | None = None
+    delta: CostDelta | None = None
+    compact: bool = False
 
     def __post_init__(self) -> None:
+        from .cost_delta import CostDelta
         _set(self, "robot_id", _chunk(self.robot_id, "robot_id"))
         _set(self, "round", _int(self.round, "round"))
-        _set(self, "matrix", _matrix(self.matrix, "matrix"))
+        if (self.matrix is None) == (self.delta is None):
+            raise ProtocolError("a cost reply carries exactly one of matrix and delta")
+        if self.matrix is not None:
+            _set(self, "matrix", _matrix(self.matrix, "matrix"))
+        elif not isinstance(self.delta, CostDelta):
+            raise ProtocolError(f"delta must be a CostDelta, got {type(self.delta).__name__}")
+        elif self.delta.side > MAX_MATRIX_SIDE:
+            raise ProtocolError(f"delta side must be at most {MAX_MATRIX_SIDE}, got {self.delta.side}")
+        else:
+            _int(self.delta.base, "delta.base")
 
     def __eq__(self, other: object) -> bool:
-        return (isinstance(other, CostReply) and (self.robot_id, self.round) == (other.robot_id, other.round)
-                and np.array_equal(self.matrix, other.matrix))
+        if not (isinstance(other, CostReply) and (self.robot_id, self.round) == (other.robot_id, other.round)):
+            return False
+        if self.matrix is None or other.matrix is None:
+            return self.delta == other.delta
+        return np.array_equal(self.matrix, other.matrix)
 
     def _fields(self) -> dict[str, Any]:
-        return {"id": self.robot_id, "round": self.round, "matrix": _matrix_to_wire(self.matrix)}
+        fields: dict[str, Any] = {"id": self.robot_id, "round": self.round}
+        if self.matrix is not None:
+            fields["matrix"] = _array_to_wire(self.matrix, self.compact)
+            return fields
+        delta = self.delta
+        fields["delta"] = {"base": delta.base, "rows": _array_to_wire(delta.rows, self.compact),
+                           "cols": _array_to_wire(delta.cols, self.compact),
+                           "from": _array_to_wire_index(delta.source)}
+        return fields
 
     @classmethod
     def _from_body(cls, body: _Body) -> CostReply:
-        return cls(body.required("id"), body.required("round"), _matrix_from_wire(body.required("matrix"), "matrix"))
+        from .cost_delta import CostDelta
+        robot_id, round_ = body.required("id"), body.required("round")
+        if "delta" not in body.body:
+            return cls(robot_id, round_, _array_from_wire(body.required("matrix"), "matrix"))
+        value = body.required("delta")
+        if not isinstance(value, dict):
+            raise ProtocolError("delta must be a map with base, from, rows and cols")
+        d = _Body(value, "delta")
+        source = _array_from_wire(d.required("from"), "delta.from", INDEX_DTYPES, ndim=1, least=0)
+        rows = _array_from_wire(d.required("rows"), "delta.rows", least=1)
+        cols = _array_from_wire(d.required("cols"), "delta.cols", least=0)
+        try:
+            delta = CostDelta(_int(d.required("base"), "delta.base"), source, _values(rows, "delta.rows", False),
+                              _values(cols, "delta.cols", False))
+        except ValueError as error:
+            if isinstance(error, ProtocolError):
+                raise
+            raise ProtocolError(f"delta: {error}") from None
+        return cls(robot_id, round_, delta=delta, compact=True)
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,21 @@ def test_answer_is_robot_matrix_on_its_own_graph():
     assert np.array_equal(reply.matrix, expected)
 
 
+def test_a_coordinator_reading_layout_2_gets_a_delta_against_the_round_it_holds():
+    agent = _agent()
+    tasks = [(x, y) for x in range(0, 10, 3) for y in range(0, 5, 2)]
+    first = agent.answer(CostRequest(1, tasks, {"r0": RouteStart((0, 0))}), reply_version=2)
+    assert first.delta is None and first.compact
+    later = CostRequest(2, [*tasks[1:], (9, 4)], {"r0": RouteStart((1, 0))})
+    reply = agent.answer(later, base=1, reply_version=2)
+    assert reply.delta is not None and reply.delta.base == 1
+    expected = robot_matrix(RobotGraph.for_robot(TINY, RobotSpec("r0", (0, 0))), later, "r0")
+    assert np.array_equal(reply.delta.apply(first.matrix), expected)
+    # A layout 1 coordinator (it names no base) gets whole float matrices, as before.
+    whole = agent.answer(CostRequest(3, tasks, {"r0": RouteStart((1, 0))}), base=2)
+    assert whole.delta is None and not whole.compact
+
+
 def test_a_robot_not_asked_does_not_answer():
     assert _agent().answer(CostRequest(1, TASKS, {"r1": RouteStart((9, 4))})) is None
 

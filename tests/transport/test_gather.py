@@ -67,6 +67,38 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
     assert source.expected(request) == frozenset({"r0", "r2"})
 
 
+def test_deltas_from_agent_processes_rebuild_the_matrices_of_the_local_cost_source(hub, keys, spawn_agent):
+    grid = generate("random", 30, 30, 3, 0.2)
+    specs = _specs(grid)
+    presence = Presence(hub, keys)
+    for spec in specs:
+        spawn_agent(spec, generator=GENERATOR)
+    assert presence.wait_for([s.id for s in specs], 20)
+    local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs})
+    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
+    whole = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN, reply_version=1)
+    rng = np.random.default_rng(8)
+    free = grid.free_cells()
+    tasks = [free[i] for i in rng.choice(len(free), 16, replace=False)]
+    cells = {s.id: s.start for s in specs}
+    for round_ in range(1, 8):
+        if round_ > 1:   # one task done, one new, the order shuffled, the robots moved on
+            tasks = [tasks[i] for i in rng.permutation(len(tasks))[1:]] + [free[int(rng.integers(len(free)))]]
+            cells = {r: free[int(rng.integers(len(free)))] for r in cells}
+        occupied = [free[7]] if round_ >= 5 else []   # a robot failed: the next answers are whole again
+        starts = {r: RouteStart(c) for r, c in cells.items()}
+        starts["r1"] = RouteStart(tasks[0], 3.0, True, standing=cells["r1"])
+        request = CostRequest(round_, tasks[1:], starts, occupied)
+        expected = local.gather(request)
+        for gathered in (source.gather(request), whole.gather(request)):
+            assert sorted(gathered) == ["r0", "r1", "r2"]
+            for robot_id, matrix in gathered.items():
+                assert np.array_equal(matrix, expected[robot_id]), (round_, robot_id)
+        assert not source.last_report.rejected and not whole.last_report.deltas
+        # Round 1 and the round the occupied cells changed are whole; the others are deltas.
+        assert source.last_report.deltas == (frozenset() if round_ in (1, 5) else {"r0", "r1", "r2"}), round_
+
+
 def _process_of(processes, robot_id):
     return next(p for p in processes.started if p.args[p.args.index("--id") + 1] == robot_id)
 

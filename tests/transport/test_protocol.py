@@ -7,6 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from tsotan_dist.cost_delta import CostDelta
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
                                   ClockTick, CostQuery, CostReply, MissionInfo, MissionStatus, OccupiedCells, Plan,
@@ -16,6 +17,8 @@ from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_
 REQUEST = CostRequest(7, [(1, 2), (3, 4)], {"r0": RouteStart((0, 0)),
                                             "r1": RouteStart((5, 1), 2.5, True, standing=(4, 1))}, [(9, 9)])
 MATRIX = np.array([[0, 1, math.inf], [0, 0, 2], [0, 3, 0]], dtype=float)
+# Against a held 3x3 matrix: task 1 keeps base task 2, task 2 is fresh.
+DELTA = CostDelta(6, np.array([2, -1]), np.array([[0, 4, 2.5], [0, math.inf, 0]]), np.array([[7.0]]))
 
 EXAMPLES = [
     RobotHello("r0", (1, 2), (3, 4), 0.4, 2, 8, frozenset("SW")),
@@ -40,6 +43,9 @@ EXAMPLES = [
     RobotHello("r0", (1, 2), (3, 4), instance="9f3a"), CostQuery(REQUEST, "9f3a"), Plan("r0", 3, 10, [(1, 1)], "9f3a"),
     ClockTick(12, "9f3a"), RobotState("r2", 12, (4, 4), "9f3a"), OccupiedCells(5, [(3, 3)], "9f3a"),
     Shutdown("done", "9f3a"),
+    # ... and cost reply layout 2: bases named in the request, integer matrices, deltas
+    CostQuery(REQUEST, "9f3a", {"r1": 6}, 2), CostReply("r1", 7, MATRIX, compact=True),
+    CostReply("r1", 7, delta=DELTA, compact=True),
 ]
 
 
@@ -65,6 +71,33 @@ def test_float32_matrix_is_accepted_and_widened():
     body = msgpack.unpackb(CostReply("r0", 1, MATRIX).encode())
     body["matrix"] = {"dtype": "<f4", "shape": [3, 3], "data": MATRIX.astype("<f4").tobytes()}
     assert np.array_equal(CostReply.decode(msgpack.packb(body)).matrix, MATRIX)
+
+
+@pytest.mark.parametrize("values, dtype", [([[0, 1], [0, 0]], "<u1"), ([[0, 255], [0, 0]], "<u2"),
+                                           ([[0, 70000], [0, 0]], "<u4"), ([[0, 2**32], [0, 0]], "<f8"),
+                                           ([[0, 1.5], [0, 0]], "<f8"), ([[0, math.inf], [0, 0]], "<u1")])
+def test_a_compact_reply_sends_whole_numbers_in_the_smallest_unsigned_dtype_with_its_top_for_inf(values, dtype):
+    matrix = np.array(values, dtype=float)
+    body = msgpack.unpackb(CostReply("r0", 1, matrix, compact=True).encode())
+    assert body["matrix"]["dtype"] == dtype
+    assert np.array_equal(CostReply.decode(msgpack.packb(body)).matrix, matrix)
+
+
+def test_layout_1_messages_stay_as_they_were():
+    assert "reply_version" not in _body(CostQuery(REQUEST)) and "base" not in _body(CostQuery(REQUEST))["starts"]["r1"]
+    assert _body(CostReply("r0", 1, MATRIX))["matrix"]["dtype"] == "<f8"
+    layout_2 = CostQuery.decode_for(CostQuery(REQUEST, None, {"r1": 6}, 2).encode(), "r1")
+    assert (layout_2.bases, layout_2.reply_version) == ({"r1": 6}, 2)
+    assert CostQuery.decode_for(CostQuery(REQUEST, None, {"r1": 6}, 2).encode(), "r0").bases == {}
+
+
+def test_a_delta_travels_with_its_base_task_indices_and_rebuilds_over_the_held_matrix():
+    body = _body(CostReply("r1", 7, delta=DELTA, compact=True))["delta"]
+    assert body["base"] == 6 and body["from"]["dtype"] == "<i2" and body["rows"]["dtype"] == "<f8"
+    assert body["cols"]["dtype"] == "<u1"
+    held = np.array([[0, 9, 3], [0, 0, 5], [0, 6, 0]], dtype=float)
+    rebuilt = CostReply.decode(CostReply("r1", 7, delta=DELTA, compact=True).encode()).delta.apply(held)
+    assert rebuilt.tolist() == [[0, 4, 2.5], [0, 0, 7], [0, math.inf, 0]]
 
 
 def test_outside_messages_accept_json_without_version_or_type():
@@ -134,6 +167,12 @@ _DROP = object()
 _HELLO = EXAMPLES[0]
 _REPLY = EXAMPLES[2]
 _MATRIX_WIRE = _body(_REPLY)["matrix"]
+_DELTA_REPLY = CostReply("r1", 7, delta=DELTA, compact=True)
+_DELTA_WIRE = _body(_DELTA_REPLY)["delta"]
+
+
+def _index_wire(values, dtype="<i2"):
+    return {"dtype": dtype, "shape": [len(values)], "data": np.array(values, dtype=dtype).tobytes()}
 
 REJECTIONS = {
     "wrong version": (ClockTick, _with(ClockTick(1), v=2)),
@@ -172,6 +211,21 @@ REJECTIONS = {
     "matrix negative": (CostReply, _with(_REPLY, matrix={**_MATRIX_WIRE, "data": np.full((3, 3), -1.0).tobytes()})),
     "matrix minus infinity": (CostReply, _with(_REPLY, matrix={**_MATRIX_WIRE,
                                                                "data": np.full((3, 3), -np.inf).tobytes()})),
+    "delta from float": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "from": {
+        "dtype": "<f8", "shape": [2], "data": np.array([2.0, -1.0]).tobytes()}})),
+    "delta from below -1": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "from": _index_wire([2, -2])})),
+    "delta keeps task 0": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "from": _index_wire([0, -1])})),
+    "delta keeps a task twice": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "from": _index_wire([2, 2])})),
+    "delta rows short": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "from": _index_wire([-1, -1])})),
+    "delta without base": (CostReply, _with(_DELTA_REPLY, delta={k: v for k, v in _DELTA_WIRE.items() if k != "base"})),
+    "delta negative base": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "base": -1})),
+    "delta not a map": (CostReply, _with(_DELTA_REPLY, delta=[1, 2])),
+    "delta rows NaN": (CostReply, _with(_DELTA_REPLY, delta={**_DELTA_WIRE, "rows": {
+        "dtype": "<f8", "shape": [2, 3], "data": np.full((2, 3), np.nan).tobytes()}})),
+    "unsigned matrix bytes short": (CostReply, _with(_REPLY, matrix={"dtype": "<u2", "shape": [3, 3],
+                                                                     "data": b"\x00" * 17})),
+    "reply version zero": (CostQuery, _with(CostQuery(REQUEST), reply_version=0)),
+    "negative base": (CostQuery, _with(CostQuery(REQUEST), starts={"r0": {"cell": [0, 0], "base": -3}})),
     "plan too long": (Plan, _with(Plan("r0", 1, 0, []), cells=[[0, 0]] * 70000)),
     "unknown event": (TaskEvent, _with(EXAMPLES[11], event="lost")),
     "assigned without robot": (TaskEvent, _with(EXAMPLES[11], robot=_DROP)),
@@ -217,6 +271,10 @@ def test_constructing_an_invalid_message_raises_the_same_error():
         Plan("r0", 1, -1, [])
     with pytest.raises(ProtocolError):
         CostReply("r0", 1, np.zeros((2, 3)))
+    with pytest.raises(ProtocolError, match="exactly one"):
+        CostReply("r0", 1, MATRIX, delta=DELTA)
+    with pytest.raises(ProtocolError, match="not asked"):
+        CostQuery(REQUEST, None, {"r5": 1}, 2)
     with pytest.raises(ProtocolError):
         decode_message(msgpack.packb({"v": 1, "type": "nope"}))
 

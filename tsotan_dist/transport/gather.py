@@ -16,6 +16,13 @@ says why that keeps Ω a proof); the gather logs which replies it threw away.
 
 Replies are validated: from a robot that was asked, for this round, of shape
 (M+1)x(M+1), entries >= 0 or inf. A reply that fails is dropped and counted.
+
+The request asks for reply layout 2 (`COST_REPLY_VERSION`) and names, per
+robot, the round of the last matrix this source got from it (`HeldMatrices`):
+a robot may then answer with a `CostDelta` against that matrix (row 0 and the
+new tasks' rows and columns, in integer dtypes), which is rebuilt here into
+the matrix the robot would have sent whole. An agent that only knows layout 1
+ignores both and sends whole float matrices, which are taken as before.
 """
 
 from __future__ import annotations
@@ -30,8 +37,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 import zenoh
 
+from ..cost_delta import HeldMatrices
 from ..keys import MissionKeys
-from ..protocol import MSGPACK, CostQuery, CostReply, ProtocolError
+from ..protocol import COST_REPLY_VERSION, MSGPACK, CostQuery, CostReply, ProtocolError
 from .liveliness import Presence
 
 if TYPE_CHECKING:
@@ -50,6 +58,7 @@ class GatherReport:
     rejected: tuple[str, ...] = field(default=())   # one reason per bad reply
     elapsed_s: float = 0.0
     budget_s: float = 0.0
+    deltas: frozenset[str] = frozenset()            # robots whose reply was a delta (taken)
 
     @property
     def missing(self) -> frozenset[str]:
@@ -87,11 +96,12 @@ class GatherBudget:
 class ZenohCostSource:
     """A `CostSource` over Zenoh; `gather` blocks (use it from a worker thread), `gather_async` does not.
 
-    `timeout_s` alone is a fixed wait; with `budget`, the wait is `budget.seconds` of the request."""
+    `timeout_s` alone is a fixed wait; with `budget`, the wait is `budget.seconds` of the request.
+    `reply_version` 1 asks for whole float matrices only (what agents before layout 2 send)."""
 
     def __init__(self, session: zenoh.Session, keys: MissionKeys, presence: Presence | None = None,
                  timeout_s: float = 1.0, budget: GatherBudget | None = None,
-                 instance: str | None = None) -> None:
+                 instance: str | None = None, reply_version: int = COST_REPLY_VERSION) -> None:
         if not timeout_s > 0:
             raise ValueError(f"timeout_s must be positive, got {timeout_s!r}")
         self.session = session
@@ -99,6 +109,8 @@ class ZenohCostSource:
         self.presence = presence
         self.budget = budget or GatherBudget(base_s=timeout_s, seconds_per_cell_search=0.0)
         self.instance = instance          # the mission run: agents of another run do not answer
+        self.reply_version = reply_version
+        self.held = HeldMatrices()        # every robot's last matrix: the base of its next delta
         self.last_report: GatherReport | None = None
 
     def budget_s(self, request: CostRequest) -> float:
@@ -114,17 +126,22 @@ class ZenohCostSource:
         expected = self.expected(request)
         matrices: dict[str, np.ndarray] = {}
         rejected: list[str] = []
+        deltas: set[str] = set()
         budget_s = self.budget_s(request)
         if expected:
-            replies = self.session.get(self.keys.all_costs, payload=CostQuery(request, self.instance).encode(),
+            bases = self.held.bases(request) if self.reply_version >= 2 else {}
+            query = CostQuery(request, self.instance, bases, self.reply_version)
+            replies = self.session.get(self.keys.all_costs, payload=query.encode(),
                                        encoding=zenoh.Encoding(MSGPACK), target=zenoh.QueryTarget.ALL,
                                        consolidation=zenoh.ConsolidationMode.NONE, timeout=budget_s)
             for reply in replies:
-                self._take(reply, request, matrices, rejected)
+                self._take(reply, request, matrices, rejected, deltas)
                 if expected <= matrices.keys():
                     break
+            for robot_id, matrix in matrices.items():
+                self.held.keep(robot_id, request.round, matrix)
         report = GatherReport(request.round, expected, frozenset(matrices), tuple(rejected),
-                              time.perf_counter() - began, budget_s)
+                              time.perf_counter() - began, budget_s, frozenset(deltas))
         self.last_report = report
         if report.missing or rejected:
             # The policy warns of the robots left out; this says what the gather saw of them.
@@ -136,7 +153,7 @@ class ZenohCostSource:
         return await asyncio.to_thread(self.gather, request)
 
     def _take(self, reply: zenoh.Reply, request: CostRequest, matrices: dict[str, np.ndarray],
-              rejected: list[str]) -> None:
+              rejected: list[str], deltas: set[str]) -> None:
         sample = reply.ok
         if sample is None:
             rejected.append(f"error reply: {reply.err.payload.to_bytes()[:200]!r}")
@@ -154,11 +171,19 @@ class ZenohCostSource:
             problem = f"robot {answer.robot_id} was not asked"
         elif answer.round != request.round:
             problem = f"robot {answer.robot_id} answered round {answer.round}, not {request.round}"
-        elif answer.matrix.shape != (side, side):
-            problem = f"robot {answer.robot_id} sent shape {answer.matrix.shape}, expected {(side, side)}"
         elif answer.robot_id in matrices:
             problem = f"robot {answer.robot_id} replied twice"
+        matrix = answer.matrix
+        if problem is None and answer.delta is not None:
+            try:
+                matrix = self.held.resolve(answer.robot_id, answer.delta)
+            except ValueError as error:
+                problem = str(error)
+        if problem is None and matrix.shape != (side, side):
+            problem = f"robot {answer.robot_id} sent shape {matrix.shape}, expected {(side, side)}"
         if problem:
             rejected.append(problem)
-        else:
-            matrices[answer.robot_id] = answer.matrix
+            return
+        matrices[answer.robot_id] = matrix
+        if answer.delta is not None:
+            deltas.add(answer.robot_id)

@@ -1,0 +1,128 @@
+"""One launched fleet's cost gathers with one new task each, for `bench_fleet.py`'s ``gather-50``.
+
+Starts a hub and N agent processes (``tsotan agent``) on a random map, then
+times `ZenohCostSource.gather` over rounds shaped like a window decision of a
+running mission: one task done and dropped, one new task, the task order
+shuffled (a reassignment reorders the routes) and every robot a few cells
+further on. Prints one JSON line: median / p95 gather, CPU per gather of the
+agents and of this process (the coordinator's side).
+
+It imports only what every checkout has (the bench runs it with a baseline's
+``PYTHONPATH`` too), so it is its own file rather than part of bench_fleet.py.
+
+    python scripts/fleet_gather.py [--agents 50] [--tasks 300] [--rounds 40] [--size 128]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from agents.robot import agent_command
+from tsotan_dist.cost_source import CostRequest, RouteStart
+from tsotan_dist.generators import generate
+from tsotan_dist.graphs import RobotGraph, RobotSpec
+from tsotan_dist.keys import MissionKeys
+from tsotan_dist.transport import Presence, ZenohCostSource, hub_config, open_session
+
+WARM_ROUNDS = 3
+
+
+def _cpu_s(pids: list[int]) -> float:
+    total = 0
+    for pid in pids:
+        with open(f"/proc/{pid}/stat") as stat:
+            fields = stat.read().rsplit(")", 1)[1].split()
+        total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
+def _walk(graph: RobotGraph, cell, steps: int, rng: np.random.Generator):
+    """``cell`` moved ``steps`` random moves on ``graph`` (a robot driving on during a window)."""
+    for _ in range(steps):
+        here = graph.topology.flat(cell)
+        options = graph.topology.neighbours(here)
+        if options:
+            index = options[int(rng.integers(len(options)))]
+            cell = (index % graph.grid.width, index // graph.grid.width)
+    return cell
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--agents", type=int, default=50)
+    parser.add_argument("--tasks", type=int, default=300)
+    parser.add_argument("--rounds", type=int, default=40)
+    parser.add_argument("--size", type=int, default=128)
+    parser.add_argument("--seed", type=int, default=1)
+    args = parser.parse_args()
+    generator = {"family": "random", "width": args.size, "height": args.size, "obstacle_density": 0.2,
+                 "seed": args.seed}
+    grid = generate("random", args.size, args.size, args.seed, 0.2)
+    free = grid.free_cells()
+    rng = np.random.default_rng(args.seed)
+    ids = [f"r{i}" for i in range(args.agents)]
+    cells = {rid: free[i] for rid, i in zip(ids, rng.choice(len(free), args.agents, replace=False))}
+    graph = RobotGraph.for_robot(grid, RobotSpec("walker", free[0]))
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        endpoint = f"tcp/127.0.0.1:{probe.getsockname()[1]}"
+    keys = MissionKeys(f"fleet-gather-{os.getpid()}")
+    with open_session(hub_config([endpoint])) as hub:
+        presence = Presence(hub, keys)
+        began = time.perf_counter()
+        processes = [subprocess.Popen(agent_command(keys.mission, RobotSpec(rid, cells[rid]), [endpoint],
+                                                    generator=generator, instance="bench"))
+                     for rid in ids]
+        try:
+            if not presence.wait_for(ids, 120):
+                raise RuntimeError(f"only {len(presence.alive)} of {args.agents} agents came up")
+            up_s = time.perf_counter() - began
+            source = ZenohCostSource(hub, keys, presence, timeout_s=10.0, instance="bench")
+            tasks = [free[i] for i in rng.choice(len(free), args.tasks, replace=False)]
+            times, missed = [], 0
+            agents_cpu = hub_cpu = 0.0
+            for r in range(WARM_ROUNDS + args.rounds):
+                if r:
+                    tasks.pop(int(rng.integers(len(tasks))))
+                    tasks.append(free[int(rng.integers(len(free)))])
+                    tasks = [tasks[i] for i in rng.permutation(len(tasks))]
+                    cells = {rid: _walk(graph, c, 5, rng) for rid, c in cells.items()}
+                request = CostRequest(r, tuple(tasks), {rid: RouteStart(c) for rid, c in cells.items()})
+                if r == WARM_ROUNDS:
+                    agents_cpu, hub_cpu = _cpu_s([p.pid for p in processes]), time.process_time()
+                t0 = time.perf_counter()
+                matrices = source.gather(request)
+                if r >= WARM_ROUNDS:
+                    times.append(time.perf_counter() - t0)
+                    missed += len(matrices) != args.agents
+            agents_cpu = _cpu_s([p.pid for p in processes]) - agents_cpu
+            hub_cpu = time.process_time() - hub_cpu
+        finally:
+            for process in processes:
+                process.send_signal(signal.SIGTERM)
+            for process in processes:
+                try:
+                    process.wait(10)
+                except subprocess.TimeoutExpired:
+                    process.kill()
+                    process.wait()
+    ms = np.array(times) * 1000
+    print(json.dumps({"agents_up_s": round(up_s, 1), "median_gather_ms": round(float(np.median(ms)), 1),
+                      "p95_gather_ms": round(float(np.percentile(ms, 95)), 1),
+                      "agents_cpu_ms_per_gather": round(1000 * agents_cpu / args.rounds, 1),
+                      "coordinator_cpu_ms_per_gather": round(1000 * hub_cpu / args.rounds, 1),
+                      "gathers_missing_replies": missed, "load_average_1min": round(os.getloadavg()[0], 2)}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

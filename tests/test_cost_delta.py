@@ -1,0 +1,167 @@
+"""Incremental cost replies (tsotan_dist.cost_delta): a delta rebuilt on the coordinator's side is the
+matrix the robot would have sent whole, and the one the previous implementation computed."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+
+from tsotan_dist.cost_delta import AnswerMemory, CostDelta, HeldMatrices, kept_sources
+from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
+from tsotan_dist.fields import Topology
+from tsotan_dist.graphs import RobotGraph
+from tsotan_dist.maps import GridMap
+from tsotan_dist.protocol import CostReply
+
+from test_fields import missions, previous_complete_matrix
+
+
+def _over_the_wire(robot_id, round_, answer):
+    """A reply as the coordinator decodes it (layout 2: integer arrays where they fit)."""
+    if isinstance(answer, CostDelta):
+        reply = CostReply(robot_id, round_, delta=answer, compact=True)
+    else:
+        reply = CostReply(robot_id, round_, answer, compact=True)
+    return CostReply.decode(reply.encode())
+
+
+def _rounds(draw, cells, tasks, occupied):
+    """Rounds like a mission's: tasks done and dropped, new ones (also on cells already listed),
+    the order shuffled, the robot moving, now and then a modified start or other occupied cells."""
+    rounds = []
+    occupied = tuple(occupied)
+    for _ in range(draw(st.integers(1, 5))):
+        tasks = list(tasks)
+        for _ in range(draw(st.integers(0, 2))):
+            if tasks:
+                tasks.pop(draw(st.integers(0, len(tasks) - 1)))
+        tasks += [draw(st.sampled_from(cells)) for _ in range(draw(st.integers(0, 2)))]
+        tasks = draw(st.permutations(tasks))
+        start = draw(st.sampled_from(cells))
+        modified = draw(st.booleans())
+        if draw(st.integers(0, 3)) == 0:
+            occupied = draw(st.sampled_from([(), (cells[0],), (draw(st.sampled_from(cells)),)]))
+        rounds.append((tuple(tasks), RouteStart(start, 2.5 if modified else 0.0, modified), occupied))
+    return rounds
+
+
+@settings(max_examples=120, deadline=None)
+@given(missions(), st.data())
+def test_rebuilt_deltas_equal_whole_matrices_and_the_previous_implementation(case, data):
+    grid, connectivity, speed, terrain, occupied, start, tasks = case
+    cells = [(x, y) for y in range(grid.height) for x in range(grid.width)]
+    agent_graph = RobotGraph(grid, connectivity, speed, terrain)
+    memory, held = AnswerMemory(), HeldMatrices()
+    rounds = [(tuple(tasks), RouteStart(start), tuple(occupied))] + _rounds(data.draw, cells, tasks, occupied)
+    for number, (round_tasks, route_start, round_occupied) in enumerate(rounds, start=1):
+        request = CostRequest(number, round_tasks, {"r0": route_start}, round_occupied)
+        base = held.bases(request).get("r0")
+        reply = _over_the_wire("r0", number, memory.answer(agent_graph, request, "r0", base))
+        matrix = reply.matrix if reply.delta is None else held.resolve("r0", reply.delta)
+        held.keep("r0", number, matrix)
+
+        whole = robot_matrix(RobotGraph(grid, connectivity, speed, terrain), request, "r0")
+        assert np.array_equal(matrix, whole)
+        blocked = frozenset(c for c in round_occupied if c != route_start.standing)
+        expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell,
+                                            list(round_tasks))
+        if route_start.modified:
+            expected[0, 1:] += route_start.remaining_cost
+        assert np.array_equal(matrix, expected)
+
+
+def _grid(width=12, height=8):
+    return GridMap.from_ascii("\n".join(["." * width] * height))
+
+
+def test_one_new_task_among_many_sends_three_lines_and_costs_one_search(monkeypatch):
+    graph = RobotGraph(_grid())
+    tasks = tuple((x, y) for x in range(0, 12, 2) for y in range(0, 8, 2))   # 24 tasks
+    memory = AnswerMemory()
+    first = memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((1, 1))}), "r0")
+    assert isinstance(first, np.ndarray)
+    searched = []
+    search = Topology._search
+
+    def counting(self, sources):
+        searched.extend(sources)
+        return search(self, sources)
+
+    monkeypatch.setattr(Topology, "_search", counting)
+    later = (*reversed(tasks[1:]), (11, 7))
+    delta = memory.answer(graph, CostRequest(2, later, {"r0": RouteStart((3, 1))}), "r0", base=1)
+    assert isinstance(delta, CostDelta) and delta.base == 1
+    assert delta.rows.shape == (2, 25) and delta.cols.shape == (23, 1)
+    assert searched == [7 * 12 + 11]
+    assert np.array_equal(delta.apply(first), robot_matrix(RobotGraph(_grid()), CostRequest(
+        2, later, {"r0": RouteStart((3, 1))}), "r0"))
+
+
+def test_a_whole_matrix_when_the_base_is_not_the_last_answer_or_the_occupied_cells_changed():
+    graph = RobotGraph(_grid())
+    tasks = tuple((x, 0) for x in range(10))
+    memory = AnswerMemory()
+    memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((0, 5))}), "r0")
+    memory.answer(graph, CostRequest(2, tasks, {"r0": RouteStart((0, 5))}), "r0")
+    # The coordinator missed round 2's reply and holds round 1: the robot cannot know round 1's tasks any more.
+    assert isinstance(memory.answer(graph, CostRequest(3, tasks, {"r0": RouteStart((0, 5))}), "r0", base=1),
+                      np.ndarray)
+    assert isinstance(memory.answer(graph, CostRequest(4, tasks, {"r0": RouteStart((0, 5))}), "r0", base=3),
+                      CostDelta)
+    blocked = CostRequest(5, tasks, {"r0": RouteStart((0, 5))}, occupied=((3, 3),))
+    assert isinstance(memory.answer(graph, blocked, "r0", base=4), np.ndarray)
+    # Half the tasks new: a whole matrix is the smaller reply.
+    half = CostRequest(6, tasks[:5] + tuple((x, 7) for x in range(5)), {"r0": RouteStart((0, 5))}, ((3, 3),))
+    assert isinstance(memory.answer(graph, half, "r0", base=5), np.ndarray)
+
+
+def test_tasks_sharing_a_cell_keep_distinct_base_tasks():
+    assert kept_sources([(1, 1), (2, 2), (1, 1)], [(1, 1), (1, 1), (1, 1), (3, 3), (2, 2)]).tolist() == \
+        [1, 3, -1, -1, 2]
+
+
+def test_two_tasks_on_one_blocked_cell_stay_unreachable_from_each_other():
+    grid = _grid()
+    tasks = ((4, 4), (4, 4)) + tuple((x, 0) for x in range(8))
+    request = CostRequest(1, tasks, {"r0": RouteStart((0, 7))}, occupied=((4, 4),))
+    memory, held = AnswerMemory(), HeldMatrices()
+    graph = RobotGraph(grid)
+    held.keep("r0", 1, memory.answer(graph, request, "r0"))
+    again = CostRequest(2, tuple(reversed(tasks)), {"r0": RouteStart((1, 7))}, occupied=((4, 4),))
+    delta = memory.answer(graph, again, "r0", base=1)
+    matrix = held.resolve("r0", delta)
+    assert math.isinf(matrix[9, 10]) and matrix[9, 9] == 0
+    assert np.array_equal(matrix, robot_matrix(RobotGraph(grid), again, "r0"))
+
+
+def test_held_matrices_name_their_rounds_and_refuse_a_delta_they_cannot_rebuild():
+    held = HeldMatrices()
+    held.keep("r0", 4, np.zeros((3, 3)))
+    held.keep("r1", 5, np.zeros((3, 3)))
+    assert held.bases(CostRequest(6, ((1, 1), (2, 2)), {"r0": RouteStart((0, 0))})) == {"r0": 4}
+    assert held.bases(CostRequest(7, ((1, 1),), {"r1": RouteStart((0, 0))})) == {}   # r1 was forgotten
+    delta = CostDelta(3, np.array([1, -1]), np.zeros((2, 3)), np.zeros((1, 1)))
+    with pytest.raises(ValueError, match="against round 3"):
+        held.resolve("r0", delta)
+    with pytest.raises(ValueError, match="keeps base task 4"):
+        CostDelta(4, np.array([4, -1]), np.zeros((2, 3)), np.zeros((1, 1))).apply(np.zeros((3, 3)))
+
+
+@pytest.mark.parametrize("source, rows, cols, reason", [
+    ([1, 1], (1, 3), (2, 0), "same base task"),
+    ([0, -1], (2, 3), (1, 1), ">= 1"),
+    ([-2, 1], (2, 3), (1, 1), ">= 1"),
+    ([1, -1], (1, 3), (1, 1), "rows has shape"),
+    ([1, -1], (2, 3), (2, 1), "cols has shape"),
+])
+def test_a_delta_checks_its_shape(source, rows, cols, reason):
+    with pytest.raises(ValueError, match=reason):
+        CostDelta(1, np.array(source), np.zeros(rows), np.zeros(cols))
+
+
+def test_a_delta_holds_travel_times_only():
+    with pytest.raises(ValueError, match="travel times"):
+        CostDelta(1, np.array([-1]), np.array([[0, np.nan], [0, 0]]), np.zeros((0, 1)))
+    with pytest.raises(ValueError, match="travel times"):
+        CostDelta(1, np.array([1, -1]), np.zeros((2, 3)), np.array([[-1.0]]))

@@ -1,0 +1,199 @@
+"""Incremental cost replies: a robot's matrix sent as the change to one the coordinator holds.
+
+Between two cost rounds most of a robot's matrix stays the same. An entry
+between two tasks depends only on their cells, the robot's graph (its occupied
+cells) and its speed, never on where the robot stands; what changes is row 0
+(where its route starts) and the rows and columns of tasks that are new since
+the round the coordinator holds. A `CostDelta` carries exactly those:
+
+* ``source[k - 1]``: for task k (1..M) of this round, its index in the base
+  matrix whose task-to-task entries it keeps, or -1 for a *fresh* task;
+* ``rows``: row 0 and every fresh task's row, whole;
+* ``cols``: the kept tasks' entries in every fresh column.
+
+Every other entry [j, k] is the base's entry [source[j], source[k]] (with
+source[0] = 0: a kept task's column 0 is the base's, zero for open routes). A fleet round with
+one new task among 300 thus sends about 3 x 301 entries instead of 301 x 301,
+and the robot computes only those: row 0 from its cached task fields, one
+search for the new task.
+
+Agent side, `AnswerMemory` remembers the round, task cells and occupied cells
+of the robot's last answer; a request that names that round as the robot's
+base, with the same occupied cells, gets a delta when a delta is the smaller
+reply. Task cells are matched to the base's with their multiplicity (two tasks
+on one cell keep two distinct base tasks), so no kept entry is read off the
+diagonal. Coordinator side, `HeldMatrices` keeps each robot's last matrix,
+names it as the base of the next request, and rebuilds the full matrix from a
+delta (`CostDelta.apply`). The rebuilt matrix equals the one the robot would
+have sent whole (tests/test_cost_delta.py checks it against `robot_matrix`
+and the previous implementation).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict, deque
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from .coords import Coord
+from .cost_source import CostRequest, RouteStart, occupy, robot_matrix
+from .costs import check_remaining_cost, outside_map_error
+from .fields import to_travel_time
+from .graphs import RobotGraph
+
+
+def _checked_values(value: np.ndarray, name: str, shape: tuple[int, int]) -> np.ndarray:
+    values = np.array(value, dtype=np.float64)
+    if values.shape != shape:
+        raise ValueError(f"{name} has shape {values.shape}, expected {shape}")
+    if np.isnan(values).any() or (values < 0).any():
+        raise ValueError(f"{name} must hold travel times >= 0 or inf")
+    values.setflags(write=False)
+    return values
+
+
+@dataclass(frozen=True, eq=False)
+class CostDelta:
+    """A robot's matrix of one round as the change to its matrix of round ``base``."""
+
+    base: int
+    source: np.ndarray      # (M,) ints: task k's index in the base matrix, or -1 (fresh)
+    rows: np.ndarray        # (F + 1, M + 1): row 0, then the fresh tasks' rows in index order
+    cols: np.ndarray        # (M - F, F): the kept tasks' entries in the fresh columns
+
+    def __post_init__(self) -> None:
+        source = np.array(self.source)
+        if source.ndim != 1 or (source.size and source.dtype.kind not in "iu"):
+            raise ValueError(f"source must be a vector of task indices, got {source.dtype} of shape {source.shape}")
+        source = source.astype(np.int64)
+        kept = source[source >= 0]
+        if (source < -1).any() or (kept == 0).any():
+            raise ValueError("source entries must be base task indices >= 1, or -1 for a fresh task")
+        if np.unique(kept).size != kept.size:
+            raise ValueError("two tasks keep the same base task")
+        source.setflags(write=False)
+        object.__setattr__(self, "source", source)
+        side, fresh = source.size + 1, int((source < 0).sum())
+        object.__setattr__(self, "rows", _checked_values(self.rows, "rows", (fresh + 1, side)))
+        object.__setattr__(self, "cols", _checked_values(self.cols, "cols", (source.size - fresh, fresh)))
+
+    @property
+    def side(self) -> int:
+        return self.source.size + 1
+
+    def __eq__(self, other: object) -> bool:
+        return (isinstance(other, CostDelta) and self.base == other.base
+                and all(np.array_equal(a, b) for a, b in zip((self.source, self.rows, self.cols),
+                                                              (other.source, other.rows, other.cols))))
+
+    def apply(self, base: np.ndarray) -> np.ndarray:
+        """The full (M+1)x(M+1) matrix: the delta's rows and columns, every other entry through ``base``."""
+        if self.source.size and self.source.max() >= base.shape[0]:
+            raise ValueError(f"keeps base task {int(self.source.max())}, the base has {base.shape[0] - 1} tasks")
+        side = self.side
+        # One gather of the whole matrix through the base (fresh tasks and row 0 read a dummy
+        # entry), then the delta's rows and columns over it: cheaper than two-sided fancy indexing.
+        ext = np.concatenate(([0], np.maximum(self.source, 0)))
+        matrix = base.ravel().take((ext[:, None] * base.shape[0] + ext[None, :]).ravel()).reshape(side, side)
+        fresh = np.flatnonzero(self.source < 0) + 1
+        kept = np.flatnonzero(self.source >= 0) + 1
+        matrix[np.concatenate(([0], fresh)), :] = self.rows
+        matrix[np.ix_(kept, fresh)] = self.cols
+        matrix.setflags(write=False)
+        return matrix
+
+
+def kept_sources(base_tasks: Sequence[Coord], tasks: Sequence[Coord]) -> np.ndarray:
+    """For each task, a distinct base task on the same cell (its 1-based index), or -1 (fresh).
+
+    The k-th task on a cell keeps the k-th base task on that cell, so two tasks
+    sharing a cell keep two distinct base tasks (their entry is off the
+    diagonal in both matrices)."""
+    free: defaultdict[Coord, deque[int]] = defaultdict(deque)
+    for index, cell in enumerate(base_tasks, start=1):
+        free[cell].append(index)
+    return np.array([free[cell].popleft() if free.get(cell) else -1 for cell in tasks], dtype=np.int64)
+
+
+def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], source: np.ndarray,
+              base: int) -> CostDelta:
+    """The entries of ``robot_matrix`` that a delta against a matrix with task indices ``source``
+    carries, computed on ``graph`` (occupied cells already applied) without the rest.
+
+    Row 0 reads every task's field at the route start, as `complete_matrix` does;
+    a fresh task's row and column are its own field read at the task cells (the
+    graph is undirected, so that is the entry either way)."""
+    topology = graph.topology
+    here = topology.flat(start.cell)
+    if here < 0:
+        raise outside_map_error(graph, start.cell)
+    index = np.array([topology.flat(c) for c in tasks], dtype=np.int64)
+    fields = topology.fields(index.tolist())
+    side = len(tasks) + 1
+    fresh = np.flatnonzero(source < 0)
+    kept = np.flatnonzero(source >= 0)
+    rows = np.zeros((fresh.size + 1, side))
+    first = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
+    rows[0, 1:] = to_travel_time(first, topology.unreachable, graph.speed)
+    if not graph.is_traversable(start.cell):
+        rows[0, 1:] = np.inf
+    if start.modified:
+        rows[0, 1:] += check_remaining_cost(start.remaining_cost)
+    inside = index >= 0
+    at = np.where(inside, index, 0)
+    cols = np.empty((kept.size, fresh.size))
+    for r, k in enumerate(fresh, start=1):
+        read = to_travel_time(np.where(inside, fields[k][at], topology.unreachable), topology.unreachable,
+                              graph.speed)
+        read[k] = 0.0   # the diagonal
+        rows[r, 1:] = read
+        cols[:, r - 1] = read[kept]
+    return CostDelta(base, source, rows, cols)
+
+
+class AnswerMemory:
+    """A robot's last cost answer (round, task cells, occupied cells): the base of its next delta."""
+
+    def __init__(self) -> None:
+        self.last: tuple[int, tuple[Coord, ...], frozenset[Coord]] | None = None
+
+    def answer(self, graph: RobotGraph, request: CostRequest, robot_id: str,
+               base: int | None = None) -> np.ndarray | CostDelta:
+        """The robot's matrix for ``request``, as a delta against round ``base`` when the robot's
+        last answer was that round, on the same occupied cells, and the delta is the smaller reply
+        (fewer than half of the tasks fresh); otherwise whole."""
+        start = occupy(graph, request, robot_id)
+        occupied = graph.topology.occupied
+        last, self.last = self.last, (request.round, request.tasks, occupied)
+        if base is not None and last is not None and last[0] == base and last[2] == occupied:
+            source = kept_sources(last[1], request.tasks)
+            if 2 * (int((source < 0).sum()) + 1) <= len(request.tasks):
+                return delta_for(graph, start, request.tasks, source, base)
+        return robot_matrix(graph, request, robot_id)
+
+
+class HeldMatrices:
+    """The coordinator's side: every robot's last matrix and its tasks, the bases of the next deltas."""
+
+    def __init__(self) -> None:
+        self._held: dict[str, tuple[int, np.ndarray]] = {}
+
+    def bases(self, request: CostRequest) -> dict[str, int]:
+        """The round each asked robot may answer ``request`` against; robots not asked are forgotten
+        (a robot asked again later answers whole once)."""
+        for robot_id in [r for r in self._held if r not in request.starts]:
+            del self._held[robot_id]
+        return {robot_id: held[0] for robot_id, held in self._held.items()}
+
+    def resolve(self, robot_id: str, delta: CostDelta) -> np.ndarray:
+        """The full matrix a delta from ``robot_id`` stands for; ValueError if it does not fit what is held."""
+        held = self._held.get(robot_id)
+        if held is None or held[0] != delta.base:
+            raise ValueError(f"robot {robot_id} sent a delta against round {delta.base}, "
+                             f"held is {'none' if held is None else held[0]}")
+        return delta.apply(held[1])
+
+    def keep(self, robot_id: str, round_: int, matrix: np.ndarray) -> None:
+        self._held[robot_id] = (round_, matrix)
