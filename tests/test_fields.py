@@ -94,6 +94,16 @@ def test_matrices_equal_the_previous_implementation(case):
         assert np.array_equal(field, old)
 
 
+@settings(max_examples=100, deadline=None)
+@given(missions())
+def test_a_single_source_search_equals_the_batch_search(case):
+    grid, connectivity, _, terrain, occupied, _, _ = case
+    topology = Topology(grid, connectivity, terrain, occupied)
+    sources = list(range(-1, grid.width * grid.height))
+    for source, batched in zip(sources, topology._search_batch(sources)):
+        assert np.array_equal(topology._search_one(source), batched), source
+
+
 @settings(max_examples=60, deadline=None)
 @given(missions(), st.data())
 def test_blocking_cells_keeps_exactly_the_fields_it_does_not_change(case, data):

@@ -147,6 +147,7 @@ class Topology:
         self._memo: tuple[tuple[Coord, ...], list[np.ndarray], np.ndarray, dict[int, np.ndarray]] | None = None
         self._nx = None
         self._lut: np.ndarray | None = None
+        self._table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         weakref.finalize(self, _discard, id(self), self._fields)
 
     # -- cells ------------------------------------------------------------------------
@@ -187,6 +188,51 @@ class Topology:
         return sorted(index + offset for offset, allowed in self.steps if allowed[index])
 
     def _search(self, sources: list[int]) -> list[np.ndarray]:
+        """Breadth-first move counts from each source (`_search_one` for a single one)."""
+        if len(sources) == 1:
+            return [self._search_one(sources[0])]
+        return self._search_batch(sources)
+
+    def _search_one(self, source: int) -> np.ndarray:
+        """Breadth-first move counts from one source, through a table of every cell's neighbours.
+
+        A single source is what a new task costs (an agent's every round): with
+        a neighbour table a level is a handful of numpy calls whatever the
+        number of moves, faster than `_search_batch` for one source and slower
+        for batches (docs/fleet.md). A cell reached from two frontier cells is
+        kept once: each candidate stamps its position and only the last
+        stamp's owner stays.
+        """
+        size = self.width * self.height
+        table, stamp, positions = self._neighbour_table()
+        dist = np.full(size + 1, self.unreachable, dtype=self.dtype)
+        dist[size] = 0   # the table's "no move" entry: never taken as unreached
+        frontier = np.array([source] if self.traversable(source) else [], dtype=np.intp)
+        dist[frontier] = 0
+        level = 0
+        while frontier.size:
+            level += 1
+            reached = table[frontier].ravel()
+            reached = reached[dist[reached] == self.unreachable]
+            mine = positions[:reached.size]
+            stamp[reached] = mine
+            frontier = reached[stamp[reached] == mine]
+            dist[frontier] = level
+        return dist[:size].copy()
+
+    def _neighbour_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(table, stamp, positions)``: ``table[cell, m]`` the cell one move ``m`` away, or the
+        extra index ``width * height`` where the move is not allowed; scratch arrays for `_search_one`."""
+        if self._table is None:
+            size = self.width * self.height
+            table = np.full((size, len(self.steps)), size, dtype=np.intp)
+            for m, (offset, allowed) in enumerate(self.steps):
+                cells = np.flatnonzero(allowed)
+                table[cells, m] = cells + offset
+            self._table = (table, np.zeros(size + 1, dtype=np.intp), np.arange(table.size, dtype=np.intp))
+        return self._table
+
+    def _search_batch(self, sources: list[int]) -> list[np.ndarray]:
         """Breadth-first move counts from each source, all sources expanded together.
 
         One flat array holds every source's distances side by side; each level
