@@ -36,7 +36,7 @@ from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
-from tsotan_dist.runner import ResumePoint, mission_result, run_mission
+from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
                                    SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
 from tsotan_dist.transport.sessions import zenoh_reason
@@ -118,12 +118,6 @@ def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
             announce(f"robots up: {up}/{len(wanted)}")
             shown = up
     return True
-
-
-def progress_line(snapshot: dict) -> str:
-    late = f"  late ticks {snapshot['late_ticks']}" if "late_ticks" in snapshot else ""
-    return (f"t={snapshot['t']:>4}  done {snapshot['done']}  pending {snapshot['pending']}  "
-            f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}{late}")
 
 
 def decisions_ahead(setup: MissionSetup) -> ThreadedDecisions | None:

@@ -1,13 +1,14 @@
 """Whole missions in one process: determinism, safety of every executed path, faults."""
 
 import json
+import re
 
 import pytest
 
 from tsotan_dist.cli import main
 from tsotan_dist.config import spec_from_dict
 from tsotan_dist.result_validation import executed_path_violations
-from tsotan_dist.runner import mission_result, without_timings
+from tsotan_dist.runner import mission_result, progress_line, without_timings
 from tsotan_dist.simulator import simulate
 
 SMALL = {"map": {"generator": "random", "width": 16, "height": 16, "seed": 2},
@@ -74,6 +75,21 @@ def test_simulate_command_writes_the_contract_result(tmp_path, capsys):
     assert {"map", "robots", "tasks", "makespan", "runtime_s", "initial_runtime_s", "reassignments",
             "deadlocks", "bounds"} <= set(result)
     assert "makespan" in capsys.readouterr().out
+
+
+def test_progress_lines_show_where_the_last_decision_s_time_went():
+    snapshots = []
+    outcome = simulate(spec_from_dict(SMALL), seed=4, on_progress=snapshots.append)
+    decided = {entry["t"]: entry for entry in outcome.policy.bounds if "runtime_s" in entry}
+    for snapshot in snapshots:
+        line = progress_line(snapshot)
+        shown = re.search(r"decision t=(\d+) (\d+) ms = gather (\d+) \+ solve (\d+) \+ plan (\d+)$", line)
+        entry = decided[int(shown.group(1))]
+        assert int(shown.group(1)) <= snapshot["t"]
+        assert int(shown.group(2)) == round(1000 * entry["runtime_s"])
+        assert [int(shown.group(k)) for k in (3, 4, 5)] == [round(1000 * entry["split"][p])
+                                                            for p in ("gather", "solve", "plan")]
+        assert int(shown.group(1)) == max(t for t in decided if t <= snapshot["t"])   # the last one so far
 
 
 def test_simulate_command_rejects_a_bad_config(tmp_path, capsys):

@@ -182,8 +182,9 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
 
 
 def progress_snapshot(policy: TsotanPolicy, t: int) -> dict:
+    """The mission at ``t``; ``decision`` is the split of the last finished decision (`bounds[].split`)."""
     statuses = [task.status for task in policy.tasks.values()]
-    return {
+    snapshot = {
         "t": t,
         "done": statuses.count("completed"),
         "pending": statuses.count("pending") + statuses.count("assigned"),
@@ -191,6 +192,25 @@ def progress_snapshot(policy: TsotanPolicy, t: int) -> dict:
         "J": policy.assignment_makespan(),
         "omega": round(policy.omega, 3),
     }
+    last = next((entry for entry in reversed(policy.bounds) if "runtime_s" in entry), None)
+    if last is not None:
+        snapshot["decision"] = {"t": last["t"], "runtime_s": last["runtime_s"], **last["split"]}
+    return snapshot
+
+
+def progress_line(snapshot: dict) -> str:
+    """One progress line of `tsotan simulate` / `tsotan launch`: the mission, then where the last
+    decision's time went, e.g. ``decision t=40 212 ms = gather 95 + solve 110 + plan 7``."""
+    line = (f"t={snapshot['t']:>4}  done {snapshot['done']}  pending {snapshot['pending']}  "
+            f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}")
+    if "late_ticks" in snapshot:
+        line += f"  late ticks {snapshot['late_ticks']}"
+    decision = snapshot.get("decision")
+    if decision is not None:
+        ms = {part: round(1000 * decision.get(part, 0.0)) for part in ("runtime_s", "gather", "solve", "plan")}
+        line += (f"  decision t={decision['t']} {ms['runtime_s']} ms = gather {ms['gather']} + solve {ms['solve']}"
+                 f" + plan {ms['plan']}")
+    return line
 
 
 def mission_result(outcome: MissionOutcome) -> dict:

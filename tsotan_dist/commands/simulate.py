@@ -9,7 +9,7 @@ from pathlib import Path
 
 from ..cli import UserError
 from ..config import METHODS, ConfigError, load_config
-from ..runner import mission_result
+from ..runner import mission_result, progress_line
 from ..simulator import simulate
 
 
@@ -40,8 +40,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(error)) from None
 
     def show(progress: dict) -> None:
-        print(f"t={progress['t']:>4}  done {progress['done']}  pending {progress['pending']}"
-              f"  rejected {progress['rejected']}  J={progress['J']}  Omega={progress['omega']}", file=sys.stderr)
+        print(progress_line(progress), file=sys.stderr)
 
     try:
         outcome = simulate(spec, args.seed, None if args.quiet else show)
