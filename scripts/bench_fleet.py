@@ -4,15 +4,19 @@ Simulate (one process; peak RSS from the kernel's accounting of the child):
   * ``warehouse-100``: 100 robots, 200 initial + 400 queued tasks at p = 1 on a
     generated 200x120 warehouse (shelf blocks 10x2 cells, 2-cell aisles, a
     4-cell open border; written to a scratch folder, not shipped);
-  * ``den520d-50``: 50 robots on MovingAI's den520d, 100 + 200 tasks at p = 1.
+  * ``den520d-50``: 50 robots on MovingAI's den520d, 100 + 200 tasks at p = 1;
+  * ``random64-20``: 20 robots on a random 64x64 map (20 % obstacles), 40 + 100 tasks.
 Launch (coordinator + one agent process per robot on loopback TCP):
   * ``launch-50``: 50 robots on a random 128x128 map (20 % obstacles), 100 + 200 tasks:
     seconds until the coordinator reports every robot up, peak memory summed over
     the launcher and all its descendants (proportional set size, so shared pages
-    count once), median cost gather of the window decisions (``bounds[].split.gather``).
+    count once), median cost gather of the window decisions (``bounds[].split.gather``);
+  * ``launch64-20``: the same for ``random64-20`` launched;
+  * ``gather-50``: 50 agents on the 128x128 map, 300 tasks, 40 gathers with one new
+    task each (scripts/fleet_gather.py): median and p95 gather, CPU per gather.
 
-    python scripts/bench_fleet.py [--baseline /work/main] [--only warehouse-100 den520d-50 launch-50]
-        [--out figures.json]
+    python scripts/bench_fleet.py [--baseline /work/main] [--only warehouse-100 den520d-50 random64-20
+        launch-50 launch64-20 gather-50] [--out figures.json]
 
 Both checkouts run the same missions in one invocation (the machine is noisy).
 """
@@ -39,6 +43,8 @@ sys.path.insert(0, str(REPO))
 from tsotan_dist.result_validation import executed_path_violations  # noqa: E402
 
 MOVINGAI = REPO.parent / "shared" / "benchmarks" / "movingai"
+RANDOM_64 = 'generator = "random"\nwidth = 64\nheight = 64\nobstacle_density = 0.2\nseed = 1'
+SCENARIOS = ("warehouse-100", "den520d-50", "random64-20", "launch-50", "launch64-20", "gather-50")
 
 
 def warehouse_map(width: int = 200, height: int = 120, border: int = 4) -> str:
@@ -63,6 +69,8 @@ def scenarios(folder: Path) -> dict[str, Path]:
         "den520d-50": config_text("den520d-50", f'file = "{MOVINGAI / "den520d.map"}"', 50, 100, 200),
         "launch-50": config_text("launch-50", 'generator = "random"\nwidth = 128\nheight = 128\n'
                                  'obstacle_density = 0.2\nseed = 1', 50, 100, 200),
+        "random64-20": config_text("random64-20", RANDOM_64, 20, 40, 100),
+        "launch64-20": config_text("launch64-20", RANDOM_64, 20, 40, 100),
     }
     paths = {}
     for name, text in texts.items():
@@ -164,10 +172,20 @@ def launch(code: Path, config: Path, out: Path) -> dict:
     return row
 
 
+def gather(code: Path, config: Path | None, out: Path) -> dict:
+    """scripts/fleet_gather.py run against ``code`` (it imports only what every checkout has)."""
+    env = dict(os.environ, PYTHONPATH=str(code))
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "fleet_gather.py"), "--agents", "50"], cwd=code,
+                          env=env, capture_output=True, text=True)
+    if done.returncode != 0:
+        return {"error": done.stderr[-300:]}
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--baseline", type=Path, help="another checkout (e.g. the code before a change)")
-    parser.add_argument("--only", nargs="+", default=["warehouse-100", "den520d-50", "launch-50"])
+    parser.add_argument("--only", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     parser.add_argument("--out", type=Path, help="write the figures as JSON here")
     args = parser.parse_args()
     codes = ([("baseline", args.baseline.resolve())] if args.baseline else []) + [("this", REPO)]
@@ -178,8 +196,9 @@ def main() -> int:
         for name in args.only:
             for label, code in codes:
                 out = folder / f"{name}-{label}.json"
-                run = launch if name.startswith("launch") else simulate
-                row = {"scenario": name, "code": label, **run(code, configs[name], out)}
+                run = launch if name.startswith("launch") else gather if name.startswith("gather") else simulate
+                row = {"scenario": name, "code": label, **run(code, configs.get(name), out),
+                       "load_1min": round(os.getloadavg()[0], 1)}
                 rows.append(row)
                 print("  ".join(f"{k}={v}" for k, v in row.items()), flush=True)
     if args.out:

@@ -88,15 +88,23 @@ class CostDelta:
                 and all(np.array_equal(a, b) for a, b in zip((self.source, self.rows, self.cols),
                                                               (other.source, other.rows, other.cols))))
 
-    def apply(self, base: np.ndarray) -> np.ndarray:
-        """The full (M+1)x(M+1) matrix: the delta's rows and columns, every other entry through ``base``."""
-        if self.source.size and self.source.max() >= base.shape[0]:
-            raise ValueError(f"keeps base task {int(self.source.max())}, the base has {base.shape[0] - 1} tasks")
-        side = self.side
-        # One gather of the whole matrix through the base (fresh tasks and row 0 read a dummy
-        # entry), then the delta's rows and columns over it: cheaper than two-sided fancy indexing.
+    def base_index(self, base_side: int) -> np.ndarray:
+        """Where each entry of the matrix sits in a flat base of side ``base_side`` (row 0 and fresh
+        tasks point at a dummy entry): the same for every robot of a round, so `HeldMatrices` keeps it."""
+        if self.source.size and self.source.max() >= base_side:
+            raise ValueError(f"keeps base task {int(self.source.max())}, the base has {base_side - 1} tasks")
         ext = np.concatenate(([0], np.maximum(self.source, 0)))
-        matrix = base.ravel().take((ext[:, None] * base.shape[0] + ext[None, :]).ravel()).reshape(side, side)
+        return (ext[:, None] * base_side + ext[None, :]).ravel()
+
+    def apply(self, base: np.ndarray, index: np.ndarray | None = None) -> np.ndarray:
+        """The full (M+1)x(M+1) matrix: the delta's rows and columns, every other entry through ``base``
+        (``index``: this delta's `base_index` for it, if known)."""
+        side = self.side
+        if index is None:
+            index = self.base_index(base.shape[0])
+        # One gather of the whole matrix through the base, then the delta's rows and columns over
+        # it: cheaper than two-sided fancy indexing.
+        matrix = np.ascontiguousarray(base).ravel().take(index).reshape(side, side)
         fresh = np.flatnonzero(self.source < 0) + 1
         kept = np.flatnonzero(self.source >= 0) + 1
         matrix[np.concatenate(([0], fresh)), :] = self.rows
@@ -179,6 +187,7 @@ class HeldMatrices:
 
     def __init__(self) -> None:
         self._held: dict[str, tuple[int, np.ndarray]] = {}
+        self._index: tuple[tuple[bytes, int], np.ndarray] | None = None   # the last delta's base_index
 
     def bases(self, request: CostRequest) -> dict[str, int]:
         """The round each asked robot may answer ``request`` against; robots not asked are forgotten
@@ -193,7 +202,10 @@ class HeldMatrices:
         if held is None or held[0] != delta.base:
             raise ValueError(f"robot {robot_id} sent a delta against round {delta.base}, "
                              f"held is {'none' if held is None else held[0]}")
-        return delta.apply(held[1])
+        key = (delta.source.tobytes(), held[1].shape[0])
+        if self._index is None or self._index[0] != key:
+            self._index = (key, delta.base_index(key[1]))
+        return delta.apply(held[1], self._index[1])
 
     def keep(self, robot_id: str, round_: int, matrix: np.ndarray) -> None:
         self._held[robot_id] = (round_, matrix)

@@ -524,7 +524,14 @@ class CostQuery(Message):
         request = CostRequest(round=_int(body.required("round"), "round"),
                               tasks=_cells(body.required("tasks"), "tasks", MAX_TASKS),
                               starts=starts, occupied=_cells(body.optional("occupied", []), "occupied"))
-        return cls(request, body.optional("instance"), bases, body.optional("reply_version", 1))
+        # Every field is checked above, each exactly as __post_init__ checks it: skip checking them
+        # twice (every agent decodes every request; the tasks' check is most of the decode).
+        query = object.__new__(cls)
+        for name, value in (("request", request), ("instance", _instance(body.optional("instance"))),
+                            ("bases", bases),
+                            ("reply_version", _int(body.optional("reply_version", 1), "reply_version", 1, MAX_COUNT))):
+            _set(query, name, value)
+        return query
 
 
 @dataclass(frozen=True, eq=False)
