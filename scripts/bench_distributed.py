@@ -45,7 +45,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -58,6 +57,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from agents.robot import agent_command  # noqa: E402
+from processes import cpu_seconds, end_processes  # noqa: E402
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix  # noqa: E402
 from tsotan_dist.generators import generate  # noqa: E402
 from tsotan_dist.graphs import RobotGraph, RobotSpec  # noqa: E402
@@ -74,16 +74,6 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def _cpu_s(pids: list[int]) -> float:
-    """User + system CPU seconds used so far by these processes (Linux /proc)."""
-    total = 0
-    for pid in pids:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-        total += int(fields[11]) + int(fields[12])
-    return total / os.sysconf("SC_CLK_TCK")
-
-
 def _summary(times_s: list[float]) -> dict[str, float]:
     ms = np.array(times_s) * 1000
     return {"median_ms": float(np.median(ms)), "p95_ms": float(np.percentile(ms, 95)), "max_ms": float(ms.max())}
@@ -95,18 +85,6 @@ def _spawn_agents(count: int, starts, endpoint: str, mission: str, seed: int) ->
     return [subprocess.Popen(agent_command(mission, RobotSpec(f"r{i}", starts[i]), [endpoint], generator=generator),
                              cwd=REPO, env=env)
             for i in range(count)]
-
-
-def _end(processes: list[subprocess.Popen]) -> None:
-    for process in processes:
-        if process.poll() is None:
-            process.send_signal(signal.SIGTERM)
-    for process in processes:
-        try:
-            process.wait(10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
 
 
 def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: int) -> dict:
@@ -144,7 +122,7 @@ def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: in
                     source.gather(CostRequest(warm, tasks, {r: RouteStart(s) for r, s in zip(ids, starts)}))
                 for kind in ("fresh", "online", "repeat"):
                     times, incomplete = [], 0
-                    agents_cpu, hub_cpu = _cpu_s([p.pid for p in processes]), time.process_time()
+                    agents_cpu, hub_cpu = cpu_seconds([p.pid for p in processes]), time.process_time()
                     for r in range(rounds):
                         if kind == "fresh":
                             tasks = [free[i] for i in rng.choice(len(free), task_count, replace=False)]
@@ -157,7 +135,7 @@ def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: in
                         times.append(time.perf_counter() - t0)
                         incomplete += len(matrices) != count
                     stats = _summary(times)
-                    stats["agents_cpu_ms_per_gather"] = (_cpu_s([p.pid for p in processes]) - agents_cpu) * 1000 / rounds
+                    stats["agents_cpu_ms_per_gather"] = (cpu_seconds([p.pid for p in processes]) - agents_cpu) * 1000 / rounds
                     stats["hub_cpu_ms_per_gather"] = (time.process_time() - hub_cpu) * 1000 / rounds
                     load = os.getloadavg()[0]
                     results["runs"].append({"agents": count, "kind": kind, "startup_s": startup,
@@ -168,7 +146,7 @@ def bench_gather(agent_counts: list[int], rounds: int, task_count: int, seed: in
                           f"hub {stats['hub_cpu_ms_per_gather']:.1f} ms (agents up in {startup:.1f} s, load average {load:.1f})",
                           flush=True)
             finally:
-                _end(processes)
+                end_processes(processes)
     return results
 
 

@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
 import socket
 import subprocess
 import sys
@@ -27,6 +26,7 @@ import time
 import numpy as np
 
 from agents.robot import agent_command
+from processes import cpu_seconds, end_processes
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.generators import generate
 from tsotan_dist.graphs import RobotGraph, RobotSpec
@@ -34,15 +34,6 @@ from tsotan_dist.keys import MissionKeys
 from tsotan_dist.transport import Presence, ZenohCostSource, hub_config, open_session
 
 WARM_ROUNDS = 3
-
-
-def _cpu_s(pids: list[int]) -> float:
-    total = 0
-    for pid in pids:
-        with open(f"/proc/{pid}/stat") as stat:
-            fields = stat.read().rsplit(")", 1)[1].split()
-        total += int(fields[11]) + int(fields[12])
-    return total / os.sysconf("SC_CLK_TCK")
 
 
 def _walk(graph: RobotGraph, cell, steps: int, rng: np.random.Generator):
@@ -98,23 +89,16 @@ def main() -> int:
                     cells = {rid: _walk(graph, c, 5, rng) for rid, c in cells.items()}
                 request = CostRequest(r, tuple(tasks), {rid: RouteStart(c) for rid, c in cells.items()})
                 if r == WARM_ROUNDS:
-                    agents_cpu, hub_cpu = _cpu_s([p.pid for p in processes]), time.process_time()
+                    agents_cpu, hub_cpu = cpu_seconds([p.pid for p in processes]), time.process_time()
                 t0 = time.perf_counter()
                 matrices = source.gather(request)
                 if r >= WARM_ROUNDS:
                     times.append(time.perf_counter() - t0)
                     missed += len(matrices) != args.agents
-            agents_cpu = _cpu_s([p.pid for p in processes]) - agents_cpu
+            agents_cpu = cpu_seconds([p.pid for p in processes]) - agents_cpu
             hub_cpu = time.process_time() - hub_cpu
         finally:
-            for process in processes:
-                process.send_signal(signal.SIGTERM)
-            for process in processes:
-                try:
-                    process.wait(10)
-                except subprocess.TimeoutExpired:
-                    process.kill()
-                    process.wait()
+            end_processes(processes)
     ms = np.array(times) * 1000
     print(json.dumps({"agents_up_s": round(up_s, 1), "median_gather_ms": round(float(np.median(ms)), 1),
                       "p95_gather_ms": round(float(np.percentile(ms, 95)), 1),

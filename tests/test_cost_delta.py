@@ -9,12 +9,11 @@ from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.cost_delta import AnswerMemory, CostDelta, HeldMatrices, kept_sources
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
-from tsotan_dist.fields import Topology
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.maps import GridMap
 from tsotan_dist.protocol import CostReply
 
-from test_fields import missions, previous_complete_matrix
+from test_fields import count_searches, missions, previous_complete_matrix
 
 
 def _over_the_wire(robot_id, round_, answer):
@@ -81,14 +80,7 @@ def test_one_new_task_among_many_sends_three_lines_and_costs_one_search(monkeypa
     memory = AnswerMemory()
     first = memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((1, 1))}), "r0")
     assert isinstance(first, np.ndarray)
-    searched = []
-    search = Topology._search
-
-    def counting(self, sources):
-        searched.extend(sources)
-        return search(self, sources)
-
-    monkeypatch.setattr(Topology, "_search", counting)
+    searched = count_searches(monkeypatch)
     later = (*reversed(tasks[1:]), (11, 7))
     delta = memory.answer(graph, CostRequest(2, later, {"r0": RouteStart((3, 1))}), "r0", base=1)
     assert isinstance(delta, CostDelta) and delta.base == 1

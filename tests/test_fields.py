@@ -147,9 +147,8 @@ def test_graphs_of_one_shape_share_their_topology_and_fields():
     assert complete_matrix(fast, (0, 0), [(3, 2)]).tolist() == [[0, 2], [0, 0]]   # 5 moves at speed 3
 
 
-def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monkeypatch):
-    grid = GridMap.from_ascii("\n".join(["." * 12] * 10))
-    graphs = {f"r{i}": RobotGraph(grid, 4, 1 + i % 2) for i in range(6)}
+def count_searches(monkeypatch) -> list[int]:
+    """Every source searched from now on (for tests that count searches)."""
     searched = []
     search = Topology._search
 
@@ -158,6 +157,13 @@ def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monke
         return search(self, sources)
 
     monkeypatch.setattr(Topology, "_search", counting)
+    return searched
+
+
+def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monkeypatch):
+    grid = GridMap.from_ascii("\n".join(["." * 12] * 10))
+    graphs = {f"r{i}": RobotGraph(grid, 4, 1 + i % 2) for i in range(6)}
+    searched = count_searches(monkeypatch)
     tasks = ((5, 5), (7, 2), (11, 9))
     starts = {robot_id: RouteStart((i, 0)) for i, robot_id in enumerate(graphs)}
     matrices = LocalCostSource(graphs).gather(CostRequest(1, tasks, starts))

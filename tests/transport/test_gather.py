@@ -30,13 +30,19 @@ def _specs(grid):
             RobotSpec("r2", free[-1], connectivity=8)]
 
 
-def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spawn_agent, processes):
+def _three_agents(hub, keys, spawn_agent):
+    """Three agent processes of different kinds on GENERATOR's map, up: (grid, specs, presence)."""
     grid = generate("random", 30, 30, 3, 0.2)
     specs = _specs(grid)
     presence = Presence(hub, keys)
     for spec in specs:
         spawn_agent(spec, generator=GENERATOR)
     assert presence.wait_for([s.id for s in specs], 20)
+    return grid, specs, presence
+
+
+def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spawn_agent, processes):
+    grid, specs, presence = _three_agents(hub, keys, spawn_agent)
     rng = np.random.default_rng(5)
     free = grid.free_cells()
     tasks = [free[i] for i in rng.choice(len(free), 12, replace=False)]
@@ -68,12 +74,7 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
 
 
 def test_deltas_from_agent_processes_rebuild_the_matrices_of_the_local_cost_source(hub, keys, spawn_agent):
-    grid = generate("random", 30, 30, 3, 0.2)
-    specs = _specs(grid)
-    presence = Presence(hub, keys)
-    for spec in specs:
-        spawn_agent(spec, generator=GENERATOR)
-    assert presence.wait_for([s.id for s in specs], 20)
+    grid, specs, presence = _three_agents(hub, keys, spawn_agent)
     local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs})
     source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
     whole = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN, reply_version=1)
