@@ -45,7 +45,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .assignment import AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, solve
+from .assignment import (AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, read_only,
+                         solve)
 from .config import TsotanParams
 from .coords import Coord, as_coord
 from .cost_source import CostRequest, CostSource, RouteStart
@@ -493,8 +494,11 @@ class TsotanPolicy:
         tasks = [task_id for task_id in order if task_id not in held and task_id not in kept]
         if not tasks:
             return None
+        # Nothing held or kept: the matrices as gathered, not copied (at 100 robots × 300 tasks a copy of
+        # each was 72 MB a round). The views are read-only; nothing here writes the gathered matrices.
+        whole = len(tasks) == len(order)
         index = [0] + [column[task_id] for task_id in tasks]
-        problem = AssignmentProblem(tuple(m[np.ix_(index, index)] for m in costs))
+        problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs))
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
         if not self.unassigned or set(self.unassigned) <= held:
@@ -520,6 +524,14 @@ class TsotanPolicy:
         entry = {"t": t, "omega": round(float(self.omega), 6), "assignment_makespan": round(makespan, 6),
                  "decision": decision, "reason": reason, "missing": missing,
                  "split": {"gather": round(gather_s, 6), "solve": round(solve_s, 6)}}
+        if decision in ("initial", "complete") and not missing:
+            # μ's promise, checked: Ω is now the solve's proven bound (Ω <= J*), so J <= μ·Ω proves
+            # J <= μ·J*. False when the budget ran out first (the answer is then the best found).
+            entry["within_mu"] = bool(makespan <= self.params.mu * self.omega * (1 + 1e-12) + 1e-9)
+            if not entry["within_mu"]:
+                log.info("t=%d: %s assignment J = %g is not proven within mu = %g of the optimum (Omega = %g) "
+                         "in its %g s budget", t, decision, makespan, self.params.mu, self.omega,
+                         self.params.solve_time_limit_s)
         self.bounds.append(entry)
         self._log(t, "assignment", decision=decision, reason=reason, makespan=makespan,
                   omega=float(self.omega), routes={r.id: list(r.route) for r in answered})
