@@ -3,7 +3,8 @@
 `RobotAgent` is the robot's state and decisions, with no transport: where it
 stands, its plan, the occupied cells it knows of, and its answer to a cost
 request (`robot_matrix` on its own graph, exactly what the one-process
-simulator computes). `run_agent` puts it on the bus:
+simulator computes; sent as a delta against the matrix the coordinator holds
+when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
 
 * a liveliness token ``alive/<id>`` while its session is up;
 * a hello on ``agents/<id>/hello`` at start, and as a queryable for a
