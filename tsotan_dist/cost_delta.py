@@ -183,7 +183,7 @@ class AnswerMemory:
 
 
 class HeldMatrices:
-    """The coordinator's side: every robot's last matrix and its tasks, the bases of the next deltas."""
+    """The coordinator's side: every robot's last matrix and its round, the bases of the next deltas."""
 
     def __init__(self) -> None:
         self._held: dict[str, tuple[int, np.ndarray]] = {}
