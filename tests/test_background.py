@@ -8,14 +8,16 @@ is the real one, with the full `solve_time_limit_s`.
 
 import contextlib
 import dataclasses
+import io
 import time
 
+import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
 import tsotan_dist.policy as policy_module
 from tsotan_dist.assignment.problem import make_result
-from tsotan_dist.background import BackgroundSolve, SolverProcess, late_bound
+from tsotan_dist.background import BackgroundSolve, SolverProcess, late_bound, read_frame, write_frame
 from tsotan_dist.config import spec_from_dict
 from tsotan_dist.cost_source import LocalCostSource
 from tsotan_dist.graphs import RobotGraph
@@ -244,3 +246,20 @@ def test_on_a_wall_clock_the_background_solve_runs_in_its_process_and_is_weighed
     background = result["clock"]["background"]
     # The child process starts at the first solve (about a second); the mission lasts several.
     assert background["started"] >= 1 and background["adopted"] + background["discarded"] >= 1, background
+
+
+def test_a_job_and_its_answer_cross_the_pipe_as_data_not_objects():
+    setup, policy, world, job, answer = decided_in_the_background()
+    stream = io.BytesIO()
+    header, matrices = job.to_frame()
+    matrices[0] = matrices[0].copy()
+    matrices[0][0, 1] = np.inf        # an unreachable task stays unreachable on the other side
+    write_frame(stream, header, matrices)
+    stream.seek(0)
+    back = BackgroundSolve.from_frame(*read_frame(stream))
+    assert (back.t, back.robots, back.tasks, back.hint, back.mu) == (job.t, job.robots, job.tasks, job.hint, job.mu)
+    assert all(np.array_equal(a, b) for a, b in zip(back.problem.costs, matrices))
+    assert back.problem.idle_cost == job.problem.idle_cost
+    truncated = io.BytesIO(stream.getvalue()[:-1])
+    with pytest.raises(EOFError):
+        read_frame(truncated)

@@ -10,18 +10,24 @@ window end (`TsotanPolicy` does that, see its `_weigh_background`).
 On a wall clock the solve runs in a `SolverProcess` (a process of its own:
 the solvers are largely Python, and in a thread they would hold the GIL
 against the ticking clock). Run as ``python -m tsotan_dist.background`` it is
-that process: pickled jobs in on stdin, pickled answers out on stdout; it
-runs at a lower priority (`NICENESS`) than the mission's processes.
+that process: jobs in on stdin, answers out on stdout, each one frame of a
+JSON header and raw little-endian float64 matrices (`write_frame` /
+`read_frame`: no pickle, nothing in a frame can run code); it runs at a lower
+priority (`NICENESS`) than the mission's processes.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import pickle
+import struct
 import subprocess
 import sys
 import threading
 from dataclasses import dataclass
+from typing import BinaryIO
+
+import numpy as np
 
 from .assignment import AssignmentProblem, AssignmentResult, solve
 
@@ -52,6 +58,61 @@ class BackgroundSolve:
     def routes_by_robot(self, answer: AssignmentResult) -> dict[str, list[str]]:
         """The answer's routes as task ids, by robot id."""
         return {robot: [self.tasks[k - 1] for k in route] for robot, route in zip(self.robots, answer.routes)}
+
+    def to_frame(self) -> tuple[dict, list[np.ndarray]]:
+        header = {"t": self.t, "robots": list(self.robots), "tasks": list(self.tasks), "omega": self.omega,
+                  "upper": self.upper, "hint": [list(route) for route in self.hint], "mu": self.mu,
+                  "time_limit_s": self.time_limit_s, "idle_cost": list(self.problem.idle_cost)}
+        return header, list(self.problem.costs)
+
+    @classmethod
+    def from_frame(cls, header: dict, matrices: list[np.ndarray]) -> BackgroundSolve:
+        problem = AssignmentProblem(tuple(matrices), tuple(header["idle_cost"]))
+        return cls(int(header["t"]), problem, tuple(header["robots"]), tuple(header["tasks"]),
+                   float(header["omega"]), float(header["upper"]), tuple(tuple(r) for r in header["hint"]),
+                   float(header["mu"]), float(header["time_limit_s"]))
+
+
+def _result_header(result: AssignmentResult) -> dict:
+    return {"routes": [list(map(int, route)) for route in result.routes], "makespan": float(result.makespan),
+            "sum_of_costs": float(result.sum_of_costs), "lower_bound": float(result.lower_bound),
+            "optimal": bool(result.optimal), "runtime_s": float(result.runtime_s), "method": result.method}
+
+
+def _result_from_header(header: dict) -> AssignmentResult:
+    return AssignmentResult(tuple(tuple(route) for route in header["routes"]), header["makespan"],
+                            header["sum_of_costs"], header["lower_bound"], header["optimal"], header["runtime_s"],
+                            header["method"])
+
+
+_LENGTH = struct.Struct("<I")
+
+
+def write_frame(stream: BinaryIO, header: dict, matrices: list[np.ndarray] = ()) -> None:
+    """One frame: the JSON header's length and text (with the matrices' shapes), then each matrix's bytes."""
+    arrays = [np.ascontiguousarray(m, dtype="<f8") for m in matrices]
+    text = json.dumps({**header, "shapes": [list(a.shape) for a in arrays]}).encode()
+    stream.write(_LENGTH.pack(len(text)) + text)
+    for array in arrays:
+        stream.write(array.tobytes())
+    stream.flush()
+
+
+def read_frame(stream: BinaryIO) -> tuple[dict, list[np.ndarray]]:
+    """A frame written by `write_frame`; EOFError at the end of the stream or inside a frame."""
+    def exactly(size: int) -> bytes:
+        data = stream.read(size)
+        if len(data) != size:
+            raise EOFError("the stream ended inside a frame")
+        return data
+
+    (length,) = _LENGTH.unpack(exactly(_LENGTH.size))
+    header = json.loads(exactly(length))
+    matrices = []
+    for shape in header.pop("shapes"):
+        rows, cols = (int(side) for side in shape)
+        matrices.append(np.frombuffer(exactly(rows * cols * 8), dtype="<f8").reshape(rows, cols))
+    return header, matrices
 
 
 def late_bound(omega: float, proven: float, elapsed: int) -> float:
@@ -107,17 +168,16 @@ class SolverProcess:
                 self._child = subprocess.Popen([sys.executable, "-m", "tsotan_dist.background"],
                                                stdin=subprocess.PIPE, stdout=subprocess.PIPE)
             child = self._child
-            pickle.dump(job, child.stdin, protocol=pickle.HIGHEST_PROTOCOL)
-            child.stdin.flush()
-            status, payload = pickle.load(child.stdout)
-        except (OSError, EOFError, pickle.UnpicklingError, AttributeError) as error:
+            write_frame(child.stdin, *job.to_frame())
+            reply, _ = read_frame(child.stdout)
+        except (OSError, EOFError, ValueError, AttributeError) as error:
             # AttributeError: the child was closed under us (the mission ended).
             self._error = RuntimeError(f"background solver process failed: {error}")
             return
-        if status == "ok":
-            self._answer = payload
+        if "error" in reply:
+            self._error = RuntimeError(f"background solve failed: {reply['error']}")
         else:
-            self._error = RuntimeError(f"background solve failed: {payload}")
+            self._answer = _result_from_header(reply)
 
 
 def serve() -> None:
@@ -131,15 +191,14 @@ def serve() -> None:
     os.dup2(2, 1)          # anything a solver prints goes to stderr, never into the answers
     while True:
         try:
-            job = pickle.load(jobs)
+            job = BackgroundSolve.from_frame(*read_frame(jobs))
         except EOFError:
             return
         try:
-            reply = ("ok", job.solve())
+            reply = _result_header(job.solve())
         except Exception:   # noqa: BLE001 - reported to the mission, which raises it
-            reply = ("error", traceback.format_exc(limit=3))
-        pickle.dump(reply, answers, protocol=pickle.HIGHEST_PROTOCOL)
-        answers.flush()
+            reply = {"error": traceback.format_exc(limit=3)}
+        write_frame(answers, reply)
 
 
 if __name__ == "__main__":
