@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import defaultdict
 from typing import Sequence
 
 from ..coords import Coord
@@ -32,7 +33,14 @@ SLACK = 10
 # most, A* expansions per replanned robot in multiples of the horizon). A replanning that fails
 # explores all of space-time up to the horizon (~100 times a typical success), so small searches go
 # first: most of the gain is found by them, and the big ones only get the time that is left.
-STAGES = ((3, 8), (6, 8), (3, 80), (6, 80), (6, 2_000))
+# The third field says whether robots delayed on their way are relieved too (see `_losers`): their
+# neighbourhoods are larger and fail more often, so the second stage, which finds the next most for
+# displaced robots, leaves them out.
+STAGES = ((3, 8, True), (6, 8, False), (3, 80, True), (6, 80, True), (6, 2_000, True))
+# Delayed robots are relieved only while the sum of costs exceeds the sum of the robots' lone
+# shortest paths by more than this factor: below it (ost003d at K = 100 after the displaced robots:
+# 1.007) their many small neighbourhoods would take all of the budget for a few timesteps.
+DETOURS_ABOVE = 1.01
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -67,7 +75,7 @@ class _Trajectories:
         self.tables = [move_table(agent.graph) for agent in agents]
         self.width = agents[0].graph.grid.width
         self.horizon = horizon
-        self._by_time: list[dict[int, list[tuple]]] = [{} for _ in range(horizon)]
+        self._by_time: list[defaultdict[int, list[tuple]]] = [defaultdict(list) for _ in range(horizon)]
         # Two chains come within r + r' only if some of their cells are within Chebyshev distance
         # < r + r' + 1 (every point of a chain is within 1/2 of one of its cells).
         reach = math.ceil(2 * max(self.radii) + 1) - 1
@@ -101,17 +109,24 @@ class _Trajectories:
         for t, cells, entry in self._entries(i, path):
             slot = self._by_time[t]
             for cell in cells:
-                found = slot.get(cell)
-                if found is None:
-                    slot[cell] = [entry]
-                else:
-                    found.append(entry)
+                slot[cell].append(entry)
 
     def remove(self, i: int, path: Sequence[Coord]) -> None:
         for t, cells, entry in self._entries(i, path):
             slot = self._by_time[t]
             for cell in cells:
                 slot[cell].remove(entry)
+
+    def replace(self, i: int, old: Sequence[Coord], new: Sequence[Coord]) -> None:
+        """Robot i's path changes from ``old`` to ``new``: only the timesteps that differ are touched."""
+        for (t, old_cells, old_entry), (_, new_cells, new_entry) in zip(self._entries(i, old), self._entries(i, new)):
+            if old_entry is new_entry or old_entry == new_entry:
+                continue
+            slot = self._by_time[t]
+            for cell in old_cells:
+                slot[cell].remove(old_entry)
+            for cell in new_cells:
+                slot[cell].append(new_entry)
 
     def for_robot(self, i: int) -> _Others:
         return _Others(self, i)
@@ -154,20 +169,32 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     positions = finder.positions(paths)   # kept up to date with `paths`, for the conflict queries
     trajectories = _Trajectories(agents, paths, horizon)
     costs = [classic_cost(agent, path) for agent, path in zip(agents, paths)]
-    for limit, expansions in STAGES:
+    bounds = [lower_bound(agent) for agent in agents]
+    worth_detours = DETOURS_ABOVE * sum(bounds)
+    shortest: dict[int, list[Coord]] = {}   # robot -> its shortest path alone (computed when first needed)
+    for limit, expansions, detours in STAGES:
         improved = True
         failed = set()   # tried in this stage without success: the next stage's larger budget retries them
-        # Passes over the displaced robots, most costly first, until one changes nothing (or time is up).
+        # Passes over the robots that lost time, most costly first, until one changes nothing (or time is up).
         while improved and time.perf_counter() <= deadline:
             improved = False
-            displaced = sorted((i for i, (last, first) in enumerate(costs) if last > first and i not in failed),
-                               key=lambda i: (costs[i][1] - costs[i][0], i))
-            for d in displaced:
+            for d in _losers(costs, bounds, failed, detours):
                 if time.perf_counter() > deadline:
                     break
-                if costs[d][0] == costs[d][1]:
-                    continue   # home for good since an earlier change in this pass
-                trial = _relieved(agents, paths, d, horizon, finder, positions, trajectories, costs, limit,
+                last, first = costs[d]
+                if last > first:
+                    # Pushed off a goal it had reached: it stays there from its first arrival.
+                    relief = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
+                elif detours and last > bounds[d] and sum(cost[0] for cost in costs) > worth_detours:
+                    # Delayed on its way (possibly since an earlier change in this pass): it takes its
+                    # shortest path alone, and the robots in that path's way are replanned around it.
+                    if d not in shortest:
+                        alone = plan_single(agents[d], horizon).cells[:horizon + 1]
+                        shortest[d] = alone + [alone[-1]] * (horizon + 1 - len(alone))
+                    relief = shortest[d]
+                else:
+                    continue   # on its shortest path since an earlier change in this pass
+                trial = _relieved(agents, paths, d, relief, finder, positions, trajectories, costs, limit,
                                   expansions * horizon)
                 if trial is None:
                     failed.add(d)
@@ -177,14 +204,25 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     return paths
 
 
-def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, positions, trajectories: _Trajectories,
-              costs: list[tuple[int, int]], limit: int, expansions: int) -> list[list[Coord]] | None:
-    """``paths`` with robot d staying on its last goal from its first completed arrival and the robots
-    in its way replanned, if that is complete and cheaper (``costs``, ``positions`` and ``trajectories``
-    updated); None (nothing changed) otherwise."""
-    last, first = costs[d]
+def _losers(costs: list[tuple[int, int]], bounds: list[int], failed: set[int], detours: bool) -> list[int]:
+    """The robots to relieve, cheapest neighbourhoods and largest losses first: those pushed off a goal
+    they had reached (the loss since their first arrival), then those delayed on their way (the loss
+    against their shortest path alone)."""
+    displaced = [(0, first - last, i) for i, (last, first) in enumerate(costs) if last > first and i not in failed]
+    delayed = [(1, bounds[i] - last, i) for i, (last, first) in enumerate(costs)
+               if detours and last == first and last > bounds[i] and i not in failed]
+    return [i for _, _, i in sorted(displaced + delayed)]
+
+
+def _relieved(agents, paths, d: int, relief: list[Coord], finder: ConflictFinder, positions,
+              trajectories: _Trajectories, costs: list[tuple[int, int]], limit: int,
+              expansions: int) -> list[list[Coord]] | None:
+    """``paths`` with robot d on the cheaper path ``relief`` and the robots in its way replanned, if
+    that is complete and cheaper (``costs``, ``positions`` and ``trajectories`` updated); None (nothing
+    changed) otherwise."""
+    horizon = len(relief) - 1
     trial = list(paths)
-    trial[d] = paths[d][:first + 1] + [paths[d][first]] * (horizon - first)
+    trial[d] = relief
     kept = positions[d].copy()
     positions[d] = finder.positions([trial[d]])[0]
     blockers = sorted({c.b if c.a == d else c.a
@@ -193,10 +231,9 @@ def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, posit
     if len(blockers) > limit:
         return None
     before = sum(costs[i][0] for i in (d, *blockers))
-    after = first
+    after = classic_cost(agents[d], relief)[0]
     changed = [d]
-    trajectories.remove(d, paths[d])
-    trajectories.add(d, trial[d])
+    trajectories.replace(d, paths[d], trial[d])
     # What the blockers not yet replanned will cost at least (each its own shortest goal sequence).
     still = sum(lower_bound(agents[j]) for j in blockers)
     for j in blockers:
@@ -221,6 +258,5 @@ def _relieved(agents, paths, d: int, horizon: int, finder: ConflictFinder, posit
             positions[i] = finder.positions([trial[i]])[0]
         return trial
     for i in changed:   # put the neighbourhood back as it was
-        trajectories.remove(i, trial[i])
-        trajectories.add(i, paths[i])
+        trajectories.replace(i, trial[i], paths[i])
     return None
