@@ -94,6 +94,16 @@ def test_matrices_equal_the_previous_implementation(case):
         assert np.array_equal(field, old)
 
 
+@settings(max_examples=100, deadline=None)
+@given(missions())
+def test_a_single_source_search_equals_the_batch_search(case):
+    grid, connectivity, _, terrain, occupied, _, _ = case
+    topology = Topology(grid, connectivity, terrain, occupied)
+    sources = list(range(-1, grid.width * grid.height))
+    for source, batched in zip(sources, topology._search_batch(sources)):
+        assert np.array_equal(topology._search_one(source), batched), source
+
+
 @settings(max_examples=60, deadline=None)
 @given(missions(), st.data())
 def test_blocking_cells_keeps_exactly_the_fields_it_does_not_change(case, data):
@@ -137,9 +147,8 @@ def test_graphs_of_one_shape_share_their_topology_and_fields():
     assert complete_matrix(fast, (0, 0), [(3, 2)]).tolist() == [[0, 2], [0, 0]]   # 5 moves at speed 3
 
 
-def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monkeypatch):
-    grid = GridMap.from_ascii("\n".join(["." * 12] * 10))
-    graphs = {f"r{i}": RobotGraph(grid, 4, 1 + i % 2) for i in range(6)}
+def count_searches(monkeypatch) -> list[int]:
+    """Every source searched from now on (for tests that count searches)."""
     searched = []
     search = Topology._search
 
@@ -148,6 +157,13 @@ def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monke
         return search(self, sources)
 
     monkeypatch.setattr(Topology, "_search", counting)
+    return searched
+
+
+def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monkeypatch):
+    grid = GridMap.from_ascii("\n".join(["." * 12] * 10))
+    graphs = {f"r{i}": RobotGraph(grid, 4, 1 + i % 2) for i in range(6)}
+    searched = count_searches(monkeypatch)
     tasks = ((5, 5), (7, 2), (11, 9))
     starts = {robot_id: RouteStart((i, 0)) for i, robot_id in enumerate(graphs)}
     matrices = LocalCostSource(graphs).gather(CostRequest(1, tasks, starts))
