@@ -19,8 +19,10 @@ every step: each successor is one PIBT step (continuous-space checks).
 
 from __future__ import annotations
 
+import gc
 import time
 from collections import deque
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Sequence
 
@@ -34,6 +36,22 @@ from .refine import refine
 
 # The least time the default refinement gets after a search (seconds; see `LaCAMPlanner`).
 REFINE_FLOOR_S = 0.6
+
+
+@contextmanager
+def _without_cyclic_gc():
+    """Pauses Python's cyclic garbage collector (if it runs) while a search and its refinement
+    allocate: they make millions of small acyclic tuples, lists and nodes, and the collector's
+    passes over the growing young generations took ~20 % of ost003d K = 100's search and ~25 % of
+    its refinement (same results). Reference counting still frees everything; the collector
+    resumes afterwards."""
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if enabled:
+            gc.enable()
 
 
 @dataclass(eq=False)
@@ -138,17 +156,18 @@ class LaCAMPlanner:
         if paths is None:
             crowd = Crowd(agents)
             starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
-            began = time.perf_counter()
-            deadline = began + self.time_limit_s
-            found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
-            if found is None:
-                self._solution = None
-                return self._record("pibt", self.pibt.plan(agents, window))
-            paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
-            searched = time.perf_counter()
-            budget = self.refine_s if self.refine_s is not None else max(REFINE_FLOOR_S, searched - began)
-            if budget:
-                paths = refine(agents, paths, min(deadline, searched + budget))
+            with _without_cyclic_gc():
+                began = time.perf_counter()
+                deadline = began + self.time_limit_s
+                found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
+                if found is None:
+                    self._solution = None
+                    return self._record("pibt", self.pibt.plan(agents, window))
+                paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
+                searched = time.perf_counter()
+                budget = self.refine_s if self.refine_s is not None else max(REFINE_FLOOR_S, searched - began)
+                if budget:
+                    paths = refine(agents, paths, min(deadline, searched + budget))
             self._remember(agents, paths)
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)
