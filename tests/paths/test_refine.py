@@ -6,6 +6,7 @@ import pytest
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.paths import validate_paths
 from tsotan_dist.paths.lacam import LaCAMPlanner
+from tsotan_dist.paths.lowlevel import lower_bound
 from tsotan_dist.paths.refine import classic_cost, refine
 
 from .helpers import agent, ascii_graph, crowd_on, movingai_map
@@ -26,6 +27,23 @@ def test_a_robot_pushed_off_its_goal_stays_when_the_passer_can_go_around():
     assert validate_paths([home, passer], better) == []
     assert set(better[0]) == {(2, 0)}
     assert better[1][-1] == (4, 0) and classic_cost(passer, better[1])[0] == 6   # around "home": +2
+
+
+def test_a_robot_delayed_on_its_way_gets_its_shortest_path_and_the_one_in_its_way_is_replanned():
+    graph = ascii_graph("""
+.....
+.....
+""")
+    late = agent("late", graph, (0, 0), (4, 0))
+    crosser = agent("crosser", graph, (1, 1), (3, 1))
+    # Nobody is ever pushed off a goal, but both wait or go round: "late" waits for the crosser,
+    # which goes through row 0, right across late's shortest path.
+    paths = [[(0, 0)] * 4 + [(1, 0), (2, 0), (3, 0), (4, 0)], [(1, 1), (1, 0), (2, 0), (3, 0), (3, 1)]]
+    assert validate_paths([late, crosser], paths) == []
+    assert [classic_cost(a, p) for a, p in zip([late, crosser], paths)] == [(7, 7), (4, 4)]
+    better = refine([late, crosser], paths, time.perf_counter() + 5)
+    assert validate_paths([late, crosser], better) == []
+    assert [classic_cost(a, p)[0] for a, p in zip([late, crosser], better)] == [lower_bound(late), lower_bound(crosser)]
 
 
 def test_refining_a_dense_lacam_solution_keeps_it_valid_and_never_costlier():
