@@ -10,7 +10,10 @@ the space-time A* (`plan_single`), avoiding the exact trajectories of all others
 (`Reservations`, over the solution's whole length plus some slack). The change is
 kept only when every replanned robot reaches its last goal within that horizon and
 the neighbourhood's sum of costs went down, so the solution stays complete and
-collision-free and never gets worse.
+collision-free and never gets worse. A robot delayed on its way (arriving later
+than its shortest path alone, never pushed off) is relieved the same way with
+that shortest path in place of the kept prefix (MAPF-LNS's agent-based
+neighbourhood): displaced robots first, as their neighbourhoods are smaller.
 """
 
 from __future__ import annotations
