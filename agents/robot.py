@@ -12,7 +12,10 @@ when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
 * a queryable on ``agents/<id>/cost`` answering cost requests it is part of;
 * plans on ``agents/<id>/plan``; on each ``clock`` tick it moves to its planned
   cell for that timestep and reports ``agents/<id>/state``;
-* ``occupied`` broadcasts change its graph; ``control`` shutdown ends it.
+* ``occupied`` broadcasts change its graph; ``control`` shutdown ends it;
+* tasks accepted on ``tasks/events`` have their distance fields computed while
+  it is idle (`tsotan_dist.prefetch`; off with ``prefetch_fields=False``), so
+  the next cost gather finds them cached.
 
 Whatever the transport lets through, the robot only acts on what can be true
 (`RobotAgent`): messages of its own mission run (``instance``), a clock that
@@ -48,8 +51,10 @@ from tsotan_dist.cost_source import CostRequest
 from tsotan_dist.graphs import RobotGraph, RobotSpec
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
+from tsotan_dist.prefetch import FieldPrefetch
 from tsotan_dist.protocol import (COST_REPLY_VERSION, MAX_ROBOTS, MSGPACK, ClockTick, CostQuery, CostReply,
-                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown)
+                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown,
+                                  TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.liveliness import declare_presence
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session, open_guarded
@@ -81,6 +86,7 @@ class RobotAgent:
         self.instance = instance                # None: bound to the first run it hears from (see `ours`)
         self._jump: int | None = None           # a far-ahead tick waiting for the next one to confirm it
         self.answers = AnswerMemory()           # the last cost answer: what the next one may be a delta against
+        self.prefetch = FieldPrefetch(lambda: self.graph)   # announced tasks' fields, computed while idle
 
     def hello(self) -> RobotHello:
         return RobotHello.from_spec(self.spec, self.cell, self.instance)
@@ -192,6 +198,7 @@ class AgentConfig:
     connect: tuple[str, ...]
     options: SessionOptions = SessionOptions()
     instance: str | None = None        # the mission run to serve; None: the first one heard from
+    prefetch_fields: bool = True       # compute announced tasks' fields before the gather asks
 
     def __post_init__(self) -> None:
         MissionKeys(self.mission).alive(self.spec.id)   # validates both names as key chunks
@@ -232,6 +239,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
     if session is None:
         return 0
     bridge = AioBridge(session, loop)
+    prefetching: list[asyncio.Task] = []   # the one task computing announced fields, while it runs
     try:
         publish = dict(encoding=zenoh.Encoding(MSGPACK), congestion_control=zenoh.CongestionControl.BLOCK)
         state_out = session.declare_publisher(keys.agent_state(robot_id), **publish)
@@ -284,6 +292,20 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             if message is not None and robot.ours(message.instance):
                 robot.take_occupied(message)
 
+        async def prefetch() -> None:
+            # One search per turn of the loop: a tick, plan or cost request that arrives meanwhile
+            # waits for at most one search, never for the whole burst.
+            await asyncio.sleep(0)
+            while robot.prefetch.step():
+                await asyncio.sleep(0)
+
+        def on_task_event(sample: zenoh.Sample) -> None:
+            event = decoded(sample, TaskEvent)
+            if event is None or event.event != "accepted" or not robot.prefetch.heard(event.cell):
+                return
+            if not prefetching or prefetching[0].done():
+                prefetching[:] = [loop.create_task(prefetch())]
+
         def on_control(sample: zenoh.Sample) -> None:
             message = decoded(sample, Shutdown)
             if message is not None and not robot.ours(message.instance, bind=False):
@@ -298,6 +320,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         bridge.subscribe(keys.clock, on_tick)
         bridge.subscribe(keys.occupied, on_occupied)
         bridge.subscribe(keys.control, on_control)
+        if config.prefetch_fields:
+            bridge.subscribe(keys.tasks_events, on_task_event)
         # The token goes last: once the coordinator sees it, everything it may ask is already declared.
         token = declare_presence(session, keys, robot_id)
         hello_out.put(robot.hello().encode())
@@ -306,6 +330,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         token.undeclare()
     finally:
         bridge.close()
+        for task in prefetching:
+            task.cancel()
         close_session(session)
         for signum in signals:
             loop.remove_signal_handler(signum)

@@ -170,6 +170,7 @@ class TsotanParams:
     planner_time_limit_s: float = 1.0    # budget for one window of path finding
     deadlock_patience: int = 2           # windows without progress before a robot counts as deadlocked
     field_cache_mib: float = 512.0       # memory for cached distance fields per process (least recently used go)
+    prefetch_fields: bool = True         # agents compute announced tasks' fields before the gather asks
 
     def __post_init__(self) -> None:
         _check(self.method in METHODS, f"tsotan.method must be one of {', '.join(METHODS)}, got {self.method!r}")
@@ -186,6 +187,8 @@ class TsotanParams:
         _check(_integer(self.deadlock_patience) and self.deadlock_patience >= 1, "tsotan.deadlock_patience must be >= 1")
         _check(_number(self.field_cache_mib) and self.field_cache_mib > 0,
                f"tsotan.field_cache_mib must be > 0, got {self.field_cache_mib!r}")
+        _check(isinstance(self.prefetch_fields, bool),
+               f"tsotan.prefetch_fields must be true or false, got {self.prefetch_fields!r}")
 
 
 @dataclass(frozen=True)

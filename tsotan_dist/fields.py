@@ -183,6 +183,17 @@ class Topology:
                 found.append(field)
             return found
 
+    def prefetch(self, source: int) -> bool:
+        """Compute ``source``'s field ahead of need if it is not cached and fits the cache budget
+        without evicting anything (a guess must not push out a field in use); returns whether it
+        searched. The field is the one `fields` would compute: fields do not depend on timing."""
+        with _LOCK:
+            nbytes = self.width * self.height * self.dtype.itemsize
+            if source < 0 or source in self._fields or CACHE.bytes + nbytes > CACHE.budget_bytes:
+                return False
+            self.fields([source])
+            return True
+
     def neighbours(self, index: int) -> list[int]:
         """Cell indices one move from ``index``, ascending (row-major order)."""
         return sorted(index + offset for offset, allowed in self.steps if allowed[index])

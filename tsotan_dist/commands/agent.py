@@ -74,6 +74,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "log in to the hub as robot-<id>")
     parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
                         "default: the first run that sends this robot a plan or a tick")
+    parser.add_argument("--no-prefetch", action="store_true",
+                        help="do not compute the fields of tasks announced on tasks/events before the cost "
+                             "gather asks (default: compute them while idle)")
     parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     add_session_arguments(parser, connect_timeout_ms=2000)
 
@@ -107,7 +110,8 @@ def run(args: argparse.Namespace) -> int:
         if args.credentials:
             from ..transport.access import robot_user
             options = dataclasses.replace(options, credentials=args.credentials, user=robot_user(spec.id))
-        config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance)
+        config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
+                             prefetch_fields=not args.no_prefetch)
         return asyncio.run(run_agent(config))
     except ValueError as error:
         raise UserError(str(error)) from None

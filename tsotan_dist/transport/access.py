@@ -127,7 +127,8 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
     for robot_id in robot_ids:
         own = [keys.agent_state(robot_id), keys.agent_hello(robot_id)]
         served = [keys.agent_cost(robot_id), keys.agent_hello(robot_id)]
-        heard = [keys.clock, keys.control, keys.occupied, keys.agent_plan(robot_id)]
+        # Task events: an agent computes announced tasks' fields ahead (submitters hear them too).
+        heard = [keys.clock, keys.control, keys.occupied, keys.tasks_events, keys.agent_plan(robot_id)]
         name = robot_user(robot_id)
         role(name, [name], [
             _rule(f"{name}-writes", ["put"], own, ["ingress"]),
