@@ -298,6 +298,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             await asyncio.sleep(0)
             while robot.prefetch.step():
                 await asyncio.sleep(0)
+            log.debug("robot %s: %d fields of announced tasks computed ahead so far", robot_id,
+                      robot.prefetch.searched)
 
         def on_task_event(sample: zenoh.Sample) -> None:
             event = decoded(sample, TaskEvent)

@@ -58,7 +58,7 @@ def test_the_hub_admits_only_credentials_and_each_role_only_writes_its_keys(endp
                 open_session(client_config([endpoint], submitter)) as outsider:
             time.sleep(0.3)
             r0.put(keys.agent_state("r0"), b"own report")
-            for key in (keys.agent_state("r1"), keys.clock, keys.control, keys.agent_plan("r0")):
+            for key in (keys.agent_state("r1"), keys.clock, keys.control, keys.agent_plan("r0"), keys.tasks_events):
                 r0.put(key, b"forged by r0")
             for key in (keys.tasks_submit, keys.clock, keys.occupied, keys.agent_state("r0")):
                 outsider.put(key, b"forged by the submitter")
@@ -114,3 +114,23 @@ def test_a_viewer_hears_everything_and_its_tokens_but_writes_nothing(endpoint, k
     # (The viewer's own put reaches its own subscriber inside its session, never the hub.)
     assert set(heard) == {keys.agent_state("r1"), keys.clock} and set(alive) == {keys.alive("r1")}
     assert at_hub == [b"tick"]
+
+
+@pytest.mark.zenoh
+def test_a_robot_hears_task_events_and_the_keys_it_needs_but_no_other_robot_s_plan(endpoint, keys, secrets_file):
+    """Agents compute announced tasks' fields ahead (tsotan_dist.prefetch): robots read tasks/events."""
+    secured = SessionOptions(credentials=str(secrets_file))
+    heard = []
+    with open_session(hub_config([endpoint], secured)) as hub:
+        robot = SessionOptions(credentials=str(secrets_file), user=robot_user("r0"))
+        with open_session(client_config([endpoint], robot)) as r0:
+            for key in (keys.tasks_events, keys.occupied, keys.agent_plan("r1")):
+                r0.declare_subscriber(key, lambda s: heard.append(str(s.key_expr)))
+            time.sleep(0.3)
+            for key in (keys.agent_plan("r1"), keys.tasks_events, keys.occupied):
+                hub.put(key, b"from the coordinator")
+            deadline = time.monotonic() + 5
+            while len(heard) < 2 and time.monotonic() < deadline:
+                time.sleep(0.02)
+            time.sleep(0.3)
+    assert sorted(heard) == sorted([keys.tasks_events, keys.occupied])

@@ -10,7 +10,7 @@ import zenoh
 from agents.robot import MAX_CLOCK_JUMP, MAX_ROUNDS_PER_TICK, ROUND_SLACK_TICKS, RobotAgent
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
 from tsotan_dist.graphs import RobotGraph, RobotSpec
-from tsotan_dist.protocol import JSON, MSGPACK, OccupiedCells, Plan, RobotHello, RobotState, Shutdown
+from tsotan_dist.protocol import JSON, MSGPACK, OccupiedCells, Plan, RobotHello, RobotState, Shutdown, TaskEvent
 from tsotan_dist.transport.liveliness import Presence
 from tsotan_dist.transport.mission_bus import CoordinatorBus
 from tsotan_dist.transport.sessions import hub_config, open_session
@@ -242,3 +242,31 @@ def test_agent_command_hands_over_the_whole_spec_and_exactly_one_map_source():
     assert "--generator office --width 20 --height 30 --density 0.2 --map-seed 0" in " ".join(generated)
     with pytest.raises(ValueError):
         agent_command("m", spec, ["tcp/h:1"])
+
+
+@pytest.mark.zenoh
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("prefetch", [True, False])
+def test_an_agent_computes_announced_tasks_fields_ahead_and_keeps_following_ticks(hub, keys, spawn_agent, prefetch):
+    bus = CoordinatorBus(hub, keys, instance="run-a")
+    presence = Presence(hub, keys)
+    process = spawn_agent(RobotSpec("r0", (0, 0)), "--log-level", "debug", *([] if prefetch else ["--no-prefetch"]))
+    assert presence.wait_for(["r0"], 15)
+    bus.tick(1)
+    assert bus.wait_states(1, ["r0"], 5)["r0"].t == 1
+    # Junk and events that are not acceptances are dropped; two acceptances on one cell search once.
+    hub.put(keys.tasks_events, b"\x81\xa3foo\x01", encoding=zenoh.Encoding(MSGPACK))
+    for event in (TaskEvent("accepted", "a", (3, 0), 1), TaskEvent("accepted", "b", (3, 0), 1),
+                  TaskEvent("accepted", "c", (0, 2), 1), TaskEvent("completed", "d", (1, 1), 1, robot="r0")):
+        bus.publish_event(event)
+    time.sleep(0.5)
+    bus.tick(2)
+    assert bus.wait_states(2, ["r0"], 5)["r0"].t == 2
+    bus.shutdown("test over")
+    assert process.wait(5) == 0
+    log = process.stderr.read()
+    computed = [line for line in log.splitlines() if "announced tasks computed ahead" in line]
+    if prefetch:
+        assert computed and computed[-1].split("robot r0: ")[1].startswith("2 fields"), log[-2000:]
+    else:
+        assert computed == []
