@@ -49,6 +49,7 @@ def test_explicit_lists_are_read():
     ({"tsotan": {"method": "magic"}}, "tsotan.method"),
     ({"tsotan": {"field_cache_mib": 0}}, "tsotan.field_cache_mib"),
     ({"tsotan": {"field_cache_mib": "big"}}, "tsotan.field_cache_mib"),
+    ({"tsotan": {"prefetch_fields": "yes"}}, "tsotan.prefetch_fields"),
     ({"tsotan": {"execution_horizon": 11, "planning_window": 10}}, "planning_window"),
     ({"tasks": {"list": [{"cell": [1]}]}}, "cell"),
     ({"robots": {"list": [{"id": "a"}, {"id": "a"}]}}, "duplicate"),
