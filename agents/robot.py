@@ -67,6 +67,7 @@ MAX_CLOCK_JUMP = 10          # ticks the clock may skip at once without being co
 # resume), and a fleet has at most MAX_ROBOTS robots: rounds cannot grow faster than this.
 MAX_ROUNDS_PER_TICK = MAX_ROBOTS
 ROUND_SLACK_TICKS = 4
+PREFETCH_DELAY_S = 0.01     # from an announcement to the first field computed ahead (see run_agent)
 
 
 class RobotAgent:
@@ -293,9 +294,10 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 robot.take_occupied(message)
 
         async def prefetch() -> None:
-            # One search per turn of the loop: a tick, plan or cost request that arrives meanwhile
-            # waits for at most one search, never for the whole burst.
-            await asyncio.sleep(0)
+            # The coordinator publishes a tick right after the events of the step before: let it be
+            # handled first. Then one search per turn of the loop: a tick, plan or cost request that
+            # arrives meanwhile waits for at most one search, never for the whole burst.
+            await asyncio.sleep(PREFETCH_DELAY_S)
             while robot.prefetch.step():
                 await asyncio.sleep(0)
             log.debug("robot %s: %d fields of announced tasks computed ahead so far", robot_id,
