@@ -67,7 +67,9 @@ MAX_CLOCK_JUMP = 10          # ticks the clock may skip at once without being co
 # resume), and a fleet has at most MAX_ROBOTS robots: rounds cannot grow faster than this.
 MAX_ROUNDS_PER_TICK = MAX_ROBOTS
 ROUND_SLACK_TICKS = 4
-PREFETCH_DELAY_S = 0.01     # from an announcement to the first field computed ahead (see run_agent)
+# A field is computed ahead only once no tick, plan or cost request came for this long: on a lockstep
+# clock (tick_s = 0) the fleet is never idle, and searching between ticks only delays the next ones.
+PREFETCH_QUIET_S = 0.05
 
 
 class RobotAgent:
@@ -241,12 +243,14 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         return 0
     bridge = AioBridge(session, loop)
     prefetching: list[asyncio.Task] = []   # the one task computing announced fields, while it runs
+    last_busy = [loop.time()]              # when the last tick, plan or cost request was handled
     try:
         publish = dict(encoding=zenoh.Encoding(MSGPACK), congestion_control=zenoh.CongestionControl.BLOCK)
         state_out = session.declare_publisher(keys.agent_state(robot_id), **publish)
         hello_out = session.declare_publisher(keys.agent_hello(robot_id), **publish)
 
         def on_cost(query: zenoh.Query) -> None:
+            last_busy[0] = loop.time()
             try:
                 payload = query.payload.to_bytes() if query.payload is not None else b""
                 query_message = CostQuery.decode_for(payload, robot_id)
@@ -278,11 +282,13 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 return None
 
         def on_plan(sample: zenoh.Sample) -> None:
+            last_busy[0] = loop.time()
             plan = decoded(sample, Plan)
             if plan is not None and robot.ours(plan.instance):
                 robot.take_plan(plan)
 
         def on_tick(sample: zenoh.Sample) -> None:
+            last_busy[0] = loop.time()
             tick = decoded(sample, ClockTick)
             state = robot.step(tick.t) if tick is not None and robot.ours(tick.instance) else None
             if state is not None:
@@ -294,11 +300,14 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 robot.take_occupied(message)
 
         async def prefetch() -> None:
-            # The coordinator publishes a tick right after the events of the step before: let it be
-            # handled first. Then one search per turn of the loop: a tick, plan or cost request that
-            # arrives meanwhile waits for at most one search, never for the whole burst.
-            await asyncio.sleep(PREFETCH_DELAY_S)
-            while robot.prefetch.step():
+            # One search at a time, each once the robot has been quiet for PREFETCH_QUIET_S: a tick,
+            # plan or cost request that arrives meanwhile waits for at most one search.
+            while robot.prefetch.pending:
+                wait = last_busy[0] + PREFETCH_QUIET_S - loop.time()
+                if wait > 0:
+                    await asyncio.sleep(wait)
+                    continue
+                robot.prefetch.step()
                 await asyncio.sleep(0)
             log.debug("robot %s: %d fields of announced tasks computed ahead so far", robot_id,
                       robot.prefetch.searched)
