@@ -2,7 +2,7 @@ from pathlib import Path
 
 import pytest
 
-from tsotan_dist.config import ConfigError, load_config, spec_from_dict
+from tsotan_dist.config import ConfigError, TsotanParams, load_config, spec_from_dict
 
 CONFIGS = sorted((Path(__file__).parent.parent / "configs").glob("*.toml"))
 
@@ -50,6 +50,7 @@ def test_explicit_lists_are_read():
     ({"tsotan": {"field_cache_mib": 0}}, "tsotan.field_cache_mib"),
     ({"tsotan": {"field_cache_mib": "big"}}, "tsotan.field_cache_mib"),
     ({"tsotan": {"prefetch_fields": "yes"}}, "tsotan.prefetch_fields"),
+    ({"tsotan": {"prefetch_fields": 1}}, "tsotan.prefetch_fields"),
     ({"tsotan": {"execution_horizon": 11, "planning_window": 10}}, "planning_window"),
     ({"tasks": {"list": [{"cell": [1]}]}}, "cell"),
     ({"robots": {"list": [{"id": "a"}, {"id": "a"}]}}, "duplicate"),
@@ -73,3 +74,9 @@ def test_invalid_toml_is_one_clear_error(tmp_path):
     path.write_text("[map\n")
     with pytest.raises(ConfigError, match="invalid TOML"):
         load_config(path)
+
+
+@pytest.mark.parametrize("setting, tick_s, expected", [
+    ("auto", 0.0, False), ("auto", 0.2, True), (True, 0.0, True), (False, 0.5, False)])
+def test_agents_prefetch_fields_by_default_only_on_a_wall_clock(setting, tick_s, expected):
+    assert TsotanParams(prefetch_fields=setting).prefetches(tick_s) is expected

@@ -170,7 +170,10 @@ class TsotanParams:
     planner_time_limit_s: float = 1.0    # budget for one window of path finding
     deadlock_patience: int = 2           # windows without progress before a robot counts as deadlocked
     field_cache_mib: float = 512.0       # memory for cached distance fields per process (least recently used go)
-    prefetch_fields: bool = True         # agents compute announced tasks' fields before the gather asks
+    # Agents compute announced tasks' fields before the gather asks. "auto": only when launched with
+    # mission.tick_s > 0: a lockstep fleet (tick_s = 0) is never idle, and there the searches ahead only
+    # compete with the coordinator (launch-50 window gathers 205-236 -> 302-307 ms, measured).
+    prefetch_fields: bool | str = "auto"
 
     def __post_init__(self) -> None:
         _check(self.method in METHODS, f"tsotan.method must be one of {', '.join(METHODS)}, got {self.method!r}")
@@ -187,8 +190,12 @@ class TsotanParams:
         _check(_integer(self.deadlock_patience) and self.deadlock_patience >= 1, "tsotan.deadlock_patience must be >= 1")
         _check(_number(self.field_cache_mib) and self.field_cache_mib > 0,
                f"tsotan.field_cache_mib must be > 0, got {self.field_cache_mib!r}")
-        _check(isinstance(self.prefetch_fields, bool),
-               f"tsotan.prefetch_fields must be true or false, got {self.prefetch_fields!r}")
+        _check(isinstance(self.prefetch_fields, bool) or self.prefetch_fields == "auto",
+               f"tsotan.prefetch_fields must be true, false or \"auto\", got {self.prefetch_fields!r}")
+
+    def prefetches(self, tick_s: float) -> bool:
+        """Whether launched agents compute announced tasks' fields ahead, on a clock of ``tick_s``."""
+        return tick_s > 0 if self.prefetch_fields == "auto" else self.prefetch_fields
 
 
 @dataclass(frozen=True)

@@ -316,7 +316,7 @@ def run(args: argparse.Namespace) -> int:
     map_source = agent_map_source(spec)
     secrets_path = None
     agent_extra = ["--lease-ms", str(args.lease_ms)]
-    if not setup.params.prefetch_fields:
+    if not setup.params.prefetches(setup.mission.tick_s):
         agent_extra.append("--no-prefetch")
     if args.insecure:
         print(f"tsotan launch: warning: --insecure: the hub on {listen[0]} is open, anyone who reaches it can "
