@@ -525,10 +525,11 @@ class TsotanPolicy:
             self.omega = max(self.omega, reach_bound(problem))
         position = {task_id: k + 1 for k, task_id in enumerate(tasks)}
         solving = self.clock()
-        adopted, weighed = self._weigh_background(t, problem, position, answered, missing)
+        in_force = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+        adopted, weighed = self._weigh_background(t, problem, position, answered, missing, in_force)
         if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
             return None
-        previous = adopted[0] if adopted else [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+        previous = adopted[0] if adopted else in_force
         result, decision, reason = self._decide(problem, previous, initial, missing)
         if adopted:
             # The background answer is the plan in force now; the window still decides from it (γ test).
@@ -681,14 +682,15 @@ class TsotanPolicy:
             self.background_limit_s)
 
     def _weigh_background(self, t: int, problem: AssignmentProblem, position: dict[str, int],
-                          answered: list[Robot], missing: list[str]
+                          answered: list[Robot], missing: list[str], in_force: list[tuple[int, ...]]
                           ) -> tuple[tuple[tuple[tuple[int, ...], ...], str] | None, dict | None]:
         """The background answer handed in, if any: when the state it was solved for still holds
         (see `_background_changed`), its bound raises Ω (`late_bound`, proved in the module
         docstring) and its routes — tasks done since dropped, tasks added since joined by partial
         reassignment, costed on this round's matrices — replace the plan in force (with the same
-        tasks joined the same way) if their makespan is lower. Returns those routes (every task on
-        one) and why, or None, and what was weighed (for the decision's `bounds` entry)."""
+        tasks joined the same way) if their makespan is lower; ``in_force`` is that plan as task
+        positions. Returns those routes (every task on one) and why, or None, and what was weighed
+        (for the decision's `bounds` entry)."""
         if self.background_answer is None:
             return None, None
         job, answer = self.background_answer
@@ -701,10 +703,9 @@ class TsotanPolicy:
             routes = job.routes_by_robot(answer)
             theirs = [tuple(position[task_id] for task_id in routes[robot.id] if task_id in position)
                       for robot in answered]
-            ours = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
             budget, mu = self.params.solve_time_limit_s, self.params.mu
             theirs_result = partial_assign(problem, theirs, mu=mu, time_limit_s=budget)
-            ours_result = partial_assign(problem, ours, mu=mu, time_limit_s=budget)
+            ours_result = partial_assign(problem, in_force, mu=mu, time_limit_s=budget)
             weighed.update(makespan=round(float(theirs_result.makespan), 6),
                            in_force=round(float(ours_result.makespan), 6), omega_now=round(float(self.omega), 6))
             if theirs_result.makespan < ours_result.makespan - 1e-9:
