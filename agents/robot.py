@@ -9,7 +9,9 @@ when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
 * a liveliness token ``alive/<id>`` while its session is up;
 * a hello on ``agents/<id>/hello`` at start, and as a queryable for a
   coordinator that (re)starts later;
-* a queryable on ``agents/<id>/cost`` answering cost requests it is part of;
+* a queryable on ``agents/<id>/cost`` answering cost requests it is part of
+  (the fields of new tasks that answer did without are computed right after
+  the reply, `RobotAgent.settle`);
 * plans on ``agents/<id>/plan``; on each ``clock`` tick it moves to its planned
   cell for that timestep and reports ``agents/<id>/state``;
 * ``occupied`` broadcasts change its graph; ``control`` shutdown ends it;
@@ -148,6 +150,11 @@ class RobotAgent:
             return CostReply(self.spec.id, request.round, delta=answer, compact=True)
         return CostReply(self.spec.id, request.round, answer, compact=layout >= 2)
 
+    def settle(self) -> None:
+        """Compute the fields the last answer did without (`AnswerMemory.settle`): once its reply is out,
+        off the gather's critical path, before the next answer needs them."""
+        self.answers.settle(self.graph)
+
     def take_plan(self, plan: Plan) -> bool:
         """Adopt ``plan`` unless it is older than the current one (plans may be re-sent) or its round is
         further ahead than the clock allows (one forged round far ahead would lock out every real plan)."""
@@ -268,6 +275,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 return
             if reply is not None:
                 query.reply(keys.agent_cost(robot_id), reply.encode(), encoding=zenoh.Encoding(MSGPACK))
+                loop.call_soon(robot.settle)   # after the bridge has finalized the query
 
         def on_hello_query(query: zenoh.Query) -> None:
             query.reply(keys.agent_hello(robot_id), robot.hello().encode(), encoding=zenoh.Encoding(MSGPACK))

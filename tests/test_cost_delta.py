@@ -9,6 +9,7 @@ from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.cost_delta import AnswerMemory, CostDelta, HeldMatrices, kept_sources
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
+from tsotan_dist.fields import Topology
 from tsotan_dist.graphs import RobotGraph
 from tsotan_dist.maps import GridMap
 from tsotan_dist.protocol import CostReply
@@ -70,24 +71,62 @@ def test_rebuilt_deltas_equal_whole_matrices_and_the_previous_implementation(cas
         assert np.array_equal(matrix, expected)
 
 
+@settings(max_examples=120, deadline=None)
+@given(missions(), st.data())
+def test_deltas_with_fields_owed_equal_the_previous_implementation(case, data):
+    """Nothing else in the process caches the tasks' fields here, so fresh tasks take the stopping
+    searches (several at once, on blocked cells, twice on one cell); owed fields are settled or not."""
+    grid, connectivity, speed, terrain, occupied, start, tasks = case
+    cells = [(x, y) for y in range(grid.height) for x in range(grid.width)]
+    agent_graph = RobotGraph(grid, connectivity, speed, terrain)
+    memory, held = AnswerMemory(), HeldMatrices()
+    rounds = [(tuple(tasks), RouteStart(start), tuple(occupied))] + _rounds(data.draw, cells, tasks, occupied)
+    for number, (round_tasks, route_start, round_occupied) in enumerate(rounds, start=1):
+        request = CostRequest(number, round_tasks, {"r0": route_start}, round_occupied)
+        reply = _over_the_wire("r0", number, memory.answer(agent_graph, request, "r0", held.bases(request).get("r0")))
+        matrix = reply.matrix if reply.delta is None else held.resolve("r0", reply.delta)
+        held.keep("r0", number, matrix)
+        if data.draw(st.booleans()):
+            memory.settle(agent_graph)
+        blocked = frozenset(c for c in round_occupied if c != route_start.standing)
+        expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell,
+                                            list(round_tasks))
+        if route_start.modified:
+            expected[0, 1:] += route_start.remaining_cost
+        assert np.array_equal(matrix, expected)
+
+
 def _grid(width=12, height=8):
     return GridMap.from_ascii("\n".join(["." * width] * height))
 
 
-def test_one_new_task_among_many_sends_three_lines_and_costs_one_search(monkeypatch):
+def test_one_new_task_among_many_sends_three_lines_and_costs_one_stopping_search(monkeypatch):
     graph = RobotGraph(_grid())
     tasks = tuple((x, y) for x in range(0, 12, 2) for y in range(0, 8, 2))   # 24 tasks
     memory = AnswerMemory()
     first = memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((1, 1))}), "r0")
     assert isinstance(first, np.ndarray)
     searched = count_searches(monkeypatch)
+    stopping = []
+    search_one = Topology._search_one
+    monkeypatch.setattr(Topology, "_search_one", lambda self, source, stop_at=None: stopping.append(
+        (source, None if stop_at is None else stop_at.tolist())) or search_one(self, source, stop_at))
     later = (*reversed(tasks[1:]), (11, 7))
-    delta = memory.answer(graph, CostRequest(2, later, {"r0": RouteStart((3, 1))}), "r0", base=1)
+    request = CostRequest(2, later, {"r0": RouteStart((3, 1))})
+    delta = memory.answer(graph, request, "r0", base=1)
     assert isinstance(delta, CostDelta) and delta.base == 1
     assert delta.rows.shape == (2, 25) and delta.cols.shape == (23, 1)
-    assert searched == [7 * 12 + 11]
-    assert np.array_equal(delta.apply(first), robot_matrix(RobotGraph(_grid()), CostRequest(
-        2, later, {"r0": RouteStart((3, 1))}), "r0"))
+    # The new task's entries to the old ones are their fields read at its cell; only its distance
+    # to the route start is searched, from the start, stopping once the new task's cell is reached.
+    assert searched == [] and stopping == [(1 * 12 + 3, [7 * 12 + 11])]
+    assert memory.owed == [7 * 12 + 11]
+    # Settling computes the owed field whole, once; the next round searches nothing.
+    assert memory.settle(graph) == 1 and searched == [7 * 12 + 11]
+    assert memory.settle(graph) == 0
+    again = CostRequest(3, later[::-1], {"r0": RouteStart((4, 1))})
+    memory.answer(graph, again, "r0", base=2)
+    assert searched == [7 * 12 + 11] and memory.owed == []
+    assert np.array_equal(delta.apply(first), robot_matrix(RobotGraph(_grid()), request, "r0"))
 
 
 def test_a_whole_matrix_when_the_base_is_not_the_last_answer_or_the_occupied_cells_changed():

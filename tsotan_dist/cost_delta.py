@@ -125,26 +125,55 @@ def kept_sources(base_tasks: Sequence[Coord], tasks: Sequence[Coord]) -> np.ndar
     return np.array([free[cell].popleft() if free.get(cell) else -1 for cell in tasks], dtype=np.int64)
 
 
+# Fresh tasks whose fields a delta answers through searches that stop at the few cells it needs
+# (`Topology.distances`); more than this and the whole fields are searched at once, as before.
+MAX_TARGETED = 4
+
+
 def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], source: np.ndarray,
-              base: int) -> CostDelta:
+              base: int) -> tuple[CostDelta, list[int]]:
     """The entries of ``robot_matrix`` that a delta against a matrix with task indices ``source``
-    carries, computed on ``graph`` (occupied cells already applied) without the rest.
+    carries, computed on ``graph`` (occupied cells already applied) without the rest; and the fresh
+    task cells (flat indices) whose fields it did not compute.
 
     Row 0 reads every task's field at the route start, as `complete_matrix` does;
     a fresh task's row and column are its own field read at the task cells (the
-    graph is undirected, so that is the entry either way)."""
+    graph is undirected, so that is the entry either way). A fresh task whose
+    field is not cached does not need it: its entries to every task with a
+    field are those fields read at its cell, and the few left (to the route
+    start, between such tasks) come from searches that stop once they reach
+    them, a fraction of a whole field's search. Its field is owed: the robot's
+    next answer reads it at its new start, so the caller computes it once the
+    reply is out (`AnswerMemory.settle`).
+    """
     topology = graph.topology
     here = topology.flat(start.cell)
     if here < 0:
         raise outside_map_error(graph, start.cell)
-    index = np.array([topology.flat(c) for c in tasks], dtype=np.int64)
-    fields = topology.fields(index.tolist())
-    side = len(tasks) + 1
+    index = topology.flat_cells(tasks)
     fresh = np.flatnonzero(source < 0)
     kept = np.flatnonzero(source >= 0)
+    owed = topology.uncached(index[fresh].tolist())
+    if len(owed) > MAX_TARGETED:
+        owed = []
+    owed_at = {cell: i for i, cell in enumerate(owed)}
+    known = [int(c) for c in index if int(c) not in owed_at]
+    field_of = dict(zip(known, topology.fields(known)))
+    unreachable = topology.unreachable
+    # pair[i]: from owed cell i to the route start and every owed cell (one stopping search each).
+    pair = np.full((len(owed), len(owed) + 1), unreachable, dtype=topology.dtype)
+    if owed:
+        pair[:, 0] = topology.distances(here, owed)
+        for i, cell in enumerate(owed):
+            pair[i, 1 + i] = 0 if topology.traversable(cell) else unreachable
+            if i + 1 < len(owed):
+                pair[i, 2 + i:] = topology.distances(cell, owed[i + 1:])
+                pair[i + 1:, 1 + i] = pair[i, 2 + i:]
+    side = len(tasks) + 1
     rows = np.zeros((fresh.size + 1, side))
-    first = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
-    rows[0, 1:] = to_travel_time(first, topology.unreachable, graph.speed)
+    first = np.fromiter((pair[owed_at[c], 0] if c in owed_at else field_of[c][here] for c in index.tolist()),
+                        dtype=topology.dtype, count=len(tasks))
+    rows[0, 1:] = to_travel_time(first, unreachable, graph.speed)
     if not graph.is_traversable(start.cell):
         rows[0, 1:] = np.inf
     if start.modified:
@@ -153,12 +182,18 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     at = np.where(inside, index, 0)
     cols = np.empty((kept.size, fresh.size))
     for r, k in enumerate(fresh, start=1):
-        read = to_travel_time(np.where(inside, fields[k][at], topology.unreachable), topology.unreachable,
-                              graph.speed)
+        cell = int(index[k])
+        if cell in owed_at:
+            i = owed_at[cell]
+            moves = np.fromiter((pair[i, 1 + owed_at[c]] if c in owed_at else field_of[c][cell]
+                                 for c in index.tolist()), dtype=topology.dtype, count=len(tasks))
+        else:
+            moves = field_of[cell][at]
+        read = to_travel_time(np.where(inside, moves, unreachable), unreachable, graph.speed)
         read[k] = 0.0   # the diagonal
         rows[r, 1:] = read
         cols[:, r - 1] = read[kept]
-    return CostDelta(base, source, rows, cols)
+    return CostDelta(base, source, rows, cols), owed
 
 
 class AnswerMemory:
@@ -166,6 +201,7 @@ class AnswerMemory:
 
     def __init__(self) -> None:
         self.last: tuple[int, tuple[Coord, ...], frozenset[Coord]] | None = None
+        self.owed: list[int] = []   # task cells whose fields the last delta did without (`delta_for`)
 
     def answer(self, graph: RobotGraph, request: CostRequest, robot_id: str,
                base: int | None = None) -> np.ndarray | CostDelta:
@@ -178,8 +214,18 @@ class AnswerMemory:
         if base is not None and last is not None and last[0] == base and last[2] == occupied:
             source = kept_sources(last[1], request.tasks)
             if 2 * (int((source < 0).sum()) + 1) <= len(request.tasks):
-                return delta_for(graph, start, request.tasks, source, base)
+                delta, self.owed = delta_for(graph, start, request.tasks, source, base)
+                return delta
         return robot_matrix(graph, request, robot_id)
+
+    def settle(self, graph: RobotGraph) -> int:
+        """Compute the fields the last delta did without, on ``graph`` as it is now (the next answer
+        reads them at the robot's new start); returns how many. Call it once the reply is out."""
+        owed, self.owed = self.owed, []
+        topology = graph.topology
+        missing = topology.uncached(owed)
+        topology.fields(missing)
+        return len(missing)
 
 
 class HeldMatrices:

@@ -158,6 +158,13 @@ class Topology:
             return y * self.width + x
         return -1
 
+    def flat_cells(self, cells: Sequence[Coord]) -> np.ndarray:
+        """`flat` of every cell at once (int64, -1 off the map)."""
+        xy = np.array(cells, dtype=np.int64).reshape(len(cells), 2)
+        x, y = xy[:, 0], xy[:, 1]
+        inside = (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
+        return np.where(inside, y * self.width + x, -1)
+
     def traversable(self, index: int) -> bool:
         return index >= 0 and bool(self.mask.flat[index])
 
@@ -183,6 +190,25 @@ class Topology:
                 found.append(field)
             return found
 
+    def uncached(self, sources: Sequence[int]) -> list[int]:
+        """The distinct map cells among ``sources`` whose fields are not cached (off-map ones never are
+        searched for real: their field is all unreachable)."""
+        with _LOCK:
+            return [s for s in dict.fromkeys(sources) if s >= 0 and s not in self._fields]
+
+    def distances(self, source: int, targets: Sequence[int]) -> np.ndarray:
+        """Move counts from ``source`` to each cell of ``targets`` (flat indices, -1 off the map): the
+        entries ``fields([source])[0]`` holds there, from a search that stops once every target is
+        reached and keeps no field (a cached field is read instead)."""
+        targets = np.asarray(targets, dtype=np.int64)
+        inside = targets >= 0
+        at = np.where(inside, targets, 0)
+        with _LOCK:
+            field = self._fields.get(source)
+            if field is None:
+                field = self._search_one(source, stop_at=at[inside])
+        return np.where(inside, field[at], self.unreachable).astype(self.dtype)
+
     def prefetch(self, source: int) -> bool:
         """Compute ``source``'s field ahead of need if it is not cached and fits the cache budget
         without evicting anything (a guess must not push out a field in use); returns whether it
@@ -204,7 +230,7 @@ class Topology:
             return [self._search_one(sources[0])]
         return self._search_batch(sources)
 
-    def _search_one(self, source: int) -> np.ndarray:
+    def _search_one(self, source: int, stop_at: np.ndarray | None = None) -> np.ndarray:
         """Breadth-first move counts from one source, through a table of every cell's neighbours.
 
         A single source is what a new task costs (an agent's every round): with
@@ -212,7 +238,8 @@ class Topology:
         number of moves, faster than `_search_batch` for one source and slower
         for batches (docs/fleet.md). A cell reached from two frontier cells is
         kept once: each candidate stamps its position and only the last
-        stamp's owner stays.
+        stamp's owner stays. With ``stop_at`` (cell indices) the search ends
+        once all of them are reached: their entries are final, the others not.
         """
         size = self.width * self.height
         table, stamp, positions = self._neighbour_table()
@@ -220,8 +247,14 @@ class Topology:
         dist[size] = 0   # the table's "no move" entry: never taken as unreached
         frontier = np.array([source] if self.traversable(source) else [], dtype=np.intp)
         dist[frontier] = 0
+        pending = None if stop_at is None else [int(t) for t in stop_at]
         level = 0
         while frontier.size:
+            if pending is not None:
+                while pending and dist[pending[-1]] != self.unreachable:
+                    pending.pop()
+                if not pending:
+                    break
             level += 1
             reached = table[frontier].ravel()
             reached = reached[dist[reached] == self.unreachable]
