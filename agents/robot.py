@@ -9,15 +9,15 @@ when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
 * a liveliness token ``alive/<id>`` while its session is up;
 * a hello on ``agents/<id>/hello`` at start, and as a queryable for a
   coordinator that (re)starts later;
-* a queryable on ``agents/<id>/cost`` answering cost requests it is part of
-  (the fields of new tasks that answer did without are computed right after
-  the reply, `RobotAgent.settle`);
+* a queryable on ``agents/<id>/cost`` answering cost requests it is part of;
 * plans on ``agents/<id>/plan``; on each ``clock`` tick it moves to its planned
   cell for that timestep and reports ``agents/<id>/state``;
 * ``occupied`` broadcasts change its graph; ``control`` shutdown ends it;
 * tasks accepted on ``tasks/events`` have their distance fields computed while
   it is idle (`tsotan_dist.prefetch`; off with ``prefetch_fields=False``), so
-  the next cost gather finds them cached.
+  the next cost gather finds them cached; so do new tasks a cost answer met
+  uncached: it answers them without their fields (`cost_delta.delta_for`) and
+  leaves those to the idle time after the gather.
 
 Whatever the transport lets through, the robot only acts on what can be true
 (`RobotAgent`): messages of its own mission run (``instance``), a clock that
@@ -77,7 +77,8 @@ PREFETCH_QUIET_S = 0.05
 class RobotAgent:
     """A robot's own view: its graph, its cell, its plan, the occupied cells it was told about."""
 
-    def __init__(self, spec: RobotSpec, grid: GridMap, instance: str | None = None) -> None:
+    def __init__(self, spec: RobotSpec, grid: GridMap, instance: str | None = None,
+                 fields_when_idle: bool = False) -> None:
         self.spec = spec
         self.graph = RobotGraph.for_robot(grid, spec)
         if not self.graph.is_traversable(spec.start):
@@ -90,8 +91,10 @@ class RobotAgent:
         self.occupied: frozenset[Coord] = frozenset()
         self.instance = instance                # None: bound to the first run it hears from (see `ours`)
         self._jump: int | None = None           # a far-ahead tick waiting for the next one to confirm it
-        self.answers = AnswerMemory()           # the last cost answer: what the next one may be a delta against
-        self.prefetch = FieldPrefetch(lambda: self.graph)   # announced tasks' fields, computed while idle
+        # The last cost answer: what the next one may be a delta against. With fields_when_idle, new
+        # tasks' fields are left to `prefetch` (computed while idle) rather than searched in the answer.
+        self.answers = AnswerMemory(defer_fields=fields_when_idle)
+        self.prefetch = FieldPrefetch(lambda: self.graph)   # announced and owed fields, computed while idle
 
     def hello(self) -> RobotHello:
         return RobotHello.from_spec(self.spec, self.cell, self.instance)
@@ -146,14 +149,11 @@ class RobotAgent:
             request = dataclasses.replace(request, occupied=tuple(set(request.occupied) | self.occupied))
         layout = min(reply_version, COST_REPLY_VERSION)
         answer = self.answers.answer(self.graph, request, self.spec.id, base if layout >= 2 else None)
+        for cell in self.answers.owed:
+            self.prefetch.owe(cell)
         if isinstance(answer, CostDelta):
             return CostReply(self.spec.id, request.round, delta=answer, compact=True)
         return CostReply(self.spec.id, request.round, answer, compact=layout >= 2)
-
-    def settle(self) -> None:
-        """Compute the fields the last answer did without (`AnswerMemory.settle`): once its reply is out,
-        off the gather's critical path, before the next answer needs them."""
-        self.answers.settle(self.graph)
 
     def take_plan(self, plan: Plan) -> bool:
         """Adopt ``plan`` unless it is older than the current one (plans may be re-sent) or its round is
@@ -235,7 +235,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
     """Run one robot until shutdown, SIGTERM/SIGINT, or ``stop`` is set; returns the exit code."""
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
-    robot = RobotAgent(config.spec, config.grid, config.instance)
+    robot = RobotAgent(config.spec, config.grid, config.instance, fields_when_idle=config.prefetch_fields)
     keys = MissionKeys(config.mission)
     robot_id = config.spec.id
     signals = []
@@ -275,7 +275,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 return
             if reply is not None:
                 query.reply(keys.agent_cost(robot_id), reply.encode(), encoding=zenoh.Encoding(MSGPACK))
-                loop.call_soon(robot.settle)   # after the bridge has finalized the query
+            if robot.prefetch.pending:
+                compute_when_idle()
 
         def on_hello_query(query: zenoh.Query) -> None:
             query.reply(keys.agent_hello(robot_id), robot.hello().encode(), encoding=zenoh.Encoding(MSGPACK))
@@ -317,15 +318,17 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                     continue
                 robot.prefetch.step()
                 await asyncio.sleep(0)
-            log.debug("robot %s: %d fields of announced tasks computed ahead so far", robot_id,
-                      robot.prefetch.searched)
+            log.debug("robot %s: %d fields computed while idle so far (announced tasks, and new tasks a cost "
+                      "answer did without)", robot_id, robot.prefetch.searched)
+
+        def compute_when_idle() -> None:
+            if not prefetching or prefetching[0].done():
+                prefetching[:] = [loop.create_task(prefetch())]
 
         def on_task_event(sample: zenoh.Sample) -> None:
             event = decoded(sample, TaskEvent)
-            if event is None or event.event != "accepted" or not robot.prefetch.heard(event.cell):
-                return
-            if not prefetching or prefetching[0].done():
-                prefetching[:] = [loop.create_task(prefetch())]
+            if event is not None and event.event == "accepted" and robot.prefetch.heard(event.cell):
+                compute_when_idle()
 
         def on_control(sample: zenoh.Sample) -> None:
             message = decoded(sample, Shutdown)

@@ -75,19 +75,19 @@ def test_rebuilt_deltas_equal_whole_matrices_and_the_previous_implementation(cas
 @given(missions(), st.data())
 def test_deltas_with_fields_owed_equal_the_previous_implementation(case, data):
     """Nothing else in the process caches the tasks' fields here, so fresh tasks take the stopping
-    searches (several at once, on blocked cells, twice on one cell); owed fields are settled or not."""
+    searches (several at once, on blocked cells, twice on one cell); owed fields computed or not."""
     grid, connectivity, speed, terrain, occupied, start, tasks = case
     cells = [(x, y) for y in range(grid.height) for x in range(grid.width)]
     agent_graph = RobotGraph(grid, connectivity, speed, terrain)
-    memory, held = AnswerMemory(), HeldMatrices()
+    memory, held = AnswerMemory(defer_fields=True), HeldMatrices()
     rounds = [(tuple(tasks), RouteStart(start), tuple(occupied))] + _rounds(data.draw, cells, tasks, occupied)
     for number, (round_tasks, route_start, round_occupied) in enumerate(rounds, start=1):
         request = CostRequest(number, round_tasks, {"r0": route_start}, round_occupied)
         reply = _over_the_wire("r0", number, memory.answer(agent_graph, request, "r0", held.bases(request).get("r0")))
         matrix = reply.matrix if reply.delta is None else held.resolve("r0", reply.delta)
         held.keep("r0", number, matrix)
-        if data.draw(st.booleans()):
-            memory.settle(agent_graph)
+        if data.draw(st.booleans()):   # the agent was idle before the next round: owed fields computed
+            agent_graph.topology.fields([agent_graph.topology.flat(c) for c in memory.owed])
         blocked = frozenset(c for c in round_occupied if c != route_start.standing)
         expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell,
                                             list(round_tasks))
@@ -100,10 +100,12 @@ def _grid(width=12, height=8):
     return GridMap.from_ascii("\n".join(["." * width] * height))
 
 
-def test_one_new_task_among_many_sends_three_lines_and_costs_one_stopping_search(monkeypatch):
+def _one_new_task(monkeypatch, defer_fields):
+    """Round 2 of a 24-task mission with one new task (11, 7): (memory, graph, delta, request, first,
+    the whole searches and the stopping searches it made)."""
     graph = RobotGraph(_grid())
     tasks = tuple((x, y) for x in range(0, 12, 2) for y in range(0, 8, 2))   # 24 tasks
-    memory = AnswerMemory()
+    memory = AnswerMemory(defer_fields=defer_fields)
     first = memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((1, 1))}), "r0")
     assert isinstance(first, np.ndarray)
     searched = count_searches(monkeypatch)
@@ -111,22 +113,26 @@ def test_one_new_task_among_many_sends_three_lines_and_costs_one_stopping_search
     search_one = Topology._search_one
     monkeypatch.setattr(Topology, "_search_one", lambda self, source, stop_at=None: stopping.append(
         (source, None if stop_at is None else stop_at.tolist())) or search_one(self, source, stop_at))
-    later = (*reversed(tasks[1:]), (11, 7))
-    request = CostRequest(2, later, {"r0": RouteStart((3, 1))})
+    request = CostRequest(2, (*reversed(tasks[1:]), (11, 7)), {"r0": RouteStart((3, 1))})
     delta = memory.answer(graph, request, "r0", base=1)
     assert isinstance(delta, CostDelta) and delta.base == 1
     assert delta.rows.shape == (2, 25) and delta.cols.shape == (23, 1)
-    # The new task's entries to the old ones are their fields read at its cell; only its distance
-    # to the route start is searched, from the start, stopping once the new task's cell is reached.
-    assert searched == [] and stopping == [(1 * 12 + 3, [7 * 12 + 11])]
-    assert memory.owed == [7 * 12 + 11]
-    # Settling computes the owed field whole, once; the next round searches nothing.
-    assert memory.settle(graph) == 1 and searched == [7 * 12 + 11]
-    assert memory.settle(graph) == 0
-    again = CostRequest(3, later[::-1], {"r0": RouteStart((4, 1))})
-    memory.answer(graph, again, "r0", base=2)
-    assert searched == [7 * 12 + 11] and memory.owed == []
+    made = list(searched), list(stopping)   # before robot_matrix searches on the shared topology
     assert np.array_equal(delta.apply(first), robot_matrix(RobotGraph(_grid()), request, "r0"))
+    return (memory, *made)
+
+
+def test_one_new_task_among_many_sends_three_lines_and_costs_one_search(monkeypatch):
+    memory, searched, _ = _one_new_task(monkeypatch, defer_fields=False)
+    assert searched == [7 * 12 + 11] and memory.owed == []
+
+
+def test_with_fields_deferred_a_new_task_costs_one_stopping_search_and_its_field_is_owed(monkeypatch):
+    memory, searched, stopping = _one_new_task(monkeypatch, defer_fields=True)
+    # Its entries to the old tasks are their fields read at its cell; only its distance to the
+    # route start is searched, from the start, stopping once the new task's cell is reached.
+    assert searched == [] and stopping == [(1 * 12 + 3, [7 * 12 + 11])]
+    assert memory.owed == [(11, 7)]
 
 
 def test_a_whole_matrix_when_the_base_is_not_the_last_answer_or_the_occupied_cells_changed():

@@ -131,10 +131,10 @@ MAX_TARGETED = 4
 
 
 def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], source: np.ndarray,
-              base: int) -> tuple[CostDelta, list[int]]:
+              base: int, defer_fields: bool = False) -> tuple[CostDelta, list[Coord]]:
     """The entries of ``robot_matrix`` that a delta against a matrix with task indices ``source``
     carries, computed on ``graph`` (occupied cells already applied) without the rest; and the fresh
-    task cells (flat indices) whose fields it did not compute.
+    task cells whose fields it did not compute (only with ``defer_fields``).
 
     Row 0 reads every task's field at the route start, as `complete_matrix` does;
     a fresh task's row and column are its own field read at the task cells (the
@@ -142,9 +142,11 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     field is not cached does not need it: its entries to every task with a
     field are those fields read at its cell, and the few left (to the route
     start, between such tasks) come from searches that stop once they reach
-    them, a fraction of a whole field's search. Its field is owed: the robot's
-    next answer reads it at its new start, so the caller computes it once the
-    reply is out (`AnswerMemory.settle`).
+    them, a fraction of a whole field's search. With ``defer_fields`` it is
+    answered so and its field is owed: the robot's next answer reads it at its
+    new start, so the caller computes it while idle (an agent queues it first
+    in its `FieldPrefetch`); without, whole fields are searched now, as a
+    caller that is never idle wants (the owed search would come on top).
     """
     topology = graph.topology
     here = topology.flat(start.cell)
@@ -153,7 +155,7 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     index = topology.flat_cells(tasks)
     fresh = np.flatnonzero(source < 0)
     kept = np.flatnonzero(source >= 0)
-    owed = topology.uncached(index[fresh].tolist())
+    owed = topology.uncached(index[fresh].tolist()) if defer_fields else []
     if len(owed) > MAX_TARGETED:
         owed = []
     owed_at = {cell: i for i, cell in enumerate(owed)}
@@ -193,15 +195,19 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
         read[k] = 0.0   # the diagonal
         rows[r, 1:] = read
         cols[:, r - 1] = read[kept]
-    return CostDelta(base, source, rows, cols), owed
+    return CostDelta(base, source, rows, cols), [(cell % topology.width, cell // topology.width) for cell in owed]
 
 
 class AnswerMemory:
-    """A robot's last cost answer (round, task cells, occupied cells): the base of its next delta."""
+    """A robot's last cost answer (round, task cells, occupied cells): the base of its next delta.
 
-    def __init__(self) -> None:
+    ``defer_fields``: answer new tasks without their whole fields and leave them
+    in `owed` for the caller to compute while idle (`delta_for`)."""
+
+    def __init__(self, defer_fields: bool = False) -> None:
         self.last: tuple[int, tuple[Coord, ...], frozenset[Coord]] | None = None
-        self.owed: list[int] = []   # task cells whose fields the last delta did without (`delta_for`)
+        self.defer_fields = defer_fields
+        self.owed: list[Coord] = []   # task cells whose fields the last answer did without
 
     def answer(self, graph: RobotGraph, request: CostRequest, robot_id: str,
                base: int | None = None) -> np.ndarray | CostDelta:
@@ -211,21 +217,13 @@ class AnswerMemory:
         start = occupy(graph, request, robot_id)
         occupied = graph.topology.occupied
         last, self.last = self.last, (request.round, request.tasks, occupied)
+        self.owed = []
         if base is not None and last is not None and last[0] == base and last[2] == occupied:
             source = kept_sources(last[1], request.tasks)
             if 2 * (int((source < 0).sum()) + 1) <= len(request.tasks):
-                delta, self.owed = delta_for(graph, start, request.tasks, source, base)
+                delta, self.owed = delta_for(graph, start, request.tasks, source, base, self.defer_fields)
                 return delta
         return robot_matrix(graph, request, robot_id)
-
-    def settle(self, graph: RobotGraph) -> int:
-        """Compute the fields the last delta did without, on ``graph`` as it is now (the next answer
-        reads them at the robot's new start); returns how many. Call it once the reply is out."""
-        owed, self.owed = self.owed, []
-        topology = graph.topology
-        missing = topology.uncached(owed)
-        topology.fields(missing)
-        return len(missing)
 
 
 class HeldMatrices:

@@ -7,7 +7,8 @@ it accepts on ``tasks/events`` well before the window's gather (tasks arrive
 during the window, the gather runs at its end). `FieldPrefetch` keeps the cells
 heard of and computes their fields one at a time into the process's field
 cache (`Topology.prefetch`) while the robot is idle, so the gather finds them
-cached.
+cached. The same queue takes, first in line, the fields of new tasks that an
+answer did without (`AnswerMemory` with ``defer_fields``).
 
 It changes no answer: a field depends only on the topology it is computed on,
 and the gather computes on the topology of the request's occupied cells; if
@@ -36,6 +37,12 @@ class FieldPrefetch:
         self._pending: OrderedDict[Coord, None] = OrderedDict()
         self.max_pending = max_pending
         self.searched = 0              # fields computed ahead (for tests and logs)
+
+    def owe(self, cell: Coord) -> None:
+        """Queue ``cell`` ahead of every announced one: a field a cost answer did without, which the
+        robot's next answer reads for certain (`cost_delta.delta_for`)."""
+        self._pending[cell] = None
+        self._pending.move_to_end(cell, last=False)
 
     def heard(self, cell: Coord) -> bool:
         """Queue ``cell`` (once however often it is announced); returns whether work is pending."""

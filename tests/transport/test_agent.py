@@ -10,8 +10,10 @@ import zenoh
 from agents.robot import MAX_CLOCK_JUMP, MAX_ROUNDS_PER_TICK, ROUND_SLACK_TICKS, RobotAgent
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
 from tsotan_dist.graphs import RobotGraph, RobotSpec
+from tsotan_dist.maps import GridMap
 from tsotan_dist.protocol import JSON, MSGPACK, OccupiedCells, Plan, RobotHello, RobotState, Shutdown, TaskEvent
 from tsotan_dist.transport.liveliness import Presence
+from tsotan_dist.transport.gather import ZenohCostSource
 from tsotan_dist.transport.mission_bus import CoordinatorBus
 from tsotan_dist.transport.sessions import hub_config, open_session
 
@@ -45,6 +47,24 @@ def test_a_coordinator_reading_layout_2_gets_a_delta_against_the_round_it_holds(
     # A layout 1 coordinator (it names no base) gets whole float matrices, as before.
     whole = agent.answer(CostRequest(3, tasks, {"r0": RouteStart((1, 0))}), base=2)
     assert whole.delta is None and not whole.compact
+
+
+def test_computing_fields_while_idle_an_agent_answers_a_new_task_without_its_field_and_queues_it_first():
+    # A map of its own: fields are shared in the process, and other tests search TINY's.
+    grid = GridMap.from_ascii("..........\n.@@@.@@@@.\n..........\n.@@.@@@.@.\n..........")
+    agent = RobotAgent(RobotSpec("r0", (0, 0)), grid, fields_when_idle=True)
+    tasks = [(x, y) for x in range(0, 10, 3) for y in range(0, 5, 2)]
+    first = agent.answer(CostRequest(1, tasks, {"r0": RouteStart((0, 0))}), reply_version=2)
+    agent.prefetch.heard((2, 2))   # announced earlier: waits behind the owed field
+    later = CostRequest(2, [*tasks[1:], (8, 4)], {"r0": RouteStart((1, 0))})
+    reply = agent.answer(later, base=1, reply_version=2)
+    assert agent.answers.owed == [(8, 4)] and agent.prefetch.pending == 2
+    topology = agent.graph.topology
+    assert topology.uncached([topology.flat((8, 4))]) == [topology.flat((8, 4))]
+    agent.prefetch.step()
+    assert topology.uncached([topology.flat((8, 4)), topology.flat((2, 2))]) == [topology.flat((2, 2))]
+    expected = robot_matrix(RobotGraph.for_robot(grid, RobotSpec("r0", (0, 0))), later, "r0")
+    assert np.array_equal(reply.delta.apply(first.matrix), expected)
 
 
 def test_a_robot_not_asked_does_not_answer():
@@ -262,11 +282,21 @@ def test_an_agent_computes_announced_tasks_fields_ahead_and_keeps_following_tick
     time.sleep(0.5)
     bus.tick(2)
     assert bus.wait_states(2, ["r0"], 5)["r0"].t == 2
+    # Two cost rounds, the second with a task never announced: with prefetch its field is computed
+    # once the agent is idle after the gather; the answers are exact either way.
+    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance="run-a")
+    tasks = [(3, 0), (0, 2), (9, 0), (0, 4), (5, 0), (9, 2)]
+    for number, round_tasks in enumerate((tasks, [*tasks[1:], (9, 4)]), start=1):
+        request = CostRequest(number, round_tasks, {"r0": RouteStart((0, 0))})
+        matrix = source.gather(request)["r0"]
+        assert np.array_equal(matrix, robot_matrix(RobotGraph.for_robot(TINY, RobotSpec("r0", (0, 0))),
+                                                   request, "r0"))
+    time.sleep(0.5)
     bus.shutdown("test over")
     assert process.wait(5) == 0
     log = process.stderr.read()
-    computed = [line for line in log.splitlines() if "announced tasks computed ahead" in line]
+    computed = [line for line in log.splitlines() if "computed while idle" in line]
     if prefetch:
-        assert computed and computed[-1].split("robot r0: ")[1].startswith("2 fields"), log[-2000:]
+        assert computed and computed[-1].split("robot r0: ")[1].startswith("3 fields"), log[-2000:]
     else:
         assert computed == []
