@@ -17,7 +17,8 @@ when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
   it is idle (`tsotan_dist.prefetch`; off with ``prefetch_fields=False``), so
   the next cost gather finds them cached; so do new tasks a cost answer met
   uncached: it answers them without their fields (`cost_delta.delta_for`) and
-  leaves those to the idle time after the gather.
+  leaves those to the idle time after the gather (once its plan comes, or
+  `OWED_HOLD_S` after the answer).
 
 Whatever the transport lets through, the robot only acts on what can be true
 (`RobotAgent`): messages of its own mission run (``instance``), a clock that
@@ -72,6 +73,9 @@ ROUND_SLACK_TICKS = 4
 # A field is computed ahead only once no tick, plan or cost request came for this long: on a lockstep
 # clock (tick_s = 0) the fleet is never idle, and searching between ticks only delays the next ones.
 PREFETCH_QUIET_S = 0.05
+# Fields a cost answer did without are searched once the decision's plan comes (the gather is over)
+# or, for a robot whose plan does not change, this long after the answer.
+OWED_HOLD_S = 0.25
 
 
 class RobotAgent:
@@ -275,8 +279,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
                 return
             if reply is not None:
                 query.reply(keys.agent_cost(robot_id), reply.encode(), encoding=zenoh.Encoding(MSGPACK))
-            if robot.prefetch.pending:
-                compute_when_idle()
+            if robot.prefetch.held:
+                loop.call_later(OWED_HOLD_S, release_owed)
 
         def on_hello_query(query: zenoh.Query) -> None:
             query.reply(keys.agent_hello(robot_id), robot.hello().encode(), encoding=zenoh.Encoding(MSGPACK))
@@ -295,6 +299,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             plan = decoded(sample, Plan)
             if plan is not None and robot.ours(plan.instance):
                 robot.take_plan(plan)
+                release_owed()
 
         def on_tick(sample: zenoh.Sample) -> None:
             last_busy[0] = loop.time()
@@ -324,6 +329,10 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         def compute_when_idle() -> None:
             if not prefetching or prefetching[0].done():
                 prefetching[:] = [loop.create_task(prefetch())]
+
+        def release_owed() -> None:
+            if robot.prefetch.held and robot.prefetch.release():
+                compute_when_idle()
 
         def on_task_event(sample: zenoh.Sample) -> None:
             event = decoded(sample, TaskEvent)

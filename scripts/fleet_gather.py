@@ -7,7 +7,9 @@ shuffled (a reassignment reorders the routes) and every robot a few cells
 further on. Every other round announces its new tasks on ``tasks/events`` (as
 a coordinator does when it accepts a task) ``--lead`` seconds before the
 gather, as a mission does: tasks are accepted during a window and gathered at
-its end; the other rounds wait as long without announcing. Prints one JSON
+its end; the other rounds wait as long without announcing. After each gather
+every robot gets a plan (where it stands), as the window's decision ends with
+plans to the robots that move. Prints one JSON
 line: median / p95 gather of either kind of round, the agents' CPU inside the
 gather and ahead of it, and this process's CPU (the coordinator's side).
 
@@ -36,7 +38,7 @@ from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.generators import generate
 from tsotan_dist.graphs import RobotGraph, RobotSpec
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import MSGPACK, TaskEvent
+from tsotan_dist.protocol import MSGPACK, Plan, TaskEvent
 from tsotan_dist.transport import Presence, ZenohCostSource, hub_config, open_session
 
 WARM_ROUNDS = 3
@@ -120,6 +122,9 @@ def main() -> int:
                     cpu[announced][0] += cpu_seconds(pids) - ahead
                     cpu[announced][1] += ahead - before
                     missed += len(matrices) != args.agents
+                for rid, cell in cells.items():
+                    plan = Plan(rid, r + 1, r, (cell,), "bench")
+                    hub.put(keys.agent_plan(rid), plan.encode(), encoding=zenoh.Encoding(MSGPACK))
             hub_cpu = time.process_time() - hub_cpu
         finally:
             end_processes(processes)

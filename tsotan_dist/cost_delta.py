@@ -119,6 +119,9 @@ def kept_sources(base_tasks: Sequence[Coord], tasks: Sequence[Coord]) -> np.ndar
     The k-th task on a cell keeps the k-th base task on that cell, so two tasks
     sharing a cell keep two distinct base tasks (their entry is off the
     diagonal in both matrices)."""
+    at = {cell: index for index, cell in enumerate(base_tasks, start=1)}
+    if len(at) == len(base_tasks) and len(set(tasks)) == len(tasks):   # no cell twice: one match each
+        return np.array([at.get(cell, -1) for cell in tasks], dtype=np.int64)
     free: defaultdict[Coord, deque[int]] = defaultdict(deque)
     for index, cell in enumerate(base_tasks, start=1):
         free[cell].append(index)
@@ -159,7 +162,8 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     if len(owed) > MAX_TARGETED:
         owed = []
     owed_at = {cell: i for i, cell in enumerate(owed)}
-    known = [int(c) for c in index if int(c) not in owed_at]
+    cells = index.tolist()
+    known = [c for c in cells if c not in owed_at] if owed else cells
     field_of = dict(zip(known, topology.fields(known)))
     unreachable = topology.unreachable
     # pair[i]: from owed cell i to the route start and every owed cell (one stopping search each).
@@ -173,8 +177,11 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
                 pair[i + 1:, 1 + i] = pair[i, 2 + i:]
     side = len(tasks) + 1
     rows = np.zeros((fresh.size + 1, side))
-    first = np.fromiter((pair[owed_at[c], 0] if c in owed_at else field_of[c][here] for c in index.tolist()),
-                        dtype=topology.dtype, count=len(tasks))
+    if owed:
+        first = np.fromiter((pair[owed_at[c], 0] if c in owed_at else field_of[c][here] for c in cells),
+                            dtype=topology.dtype, count=len(tasks))
+    else:
+        first = np.fromiter((field_of[c][here] for c in cells), dtype=topology.dtype, count=len(tasks))
     rows[0, 1:] = to_travel_time(first, unreachable, graph.speed)
     if not graph.is_traversable(start.cell):
         rows[0, 1:] = np.inf
@@ -187,8 +194,8 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
         cell = int(index[k])
         if cell in owed_at:
             i = owed_at[cell]
-            moves = np.fromiter((pair[i, 1 + owed_at[c]] if c in owed_at else field_of[c][cell]
-                                 for c in index.tolist()), dtype=topology.dtype, count=len(tasks))
+            moves = np.fromiter((pair[i, 1 + owed_at[c]] if c in owed_at else field_of[c][cell] for c in cells),
+                                dtype=topology.dtype, count=len(tasks))
         else:
             moves = field_of[cell][at]
         read = to_travel_time(np.where(inside, moves, unreachable), unreachable, graph.speed)

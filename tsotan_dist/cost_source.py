@@ -49,6 +49,17 @@ class CostRequest:
         object.__setattr__(self, "tasks", tuple(as_coord(c) for c in self.tasks))
         object.__setattr__(self, "occupied", tuple(sorted(as_coord(c) for c in self.occupied)))
 
+    @classmethod
+    def of_checked(cls, round: int, tasks: tuple[Coord, ...], starts: Mapping[str, RouteStart],
+                   occupied: tuple[Coord, ...]) -> CostRequest:
+        """A request whose cells are already tuples of two ints (a decoder checked them): built without
+        checking each cell again, which is most of an agent's decode at fleet size."""
+        request = object.__new__(cls)
+        for name, value in (("round", round), ("tasks", tasks), ("starts", starts),
+                            ("occupied", tuple(sorted(occupied)))):
+            object.__setattr__(request, name, value)
+        return request
+
 
 class CostSource(Protocol):
     def gather(self, request: CostRequest) -> dict[str, np.ndarray]:

@@ -72,6 +72,11 @@ class FieldCache:
     def touch(self, topology: Topology, source: int) -> None:
         self._order.move_to_end((id(topology), source))
 
+    def touch_all(self, topology: Topology, sources: Sequence[int]) -> None:
+        owner, move = id(topology), self._order.move_to_end
+        for source in sources:
+            move((owner, source))
+
     def added(self, topology: Topology, source: int, nbytes: int) -> None:
         self._owners[id(topology)] = topology
         self._order[(id(topology), source)] = nbytes
@@ -172,6 +177,11 @@ class Topology:
     def fields(self, sources: Sequence[int]) -> list[np.ndarray]:
         """Compact read-only fields (flat, ``unreachable`` where nothing leads) from each source index."""
         with _LOCK:
+            cached = self._fields
+            found = [cached.get(s) for s in sources]
+            if all(field is not None for field in found):   # an agent's usual round: nothing to search
+                CACHE.touch_all(self, sources)
+                return found
             missing = list(dict.fromkeys(s for s in sources if s not in self._fields))
             step = max(1, BATCH_CELLS // max(1, self.width * self.height))
             for begin in range(0, len(missing), step):

@@ -8,7 +8,10 @@ during the window, the gather runs at its end). `FieldPrefetch` keeps the cells
 heard of and computes their fields one at a time into the process's field
 cache (`Topology.prefetch`) while the robot is idle, so the gather finds them
 cached. The same queue takes, first in line, the fields of new tasks that an
-answer did without (`AnswerMemory` with ``defer_fields``).
+answer did without (`AnswerMemory` with ``defer_fields``), once they are
+released: the agent releases them when the decision's plan comes, or a while
+after its answer (agents/robot.py), so that they are not searched while the
+rest of the fleet is still answering.
 
 It changes no answer: a field depends only on the topology it is computed on,
 and the gather computes on the topology of the request's occupied cells; if
@@ -35,14 +38,27 @@ class FieldPrefetch:
     def __init__(self, graph: Callable[[], RobotGraph], max_pending: int = MAX_PENDING) -> None:
         self._graph = graph            # the robot's graph as it is now (its occupied cells change)
         self._pending: OrderedDict[Coord, None] = OrderedDict()
+        self._owed: OrderedDict[Coord, None] = OrderedDict()   # held until `release`
         self.max_pending = max_pending
         self.searched = 0              # fields computed ahead (for tests and logs)
 
     def owe(self, cell: Coord) -> None:
-        """Queue ``cell`` ahead of every announced one: a field a cost answer did without, which the
-        robot's next answer reads for certain (`cost_delta.delta_for`)."""
-        self._pending[cell] = None
-        self._pending.move_to_end(cell, last=False)
+        """Hold ``cell``: a field a cost answer did without, which the robot's next answer reads for
+        certain (`cost_delta.delta_for`). It waits for `release`: searched at once, it would run while
+        the rest of the fleet is still answering the same gather."""
+        self._owed[cell] = None
+
+    def release(self) -> bool:
+        """Queue the held cells ahead of every announced one; returns whether work is pending."""
+        for cell in reversed(self._owed):
+            self._pending[cell] = None
+            self._pending.move_to_end(cell, last=False)
+        self._owed.clear()
+        return bool(self._pending)
+
+    @property
+    def held(self) -> int:
+        return len(self._owed)
 
     def heard(self, cell: Coord) -> bool:
         """Queue ``cell`` (once however often it is announced); returns whether work is pending."""

@@ -521,9 +521,9 @@ class CostQuery(Message):
                 standing=_cell(s.optional("standing", s.required("cell")), f"starts[{robot_id}].standing"))
             if s.optional("base") is not None:
                 bases[robot_id] = _int(s.optional("base"), f"starts[{robot_id}].base")
-        request = CostRequest(round=_int(body.required("round"), "round"),
-                              tasks=_cells(body.required("tasks"), "tasks", MAX_TASKS),
-                              starts=starts, occupied=_cells(body.optional("occupied", []), "occupied"))
+        request = CostRequest.of_checked(_int(body.required("round"), "round"),
+                                         _cells(body.required("tasks"), "tasks", MAX_TASKS), starts,
+                                         _cells(body.optional("occupied", []), "occupied"))
         # Every field is checked above, each exactly as __post_init__ checks it: skip checking them
         # twice (every agent decodes every request; the tasks' check is most of the decode).
         query = object.__new__(cls)

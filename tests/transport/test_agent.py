@@ -58,9 +58,10 @@ def test_computing_fields_while_idle_an_agent_answers_a_new_task_without_its_fie
     agent.prefetch.heard((2, 2))   # announced earlier: waits behind the owed field
     later = CostRequest(2, [*tasks[1:], (8, 4)], {"r0": RouteStart((1, 0))})
     reply = agent.answer(later, base=1, reply_version=2)
-    assert agent.answers.owed == [(8, 4)] and agent.prefetch.pending == 2
+    assert agent.answers.owed == [(8, 4)] and agent.prefetch.held == 1 and agent.prefetch.pending == 1
     topology = agent.graph.topology
     assert topology.uncached([topology.flat((8, 4))]) == [topology.flat((8, 4))]
+    assert agent.prefetch.release() and agent.prefetch.pending == 2 and agent.prefetch.held == 0
     agent.prefetch.step()
     assert topology.uncached([topology.flat((8, 4)), topology.flat((2, 2))]) == [topology.flat((2, 2))]
     expected = robot_matrix(RobotGraph.for_robot(grid, RobotSpec("r0", (0, 0))), later, "r0")
