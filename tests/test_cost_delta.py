@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from tsotan_dist.cost_delta import AnswerMemory, CostDelta, HeldMatrices, kept_sources
+from tsotan_dist.cost_delta import AnswerMemory, CostDelta, HeldMatrices, kept_sources, landmark_distance
 from tsotan_dist.cost_source import CostRequest, RouteStart, robot_matrix
 from tsotan_dist.fields import Topology
 from tsotan_dist.graphs import RobotGraph
@@ -127,12 +127,41 @@ def test_one_new_task_among_many_sends_three_lines_and_costs_one_search(monkeypa
     assert searched == [7 * 12 + 11] and memory.owed == []
 
 
-def test_with_fields_deferred_a_new_task_costs_one_stopping_search_and_its_field_is_owed(monkeypatch):
+def test_with_fields_deferred_a_new_task_costs_no_search_where_the_task_fields_settle_it(monkeypatch):
     memory, searched, stopping = _one_new_task(monkeypatch, defer_fields=True)
-    # Its entries to the old tasks are their fields read at its cell; only its distance to the
-    # route start is searched, from the start, stopping once the new task's cell is reached.
-    assert searched == [] and stopping == [(1 * 12 + 3, [7 * 12 + 11])]
+    # Its entries to the old tasks are their fields read at its cell; on an open grid those fields,
+    # as landmarks, also settle its distance to the route start: nothing is searched.
+    assert searched == [] and stopping == []
     assert memory.owed == [(11, 7)]
+
+
+def test_a_distance_the_landmarks_do_not_settle_is_searched_stopping_at_its_end(monkeypatch):
+    # One landmark task at (0, 0) on a ring: the new task (4, 2) and the start (4, 0) are as far from it.
+    grid = GridMap.from_ascii(".....\n.@@@.\n.....")
+    graph = RobotGraph(grid)
+    memory = AnswerMemory(defer_fields=True)
+    tasks = ((0, 0), (0, 2), (2, 0))
+    first = memory.answer(graph, CostRequest(1, tasks, {"r0": RouteStart((4, 0))}), "r0")
+    stopping = []
+    search_one = Topology._search_one
+    monkeypatch.setattr(Topology, "_search_one", lambda self, source, stop_at=None: stopping.append(
+        (source, None if stop_at is None else stop_at.tolist())) or search_one(self, source, stop_at))
+    request = CostRequest(2, (*tasks, (4, 2)), {"r0": RouteStart((4, 1))})
+    delta = memory.answer(graph, request, "r0", base=1)
+    assert stopping == [(2 * 5 + 4, [1 * 5 + 4])] and memory.owed == [(4, 2)]
+    assert np.array_equal(delta.apply(first), previous_complete_matrix(grid, 4, 1, frozenset(), frozenset(),
+                                                                       (4, 1), list(request.tasks)))
+
+
+@pytest.mark.parametrize("a, b, settled", [
+    ([3, 5], [4, 2], None),         # bounds 3 <= d <= 7: not settled
+    ([2, 6], [1, 3], 3),            # landmark 0 on a shortest path (2 + 1), landmark 1 behind b (6 - 3)
+    ([0, 4], [4, 0], 4),            # a landmark at either end
+    ([3, 65535], [4, 2], 65535),    # landmark 1 reaches b and not a: two components
+    ([65535, 65535], [65535, 65535], None),   # no landmark reaches either
+])
+def test_landmark_distance_settles_only_where_the_bounds_meet(a, b, settled):
+    assert landmark_distance(np.array(a, np.uint16), np.array(b, np.uint16), 65535) == settled
 
 
 def test_a_whole_matrix_when_the_base_is_not_the_last_answer_or_the_occupied_cells_changed():

@@ -128,9 +128,55 @@ def kept_sources(base_tasks: Sequence[Coord], tasks: Sequence[Coord]) -> np.ndar
     return np.array([free[cell].popleft() if free.get(cell) else -1 for cell in tasks], dtype=np.int64)
 
 
-# Fresh tasks whose fields a delta answers through searches that stop at the few cells it needs
-# (`Topology.distances`); more than this and the whole fields are searched at once, as before.
-MAX_TARGETED = 4
+# Fresh tasks whose fields a delta does without (`_owed_distances`); more than this and the whole
+# fields are searched at once, as before.
+MAX_OWED = 4
+
+
+def landmark_distance(a: np.ndarray, b: np.ndarray, unreachable: int) -> int | None:
+    """The move count between two cells read off landmark fields, or None when they do not settle it.
+
+    ``a[t]`` and ``b[t]`` are landmark t's field at either cell. On an
+    undirected graph distances are a metric, so for every landmark that
+    reaches both, ``|a - b| <= d <= a + b``; when the largest lower bound
+    meets the smallest upper bound, that is ``d``. A landmark that reaches one
+    cell and not the other puts them in two components: unreachable (a
+    blocked cell is reached by nothing)."""
+    reach_a, reach_b = a != unreachable, b != unreachable
+    if (reach_a != reach_b).any():
+        return unreachable
+    if not reach_a.any():
+        return None
+    a, b = a[reach_a].astype(np.int64), b[reach_a].astype(np.int64)
+    upper = int((a + b).min())
+    return upper if upper == int(np.abs(a - b).max()) else None
+
+
+def _owed_distances(topology, here: int, owed: list[int], landmarks: list[np.ndarray]) -> np.ndarray:
+    """``pair[i, 0]``: moves from owed cell i to the route start ``here``; ``pair[i, 1 + j]``: to owed
+    cell j. From the cached task fields (``landmarks``) where they settle it (`landmark_distance`:
+    with a few hundred of them most pairs are), else from searches that stop at the cells left."""
+    unreachable = topology.unreachable
+
+    def read(cell: int) -> np.ndarray:
+        return np.fromiter((f[cell] for f in landmarks), dtype=topology.dtype, count=len(landmarks))
+
+    at = [read(here)] + [read(cell) for cell in owed]          # at[0]: the route start; at[1 + i]: owed i
+    ends = [here, *owed]
+    pair = np.full((len(owed), len(owed) + 1), unreachable, dtype=topology.dtype)
+    for i, cell in enumerate(owed):
+        pair[i, 1 + i] = 0 if topology.traversable(cell) else unreachable   # as the cell's own field says
+        left = []   # ends the landmarks do not settle: the route start, and the owed cells after i
+        for end in [0, *range(2 + i, len(owed) + 1)]:
+            settled = landmark_distance(at[1 + i], at[end], unreachable)
+            if settled is None:
+                left.append(end)
+            else:
+                pair[i, end] = settled
+        if left:
+            pair[i, left] = topology.distances(cell, [ends[end] for end in left])
+        pair[i + 1:, 1 + i] = pair[i, 2 + i:]   # the owed cells before i have their entry to i from there
+    return pair
 
 
 def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], source: np.ndarray,
@@ -144,8 +190,9 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     graph is undirected, so that is the entry either way). A fresh task whose
     field is not cached does not need it: its entries to every task with a
     field are those fields read at its cell, and the few left (to the route
-    start, between such tasks) come from searches that stop once they reach
-    them, a fraction of a whole field's search. With ``defer_fields`` it is
+    start, between such tasks) mostly follow from those same fields as
+    landmarks (`landmark_distance`), the rest from searches that stop once
+    they reach them (`Topology.distances`). With ``defer_fields`` it is
     answered so and its field is owed: the robot's next answer reads it at its
     new start, so the caller computes it while idle (an agent queues it first
     in its `FieldPrefetch`); without, whole fields are searched now, as a
@@ -159,22 +206,14 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     fresh = np.flatnonzero(source < 0)
     kept = np.flatnonzero(source >= 0)
     owed = topology.uncached(index[fresh].tolist()) if defer_fields else []
-    if len(owed) > MAX_TARGETED:
+    if len(owed) > MAX_OWED:
         owed = []
     owed_at = {cell: i for i, cell in enumerate(owed)}
     cells = index.tolist()
     known = [c for c in cells if c not in owed_at] if owed else cells
     field_of = dict(zip(known, topology.fields(known)))
     unreachable = topology.unreachable
-    # pair[i]: from owed cell i to the route start and every owed cell (one stopping search each).
-    pair = np.full((len(owed), len(owed) + 1), unreachable, dtype=topology.dtype)
-    if owed:
-        pair[:, 0] = topology.distances(here, owed)
-        for i, cell in enumerate(owed):
-            pair[i, 1 + i] = 0 if topology.traversable(cell) else unreachable
-            if i + 1 < len(owed):
-                pair[i, 2 + i:] = topology.distances(cell, owed[i + 1:])
-                pair[i + 1:, 1 + i] = pair[i, 2 + i:]
+    pair = _owed_distances(topology, here, owed, list(field_of.values())) if owed else None
     side = len(tasks) + 1
     rows = np.zeros((fresh.size + 1, side))
     if owed:

@@ -164,11 +164,10 @@ class Topology:
         return -1
 
     def flat_cells(self, cells: Sequence[Coord]) -> np.ndarray:
-        """`flat` of every cell at once (int64, -1 off the map)."""
-        xy = np.array(cells, dtype=np.int64).reshape(len(cells), 2)
-        x, y = xy[:, 0], xy[:, 1]
-        inside = (x >= 0) & (x < self.width) & (y >= 0) & (y < self.height)
-        return np.where(inside, y * self.width + x, -1)
+        """`flat` of every cell (int64, -1 off the map)."""
+        width, height = self.width, self.height
+        return np.array([y * width + x if 0 <= x < width and 0 <= y < height else -1 for x, y in cells],
+                        dtype=np.int64)
 
     def traversable(self, index: int) -> bool:
         return index >= 0 and bool(self.mask.flat[index])

@@ -47,6 +47,8 @@ class FieldPrefetch:
         certain (`cost_delta.delta_for`). It waits for `release`: searched at once, it would run while
         the rest of the fleet is still answering the same gather."""
         self._owed[cell] = None
+        while len(self._owed) > self.max_pending:
+            self._owed.popitem(last=False)
 
     def release(self) -> bool:
         """Queue the held cells ahead of every announced one; returns whether work is pending."""
