@@ -45,6 +45,9 @@ class SessionOptions:
     config_file: str | None = None    # a Zenoh JSON5 file; it then decides everything but mode and endpoints
     credentials: str | None = None    # a mission's secrets file: the hub authenticates and applies access rules
     user: str | None = None           # with `credentials`, the user a client logs in as
+    # Zenoh's shared-memory transport (messages >= 3 KiB between processes of one machine). Off: it
+    # costs every process a watchdog thread, and a launched 50-robot gather took ~15 % longer with it.
+    shared_memory: bool = False
 
     def __post_init__(self) -> None:
         if not (isinstance(self.lease_ms, int) and self.lease_ms >= 100):
@@ -93,6 +96,7 @@ def _base(options: SessionOptions) -> zenoh.Config:
     config = zenoh.Config()
     config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
     config.insert_json5("scouting/gossip/enabled", "false")
+    config.insert_json5("transport/shared_memory/enabled", json.dumps(bool(options.shared_memory)))
     config.insert_json5("transport/link/tx/lease", str(options.lease_ms))
     config.insert_json5("transport/link/tx/keep_alive", str(options.keep_alive))
     return config
