@@ -152,23 +152,20 @@ def landmark_distance(a: np.ndarray, b: np.ndarray, unreachable: int) -> int | N
     return upper if upper == int(np.abs(a - b).max()) else None
 
 
-def _owed_distances(topology, here: int, owed: list[int], landmarks: list[np.ndarray]) -> np.ndarray:
+def _owed_distances(topology, here: int, owed: list[int], at_here: np.ndarray,
+                    at_owed: list[np.ndarray]) -> np.ndarray:
     """``pair[i, 0]``: moves from owed cell i to the route start ``here``; ``pair[i, 1 + j]``: to owed
-    cell j. From the cached task fields (``landmarks``) where they settle it (`landmark_distance`:
-    with a few hundred of them most pairs are), else from searches that stop at the cells left."""
+    cell j. From the cached task fields read at ``here`` and at each owed cell (the landmarks) where
+    they settle it (`landmark_distance`: with a few hundred of them most pairs are), else from
+    searches that stop at the cells left."""
     unreachable = topology.unreachable
-
-    def read(cell: int) -> np.ndarray:
-        return np.fromiter((f[cell] for f in landmarks), dtype=topology.dtype, count=len(landmarks))
-
-    at = [read(here)] + [read(cell) for cell in owed]          # at[0]: the route start; at[1 + i]: owed i
-    ends = [here, *owed]
+    at, ends = [at_here, *at_owed], [here, *owed]          # at[0]: the route start; at[1 + i]: owed i
     pair = np.full((len(owed), len(owed) + 1), unreachable, dtype=topology.dtype)
     for i, cell in enumerate(owed):
         pair[i, 1 + i] = 0 if topology.traversable(cell) else unreachable   # as the cell's own field says
         left = []   # ends the landmarks do not settle: the route start, and the owed cells after i
         for end in [0, *range(2 + i, len(owed) + 1)]:
-            settled = landmark_distance(at[1 + i], at[end], unreachable)
+            settled = landmark_distance(at[1 + i], at[end], unreachable) if len(at_here) else None
             if settled is None:
                 left.append(end)
             else:
@@ -203,24 +200,38 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     if here < 0:
         raise outside_map_error(graph, start.cell)
     index = topology.flat_cells(tasks)
+    cells = index.tolist()
     fresh = np.flatnonzero(source < 0)
     kept = np.flatnonzero(source >= 0)
     owed = topology.uncached(index[fresh].tolist()) if defer_fields else []
     if len(owed) > MAX_OWED:
         owed = []
     owed_at = {cell: i for i, cell in enumerate(owed)}
-    cells = index.tolist()
-    known = [c for c in cells if c not in owed_at] if owed else cells
-    field_of = dict(zip(known, topology.fields(known)))
-    unreachable = topology.unreachable
-    pair = _owed_distances(topology, here, owed, list(field_of.values())) if owed else None
+    # The tasks whose fields are read (all but the owed ones), and those fields at the route start:
+    # row 0's entries, and for owed tasks also landmark distances.
+    known = [k for k, c in enumerate(cells) if c not in owed_at] if owed else list(range(len(cells)))
+    fields = topology.fields([cells[k] for k in known] if owed else cells)
+    dtype, unreachable = topology.dtype, topology.unreachable
+
+    def read_all(cell: int) -> np.ndarray:
+        return np.fromiter((f[cell] for f in fields), dtype=dtype, count=len(fields))
+
+    first = read_all(here)
+    if owed:
+        at_owed = [read_all(cell) for cell in owed]
+        pair = _owed_distances(topology, here, owed, first, at_owed)
+        owed_tasks = np.array([k for k, c in enumerate(cells) if c in owed_at], dtype=np.int64)
+        owed_index = np.array([owed_at[cells[k]] for k in owed_tasks], dtype=np.int64)
+
+        def spread(known_values: np.ndarray, owed_values: np.ndarray) -> np.ndarray:
+            values = np.empty(len(cells), dtype=dtype)
+            values[known], values[owed_tasks] = known_values, owed_values[owed_index]
+            return values
+
+        first = spread(first, pair[:, 0])
+    slot = {k: p for p, k in enumerate(known)} if owed else None   # task -> its field in `fields`
     side = len(tasks) + 1
     rows = np.zeros((fresh.size + 1, side))
-    if owed:
-        first = np.fromiter((pair[owed_at[c], 0] if c in owed_at else field_of[c][here] for c in cells),
-                            dtype=topology.dtype, count=len(tasks))
-    else:
-        first = np.fromiter((field_of[c][here] for c in cells), dtype=topology.dtype, count=len(tasks))
     rows[0, 1:] = to_travel_time(first, unreachable, graph.speed)
     if not graph.is_traversable(start.cell):
         rows[0, 1:] = np.inf
@@ -230,13 +241,11 @@ def delta_for(graph: RobotGraph, start: RouteStart, tasks: Sequence[Coord], sour
     at = np.where(inside, index, 0)
     cols = np.empty((kept.size, fresh.size))
     for r, k in enumerate(fresh, start=1):
-        cell = int(index[k])
-        if cell in owed_at:
-            i = owed_at[cell]
-            moves = np.fromiter((pair[i, 1 + owed_at[c]] if c in owed_at else field_of[c][cell] for c in cells),
-                                dtype=topology.dtype, count=len(tasks))
+        if cells[k] in owed_at:
+            i = owed_at[cells[k]]
+            moves = spread(at_owed[i], pair[i, 1:])
         else:
-            moves = field_of[cell][at]
+            moves = fields[slot[int(k)] if owed else k][at]
         read = to_travel_time(np.where(inside, moves, unreachable), unreachable, graph.speed)
         read[k] = 0.0   # the diagonal
         rows[r, 1:] = read

@@ -147,7 +147,15 @@ def _cells(value: Any, name: str, max_count: int = MAX_CELLS) -> tuple[Coord, ..
         raise ProtocolError(f"{name} must be a list of cells, got {type(value).__name__}")
     if len(value) > max_count:
         raise ProtocolError(f"{name} has {len(value)} cells, more than {max_count}")
-    return tuple(_cell(c, f"{name}[{i}]") for i, c in enumerate(value))
+    cells = []
+    for c in value:   # `_cell`'s first test inline: agents read hundreds of cells per cost request
+        if type(c) in (list, tuple) and len(c) == 2:
+            x, y = c
+            if type(x) is int and type(y) is int and 0 <= x <= MAX_COORD and 0 <= y <= MAX_COORD:
+                cells.append((x, y))
+                continue
+        cells.append(_cell(c, f"{name}[{len(cells)}]"))
+    return tuple(cells)
 
 
 def _values(value: Any, name: str, square: bool = True) -> np.ndarray:
