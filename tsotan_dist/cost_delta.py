@@ -128,9 +128,10 @@ def kept_sources(base_tasks: Sequence[Coord], tasks: Sequence[Coord]) -> np.ndar
     return np.array([free[cell].popleft() if free.get(cell) else -1 for cell in tasks], dtype=np.int64)
 
 
-# Fresh tasks whose fields a delta does without (`_owed_distances`); more than this and the whole
-# fields are searched at once, as before.
-MAX_OWED = 4
+# Fresh tasks whose fields a delta does without (`_owed_distances`: each costs a read of every
+# landmark and at most one stopping search, and its field later); more than this and the whole fields
+# are searched at once, as before (a burst of new tasks is mostly a whole matrix anyway).
+MAX_OWED = 8
 
 
 def landmark_distance(a: np.ndarray, b: np.ndarray, unreachable: int) -> int | None:
