@@ -30,6 +30,13 @@ def test_client_connects_with_a_timeout_and_fast_retry():
     assert _get(config, "scouting/multicast/enabled") is False
 
 
+def test_shared_memory_is_off_unless_asked_for():
+    assert _get(hub_config(["tcp/127.0.0.1:1"]), "transport/shared_memory/enabled") is False
+    assert _get(client_config(["tcp/127.0.0.1:1"]), "transport/shared_memory/enabled") is False
+    asked = client_config(["tcp/127.0.0.1:1"], SessionOptions(shared_memory=True))
+    assert _get(asked, "transport/shared_memory/enabled") is True
+
+
 def test_a_config_file_decides_all_but_mode_and_endpoints(tmp_path):
     path = tmp_path / "z.json5"
     path.write_text('{ mode: "peer", transport: { link: { tx: { lease: 2500 } } } }')
