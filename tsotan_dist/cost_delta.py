@@ -31,6 +31,7 @@ and the previous implementation).
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict, deque
 from dataclasses import dataclass
 from typing import Sequence
@@ -45,10 +46,10 @@ from .graphs import RobotGraph
 
 
 def _checked_values(value: np.ndarray, name: str, shape: tuple[int, int]) -> np.ndarray:
-    values = np.array(value, dtype=np.float64)
+    values = np.array(value, dtype=np.float64)   # a copy: the delta owns its arrays
     if values.shape != shape:
         raise ValueError(f"{name} has shape {values.shape}, expected {shape}")
-    if np.isnan(values).any() or (values < 0).any():
+    if not (values >= 0).all():   # one pass: NaN fails the comparison too
         raise ValueError(f"{name} must hold travel times >= 0 or inf")
     values.setflags(write=False)
     return values
@@ -71,7 +72,8 @@ class CostDelta:
         kept = source[source >= 0]
         if (source < -1).any() or (kept == 0).any():
             raise ValueError("source entries must be base task indices >= 1, or -1 for a fresh task")
-        if np.unique(kept).size != kept.size:
+        ordered = np.sort(kept)   # cheaper than np.unique for a few hundred indices
+        if (ordered[1:] == ordered[:-1]).any():
             raise ValueError("two tasks keep the same base task")
         source.setflags(write=False)
         object.__setattr__(self, "source", source)
@@ -182,30 +184,109 @@ class AnswerMemory:
         return robot_matrix(graph, request, robot_id)
 
 
+@dataclass(frozen=True)
+class _Held:
+    round: int
+    matrix: np.ndarray
+    family: int     # held matrices of one family have byte-identical rows 1..M
+
+
 class HeldMatrices:
-    """The coordinator's side: every robot's last matrix and its round, the bases of the next deltas."""
+    """The coordinator's side: every robot's last matrix and its round, the bases of the next deltas.
+
+    Rebuilding a delta through its base is a permuted gather over the whole
+    matrix; for a fleet that costs that pass once per robot. But robots on
+    one graph (map, terrain, connectivity, speed, occupied cells) have the
+    same task-to-task entries, and their matrices differ in row 0 only (a
+    modified start too only changes row 0: `modified_matrix`, `delta_for`).
+    So held matrices are grouped in *families* whose members have
+    byte-identical rows 1..M, and a delta's rows 1..M are rebuilt once per
+    family and round:
+
+    Rows 1..M of `CostDelta.apply`'s matrix depend on nothing but the base's
+    rows 1..M and the delta's ``source``, fresh rows (``rows[1:]``) and
+    ``cols``: row 0 is ``rows[0]``; a kept task j reads base row
+    ``source[j] >= 1`` (its column 0 too), a fresh task's row is the delta's,
+    the kept tasks' fresh columns are ``cols``. Two deltas against bases of
+    one family with byte-identical ``source``, ``rows[1:]`` and ``cols``
+    thus rebuild to the same rows 1..M: the second copies them from the
+    first and writes its own row 0, the matrix ``apply`` would have built,
+    bit for bit. Families are found from the entries only, never from what
+    a robot says of its graph: robots with another speed, terrain or
+    occupied cells are in one family only if their rows 1..M are the same
+    bytes, so exactness does not rest on telling graphs apart. A whole
+    matrix (or a delta rebuilt the long way) joins the family of a matrix of
+    the round with the same rows 1..M, or starts one.
+
+    Held matrices must not change once kept (deltas of later rounds, also
+    other robots', are rebuilt from them); those of a gather are read-only.
+    """
 
     def __init__(self) -> None:
-        self._held: dict[str, tuple[int, np.ndarray]] = {}
+        self._held: dict[str, _Held] = {}
         self._index: tuple[tuple[bytes, int], np.ndarray] | None = None   # the last delta's base_index
+        self._new_family = itertools.count().__next__
+        # This round's (since `bases`): rows 1..M rebuilt, by what decides them, with their family ...
+        self._rebuilt: dict[tuple[int, bytes, bytes, bytes], tuple[int, np.ndarray]] = {}
+        # ... one matrix of each family, by shape and row 1, for whole matrices to be compared with ...
+        self._members: dict[tuple[tuple[int, ...], bytes], list[tuple[int, np.ndarray]]] = {}
+        # ... and what `resolve` returned to each robot, with its family, for `keep`.
+        self._resolved: dict[str, tuple[np.ndarray, int]] = {}
 
     def bases(self, request: CostRequest) -> dict[str, int]:
         """The round each asked robot may answer ``request`` against; robots not asked are forgotten
-        (a robot asked again later answers whole once)."""
+        (a robot asked again later answers whole once). Called once per round: it begins one."""
         for robot_id in [r for r in self._held if r not in request.starts]:
             del self._held[robot_id]
-        return {robot_id: held[0] for robot_id, held in self._held.items()}
+        self._rebuilt.clear()
+        self._members.clear()
+        self._resolved.clear()
+        return {robot_id: held.round for robot_id, held in self._held.items()}
 
     def resolve(self, robot_id: str, delta: CostDelta) -> np.ndarray:
         """The full matrix a delta from ``robot_id`` stands for; ValueError if it does not fit what is held."""
         held = self._held.get(robot_id)
-        if held is None or held[0] != delta.base:
+        if held is None or held.round != delta.base:
             raise ValueError(f"robot {robot_id} sent a delta against round {delta.base}, "
-                             f"held is {'none' if held is None else held[0]}")
-        key = (delta.source.tobytes(), held[1].shape[0])
-        if self._index is None or self._index[0] != key:
-            self._index = (key, delta.base_index(key[1]))
-        return delta.apply(held[1], self._index[1])
+                             f"held is {'none' if held is None else held.round}")
+        # All that decides the rebuilt rows 1..M (the class docstring says why). The source's bytes
+        # fix the side, and so the shapes of rows[1:] and cols.
+        decided_by = (held.family, delta.source.tobytes(), delta.rows[1:].tobytes(), delta.cols.tobytes())
+        known = self._rebuilt.get(decided_by)
+        if known is not None:
+            # The base's side was checked against the source when `known` was rebuilt: a family's
+            # members have one shape.
+            family, like = known
+            matrix = np.empty_like(like)
+            matrix[1:] = like[1:]
+            matrix[0] = delta.rows[0]
+            matrix.setflags(write=False)
+        else:
+            key = (decided_by[1], held.matrix.shape[0])
+            if self._index is None or self._index[0] != key:
+                self._index = (key, delta.base_index(key[1]))
+            matrix = delta.apply(held.matrix, self._index[1])
+            family = self._family_of(matrix)
+            self._rebuilt[decided_by] = (family, matrix)
+        self._resolved[robot_id] = (matrix, family)
+        return matrix
 
     def keep(self, robot_id: str, round_: int, matrix: np.ndarray) -> None:
-        self._held[robot_id] = (round_, matrix)
+        """Hold ``matrix`` (which must not change any more) as ``robot_id``'s answer of ``round_``."""
+        resolved = self._resolved.pop(robot_id, None)
+        family = resolved[1] if resolved is not None and resolved[0] is matrix else self._family_of(matrix)
+        self._held[robot_id] = _Held(round_, matrix, family)
+
+    def _family_of(self, matrix: np.ndarray) -> int:
+        """The family of a matrix of this round whose rows 1..M are ``matrix``'s, byte for byte, or a new one."""
+        if matrix.dtype != np.float64 or matrix.ndim != 2 or not matrix.flags.c_contiguous:
+            return self._new_family()   # not compared: only float64 bytes are copied as they are
+        # As integers: equal bytes, not equal values (0.0 and -0.0 are two families).
+        tail = matrix[1:].view(np.uint64)
+        members = self._members.setdefault((matrix.shape, tail[:1].tobytes()), [])
+        for family, member in members:
+            if np.array_equal(member[1:].view(np.uint64), tail):
+                return family
+        family = self._new_family()
+        members.append((family, matrix))
+        return family
