@@ -62,6 +62,8 @@ MAX_COUNT = 2**31
 MATRIX_DTYPES = ("<f8", "<f4", "<u1", "<u2", "<u4")
 UNSIGNED_DTYPES = ("<u1", "<u2", "<u4")
 INDEX_DTYPES = ("<i2", "<i4")
+_ITEM_BYTES = {dtype: np.dtype(dtype).itemsize for dtype in MATRIX_DTYPES + INDEX_DTYPES}
+_INF_MARKS = {dtype: np.iinfo(dtype).max for dtype in UNSIGNED_DTYPES}   # np.iinfo is slow to ask per array
 # Cost reply layouts: 1, a whole float matrix; 2, also integer arrays and deltas against a held
 # matrix (tsotan_dist/cost_delta.py). A coordinator names the newest it reads in its request.
 COST_REPLY_VERSION = 2
@@ -150,33 +152,22 @@ def _cells(value: Any, name: str, max_count: int = MAX_CELLS) -> tuple[Coord, ..
     return tuple(_cell(c, f"{name}[{i}]") for i, c in enumerate(value))
 
 
-def _values(value: Any, name: str, square: bool = True) -> np.ndarray:
-    """A float array of travel times, read-only: entries finite and >= 0, or +inf (unreachable).
-
-    ``square``: a cost matrix (side 1..MAX_MATRIX_SIDE); otherwise any 2-d array
-    of at most MAX_MATRIX_SIDE rows and columns (a delta's rows and columns)."""
+def _matrix(value: Any, name: str) -> np.ndarray:
+    """A square float matrix of travel times (side 1..MAX_MATRIX_SIDE), read-only: entries finite and
+    >= 0, or +inf (unreachable). A delta's rows and columns are checked by `CostDelta`."""
     if not isinstance(value, np.ndarray):
         raise ProtocolError(f"{name} must be a numpy array, got {type(value).__name__}")
-    if square:
-        if value.ndim != 2 or value.shape[0] != value.shape[1]:
-            raise ProtocolError(f"{name} must be a square matrix, got shape {value.shape}")
-        if not 1 <= value.shape[0] <= MAX_MATRIX_SIDE:
-            raise ProtocolError(f"{name} side must be in [1, {MAX_MATRIX_SIDE}], got {value.shape[0]}")
-    elif value.ndim != 2 or max(value.shape) > MAX_MATRIX_SIDE:
-        raise ProtocolError(f"{name} must be 2-d with at most {MAX_MATRIX_SIDE} rows and columns, got {value.shape}")
+    if value.ndim != 2 or value.shape[0] != value.shape[1]:
+        raise ProtocolError(f"{name} must be a square matrix, got shape {value.shape}")
+    if not 1 <= value.shape[0] <= MAX_MATRIX_SIDE:
+        raise ProtocolError(f"{name} side must be in [1, {MAX_MATRIX_SIDE}], got {value.shape[0]}")
     if value.dtype.kind not in "fiu":
         raise ProtocolError(f"{name} must hold numbers, got dtype {value.dtype}")
     matrix = np.array(value, dtype=np.float64)
-    if np.isnan(matrix).any():
-        raise ProtocolError(f"{name} has NaN entries")
-    if (matrix < 0).any():
-        raise ProtocolError(f"{name} has negative entries")
+    if not (matrix >= 0).all():   # one pass for both (NaN fails the comparison), then say which
+        raise ProtocolError(f"{name} has NaN entries" if np.isnan(matrix).any() else f"{name} has negative entries")
     matrix.setflags(write=False)
     return matrix
-
-
-def _matrix(value: Any, name: str) -> np.ndarray:
-    return _values(value, name, square=True)
 
 
 def _as_unsigned(values: np.ndarray) -> tuple[str, np.ndarray] | None:
@@ -221,14 +212,14 @@ def _array_from_wire(value: Any, name: str, dtypes: tuple[str, ...] = MATRIX_DTY
     data = value.get("data")
     if not isinstance(data, (bytes, bytearray)):
         raise ProtocolError(f"{name}.data must be raw bytes, got {type(data).__name__}")
-    expected = math.prod(sides) * np.dtype(dtype).itemsize
+    expected = math.prod(sides) * _ITEM_BYTES[dtype]
     if len(data) != expected:
         shown = "x".join(map(str, sides))
         raise ProtocolError(f"{name}.data has {len(data)} bytes, shape {shown} {dtype} needs {expected}")
     array = np.frombuffer(bytes(data), dtype=dtype).reshape(sides)
     if dtype in UNSIGNED_DTYPES:
         floats = array.astype(np.float64)
-        floats[array == np.iinfo(dtype).max] = np.inf
+        floats[array == _INF_MARKS[dtype]] = np.inf
         return floats
     return array
 
@@ -597,8 +588,9 @@ class CostReply(Message):
         rows = _array_from_wire(d.required("rows"), "delta.rows", least=1)
         cols = _array_from_wire(d.required("cols"), "delta.cols", least=0)
         try:
-            delta = CostDelta(_int(d.required("base"), "delta.base"), source, _values(rows, "delta.rows", False),
-                              _values(cols, "delta.cols", False))
+            # CostDelta checks the values (>= 0 or inf, shapes); `_array_from_wire` has checked the
+            # dtypes and sides (at most MAX_MATRIX_SIDE): each check once.
+            delta = CostDelta(_int(d.required("base"), "delta.base"), source, rows, cols)
         except ValueError as error:
             if isinstance(error, ProtocolError):
                 raise
