@@ -157,3 +157,115 @@ def test_a_delta_holds_travel_times_only():
         CostDelta(1, np.array([-1]), np.array([[0, np.nan], [0, 0]]), np.zeros((0, 1)))
     with pytest.raises(ValueError, match="travel times"):
         CostDelta(1, np.array([1, -1]), np.zeros((2, 3)), np.array([[-1.0]]))
+
+
+# -- a fleet: robots on one graph rebuild their deltas' rows 1..M once per round ------------------------
+KINDS = ((4, 1, frozenset()), (4, 2, frozenset()), (8, 1, frozenset()), (4, 1, frozenset("S")))
+
+
+def _fleet_round(held, memories, graphs, request, order, lost=()):
+    """One gather as `ZenohCostSource` runs it: every asked robot answers over the wire, the coordinator
+    rebuilds the deltas in reply ``order``, then keeps every matrix but the ``lost`` replies'."""
+    bases = held.bases(request)
+    matrices = {}
+    for robot_id in order:
+        reply = _over_the_wire(robot_id, request.round,
+                               memories[robot_id].answer(graphs[robot_id], request, robot_id, bases.get(robot_id)))
+        matrices[robot_id] = reply.matrix if reply.delta is None else held.resolve(robot_id, reply.delta)
+    for robot_id, matrix in matrices.items():
+        if robot_id not in lost:
+            held.keep(robot_id, request.round, matrix)
+    return matrices
+
+
+@settings(max_examples=150, deadline=None)
+@given(missions(), st.lists(st.sampled_from([0, 0, 0, 1, 2, 3]), min_size=2, max_size=6), st.data())
+def test_a_fleet_of_robots_on_shared_and_other_graphs_rebuilds_every_robots_own_matrix(case, kinds, data):
+    grid, _, _, _, occupied, start, tasks = case
+    cells = [(x, y) for y in range(grid.height) for x in range(grid.width)]
+    ids = [f"r{i}" for i in range(len(kinds))]
+    kind = dict(zip(ids, (KINDS[k] for k in kinds)))
+    graphs = {r: RobotGraph(grid, *kind[r]) for r in ids}
+    memories, held = {r: AnswerMemory() for r in ids}, HeldMatrices()
+    standing = {r: start for r in ids}   # all on one cell at first: equal row 0s too
+    for number, (round_tasks, _, round_occupied) in enumerate(
+            [(tuple(tasks), None, tuple(occupied))] + _rounds(data.draw, cells, tasks, occupied), start=1):
+        starts = {}
+        for robot_id in ids:
+            if number > 1 and data.draw(st.integers(0, 5)) == 0:
+                continue   # not asked: forgotten, whole again when asked next
+            if data.draw(st.booleans()):
+                standing[robot_id] = data.draw(st.sampled_from(cells))
+            # Now and then standing on an occupied cell: not blocked for itself, another graph.
+            cell = standing[robot_id]
+            starts[robot_id] = data.draw(st.sampled_from([RouteStart(cell), RouteStart(cell, 3.5, True),
+                                                          RouteStart(data.draw(st.sampled_from(cells)), 1.0, True,
+                                                                     standing=cell)]))
+        if not starts:
+            continue
+        if data.draw(st.integers(0, 3)) == 0:
+            round_occupied = tuple({*round_occupied, data.draw(st.sampled_from([s.standing for s in starts.values()]))})
+        request = CostRequest(number, round_tasks, starts, round_occupied)
+        order = data.draw(st.permutations(sorted(starts)))
+        lost = data.draw(st.sets(st.sampled_from(sorted(starts)), max_size=1))
+        for robot_id, matrix in _fleet_round(held, memories, graphs, request, order, lost).items():
+            expected = robot_matrix(RobotGraph(grid, *kind[robot_id]), request, robot_id)
+            assert np.array_equal(matrix, expected), (number, robot_id, kind[robot_id])
+            assert not matrix.flags.writeable
+
+
+def _counting_applies(monkeypatch):
+    calls = []
+    apply = CostDelta.apply
+
+    def counted(self, base, index=None):
+        calls.append(self)
+        return apply(self, base, index)
+
+    monkeypatch.setattr(CostDelta, "apply", counted)
+    return calls
+
+
+def test_robots_on_one_graph_rebuild_a_round_once_and_each_keeps_its_own_row_0(monkeypatch):
+    grid = GridMap.from_ascii("\n".join(["....@...", ".@@.@.@.", "......@.", ".@@@....", "........"]))
+    tasks = tuple(c for c in grid.free_cells()[::3])
+    ids = ("r0", "r1", "r2", "r3")
+    graphs = {r: RobotGraph(grid) for r in ids}
+    memories, held = {r: AnswerMemory() for r in ids}, HeldMatrices()
+    cells = dict(zip(ids, grid.free_cells()[1::5]))
+    first = CostRequest(1, tasks, {r: RouteStart(c) for r, c in cells.items()})
+    _fleet_round(held, memories, graphs, first, ids)            # whole matrices: they join one family
+    applied = _counting_applies(monkeypatch)
+    later = (*reversed(tasks[2:]), (7, 4))
+    starts = {r: RouteStart(c) for r, c in cells.items()}
+    starts["r2"] = RouteStart(later[0], 6.0, True, standing=cells["r2"])   # a modified start: row 0 only
+    request = CostRequest(2, later, starts)
+    matrices = _fleet_round(held, memories, graphs, request, ids)
+    assert len(applied) == 1
+    for robot_id, matrix in matrices.items():
+        assert np.array_equal(matrix, robot_matrix(RobotGraph(grid), request, robot_id)), robot_id
+    assert len({m[0].tobytes() for m in matrices.values()}) == 4   # the row 0s differ
+
+
+def test_robots_on_other_graphs_never_share_rows_even_when_their_deltas_are_the_same_bytes(monkeypatch):
+    # A round with no new task sends source alone (no fresh rows or columns), the same for every
+    # robot: only the held matrices' families tell apart the speed-2 robot, and the robots standing on
+    # one of the occupied cells (free for itself only: each its own graph).
+    grid = GridMap.from_ascii("\n".join(["......", ".@@@@.", "......"]))
+    tasks = ((0, 0), (5, 0), (0, 2), (5, 2), (2, 2), (3, 0))
+    speeds = {"r0": 1, "r1": 2, "r2": 1, "r3": 1, "r4": 1}
+    starts = {"r0": RouteStart((1, 0)), "r1": RouteStart((1, 0)), "r2": RouteStart((1, 2)), "r3": RouteStart((4, 0)),
+              "r4": RouteStart((3, 2), 2.0, True, standing=(1, 0))}   # r0's graph, a modified start
+    blocked = ((1, 2), (1, 0))
+    graphs = {r: RobotGraph(grid, speed=v) for r, v in speeds.items()}
+    memories, held = {r: AnswerMemory() for r in speeds}, HeldMatrices()
+    _fleet_round(held, memories, graphs, CostRequest(1, tasks, starts, blocked), sorted(speeds))
+    applied = _counting_applies(monkeypatch)
+    request = CostRequest(2, tuple(reversed(tasks[1:])), starts, blocked)
+    matrices = _fleet_round(held, memories, graphs, request, sorted(speeds))
+    deltas = {(d.source.tobytes(), d.rows[1:].tobytes(), d.cols.tobytes()) for d in applied}
+    assert len(deltas) == 1 and applied[0].rows.shape[0] == 1   # one delta's bytes, no fresh task ...
+    assert len(applied) == 4                                    # ... rebuilt once per graph: r4 shares r0's
+    for robot_id, matrix in matrices.items():
+        expected = robot_matrix(RobotGraph(grid, speed=speeds[robot_id]), request, robot_id)
+        assert np.array_equal(matrix, expected), robot_id

@@ -75,6 +75,10 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
 
 def test_deltas_from_agent_processes_rebuild_the_matrices_of_the_local_cost_source(hub, keys, spawn_agent):
     grid, specs, presence = _three_agents(hub, keys, spawn_agent)
+    # r3 is of r0's kind: one graph, so the coordinator rebuilds their deltas' rows 1..M once.
+    specs.append(RobotSpec("r3", grid.free_cells()[1]))
+    spawn_agent(specs[-1], generator=GENERATOR)
+    assert presence.wait_for(["r3"], 20)
     local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs})
     source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
     whole = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN, reply_version=1)
@@ -92,12 +96,12 @@ def test_deltas_from_agent_processes_rebuild_the_matrices_of_the_local_cost_sour
         request = CostRequest(round_, tasks[1:], starts, occupied)
         expected = local.gather(request)
         for gathered in (source.gather(request), whole.gather(request)):
-            assert sorted(gathered) == ["r0", "r1", "r2"]
+            assert sorted(gathered) == ["r0", "r1", "r2", "r3"]
             for robot_id, matrix in gathered.items():
                 assert np.array_equal(matrix, expected[robot_id]), (round_, robot_id)
         assert not source.last_report.rejected and not whole.last_report.deltas
         # Round 1 and the round the occupied cells changed are whole; the others are deltas.
-        assert source.last_report.deltas == (frozenset() if round_ in (1, 5) else {"r0", "r1", "r2"}), round_
+        assert source.last_report.deltas == (frozenset() if round_ in (1, 5) else {"r0", "r1", "r2", "r3"}), round_
 
 
 def _process_of(processes, robot_id):
