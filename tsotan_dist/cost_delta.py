@@ -24,7 +24,7 @@ reply. Task cells are matched to the base's with their multiplicity (two tasks
 on one cell keep two distinct base tasks), so no kept entry is read off the
 diagonal. Coordinator side, `HeldMatrices` keeps each robot's last matrix,
 names it as the base of the next request, and rebuilds the full matrix from a
-delta (`CostDelta.apply`). The rebuilt matrix equals the one the robot would
+delta (`CostDelta.apply`; robots on one graph share the work of a round). The rebuilt matrix equals the one the robot would
 have sent whole (tests/test_cost_delta.py checks it against `robot_matrix`
 and the previous implementation).
 """
@@ -184,6 +184,12 @@ class AnswerMemory:
         return robot_matrix(graph, request, robot_id)
 
 
+# Families one matrix is compared with, at most, among those whose row 1 is its row 1: a round of N
+# whole matrices costs at most N times this many comparisons, however many graphs share a row 1
+# (a matrix found in none starts a family of its own, which is always exact).
+COMPARED_FAMILIES = 4
+
+
 @dataclass(frozen=True)
 class _Held:
     round: int
@@ -288,5 +294,6 @@ class HeldMatrices:
             if np.array_equal(member[1:].view(np.uint64), tail):
                 return family
         family = self._new_family()
-        members.append((family, matrix))
+        if len(members) < COMPARED_FAMILIES:
+            members.append((family, matrix))
         return family

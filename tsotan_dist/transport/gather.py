@@ -129,10 +129,8 @@ class ZenohCostSource:
         deltas: set[str] = set()
         budget_s = self.budget_s(request)
         if expected:
-            bases = self.held.bases(request)   # begins the held matrices' round
-            if self.reply_version < 2:
-                bases = {}
-            query = CostQuery(request, self.instance, bases, self.reply_version)
+            bases = self.held.bases(request)   # also begins the held matrices' round
+            query = CostQuery(request, self.instance, bases if self.reply_version >= 2 else {}, self.reply_version)
             replies = self.session.get(self.keys.all_costs, payload=query.encode(),
                                        encoding=zenoh.Encoding(MSGPACK), target=zenoh.QueryTarget.ALL,
                                        consolidation=zenoh.ConsolidationMode.NONE, timeout=budget_s)
