@@ -269,3 +269,18 @@ def test_robots_on_other_graphs_never_share_rows_even_when_their_deltas_are_the_
     for robot_id, matrix in matrices.items():
         expected = robot_matrix(RobotGraph(grid, speed=speeds[robot_id]), request, robot_id)
         assert np.array_equal(matrix, expected), robot_id
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.integers(-3, 6), max_size=8))
+def test_a_delta_accepts_a_source_exactly_when_every_entry_is_fresh_or_a_distinct_base_task(source):
+    kept = [s for s in source if s != -1]
+    valid = all(s >= 1 for s in kept) and len(set(kept)) == len(kept)
+    fresh = len(source) - len(kept)
+    make = lambda: CostDelta(1, np.array(source, dtype=np.int64), np.zeros((fresh + 1, len(source) + 1)),
+                             np.zeros((len(kept), fresh)))
+    if valid:
+        assert make().source.tolist() == source
+    else:
+        with pytest.raises(ValueError, match="source entries|same base task"):
+            make()

@@ -65,19 +65,21 @@ class CostDelta:
     cols: np.ndarray        # (M - F, F): the kept tasks' entries in the fresh columns
 
     def __post_init__(self) -> None:
-        source = np.array(self.source)
+        source = np.asarray(self.source)
         if source.ndim != 1 or (source.size and source.dtype.kind not in "iu"):
             raise ValueError(f"source must be a vector of task indices, got {source.dtype} of shape {source.shape}")
-        source = source.astype(np.int64)
-        kept = source[source >= 0]
-        if (source < -1).any() or (kept == 0).any():
+        source = source.astype(np.int64)   # a copy: the delta owns it
+        # Every check on one sorted copy (a few numpy calls: every reply of a fleet is checked here).
+        ordered = np.sort(source)
+        fresh = int(np.searchsorted(ordered, 0))   # the entries below 0
+        if source.size and (ordered[0] < -1 or (fresh < source.size and ordered[fresh] == 0)):
             raise ValueError("source entries must be base task indices >= 1, or -1 for a fresh task")
-        ordered = np.sort(kept)   # cheaper than np.unique for a few hundred indices
-        if (ordered[1:] == ordered[:-1]).any():
+        kept = ordered[fresh:]
+        if (kept[1:] == kept[:-1]).any():
             raise ValueError("two tasks keep the same base task")
         source.setflags(write=False)
         object.__setattr__(self, "source", source)
-        side, fresh = source.size + 1, int((source < 0).sum())
+        side = source.size + 1
         object.__setattr__(self, "rows", _checked_values(self.rows, "rows", (fresh + 1, side)))
         object.__setattr__(self, "cols", _checked_values(self.cols, "cols", (source.size - fresh, fresh)))
 
