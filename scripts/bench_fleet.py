@@ -13,10 +13,12 @@ Launch (coordinator + one agent process per robot on loopback TCP):
     count once), median cost gather of the window decisions (``bounds[].split.gather``);
   * ``launch64-20``: the same for ``random64-20`` launched;
   * ``gather-50``: 50 agents on the 128x128 map, 300 tasks, 40 gathers with one new
-    task each (scripts/fleet_gather.py): median and p95 gather, CPU per gather.
+    task each (scripts/fleet_gather.py): median and p95 gather, CPU per gather;
+  * ``gather-50-lockstep``: the same with the agents a lockstep launch (tick_s = 0)
+    starts (``--no-prefetch``: every field computed inside the gather).
 
     python scripts/bench_fleet.py [--baseline /work/main] [--only warehouse-100 den520d-50 random64-20
-        launch-50 launch64-20 gather-50] [--out figures.json]
+        launch-50 launch64-20 gather-50 gather-50-lockstep] [--out figures.json]
 
 Both checkouts run the same missions in one invocation (the machine is noisy).
 """
@@ -46,7 +48,8 @@ from tsotan_dist.result_validation import executed_path_violations  # noqa: E402
 
 MOVINGAI = REPO.parent / "shared" / "benchmarks" / "movingai"
 RANDOM_64 = 'generator = "random"\nwidth = 64\nheight = 64\nobstacle_density = 0.2\nseed = 1'
-SCENARIOS = ("warehouse-100", "den520d-50", "random64-20", "launch-50", "launch64-20", "gather-50")
+SCENARIOS = ("warehouse-100", "den520d-50", "random64-20", "launch-50", "launch64-20", "gather-50",
+             "gather-50-lockstep")
 
 
 def config_text(name: str, map_lines: str, robots: int, initial: int, queued: int) -> str:
@@ -164,14 +167,19 @@ def launch(code: Path, config: Path, out: Path) -> dict:
     return row
 
 
-def gather(code: Path, config: Path | None, out: Path) -> dict:
+def gather(code: Path, config: Path | None, out: Path, extra: tuple[str, ...] = ()) -> dict:
     """scripts/fleet_gather.py run against ``code`` (it imports only what every checkout has)."""
     env = dict(os.environ, PYTHONPATH=str(code))
-    done = subprocess.run([sys.executable, str(REPO / "scripts" / "fleet_gather.py"), "--agents", "50"], cwd=code,
-                          env=env, capture_output=True, text=True)
+    done = subprocess.run([sys.executable, str(REPO / "scripts" / "fleet_gather.py"), "--agents", "50", *extra],
+                          cwd=code, env=env, capture_output=True, text=True)
     if done.returncode != 0:
         return {"error": done.stderr[-300:]}
     return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def gather_lockstep(code: Path, config: Path | None, out: Path) -> dict:
+    """``gather-50`` with the agents a lockstep `tsotan launch` (tick_s = 0) starts: no fields while idle."""
+    return gather(code, config, out, ("--no-prefetch",))
 
 
 def main() -> int:
@@ -188,7 +196,8 @@ def main() -> int:
         for name in args.only:
             for label, code in codes:
                 out = folder / f"{name}-{label}.json"
-                run = launch if name.startswith("launch") else gather if name.startswith("gather") else simulate
+                run = (launch if name.startswith("launch") else gather_lockstep if name == "gather-50-lockstep"
+                       else gather if name.startswith("gather") else simulate)
                 row = {"scenario": name, "code": label, **run(code, configs.get(name), out),
                        "load_1min": round(os.getloadavg()[0], 1)}
                 rows.append(row)

@@ -17,6 +17,7 @@ It imports only what every checkout has (the bench runs it with a baseline's
 ``PYTHONPATH`` too), so it is its own file rather than part of bench_fleet.py.
 
     python scripts/fleet_gather.py [--agents 50] [--tasks 300] [--rounds 40] [--size 128] [--new 1] [--lead 0.3]
+        [--no-prefetch]
 """
 
 from __future__ import annotations
@@ -65,6 +66,9 @@ def main() -> int:
     parser.add_argument("--new", type=int, default=1, help="new tasks per round (a mission's window: ~5)")
     parser.add_argument("--lead", type=float, default=0.3,
                         help="seconds between a round's announcement and its gather (default 0.3)")
+    parser.add_argument("--no-prefetch", action="store_true",
+                        help="agents as `tsotan launch` starts them on a lockstep clock (tick_s = 0): every "
+                             "field computed inside the gather")
     args = parser.parse_args()
     generator = {"family": "random", "width": args.size, "height": args.size, "obstacle_density": 0.2,
                  "seed": args.seed}
@@ -82,7 +86,8 @@ def main() -> int:
         presence = Presence(hub, keys)
         began = time.perf_counter()
         processes = [subprocess.Popen(agent_command(keys.mission, RobotSpec(rid, cells[rid]), [endpoint],
-                                                    generator=generator, instance="bench"))
+                                                    generator=generator, instance="bench",
+                                                    extra=["--no-prefetch"] if args.no_prefetch else []))
                      for rid in ids]
         try:
             if not presence.wait_for(ids, 120):
@@ -136,6 +141,7 @@ def main() -> int:
         figures[f"{label}agents_cpu_ms_per_gather"] = round(1000 * cpu[announced][0] / len(ms), 1)
         figures[f"{label}agents_cpu_ms_ahead"] = round(1000 * cpu[announced][1] / len(ms), 1)
     print(json.dumps({**figures, "new_tasks_per_round": args.new, "lead_s": args.lead,
+                      "prefetch": not args.no_prefetch,
                       "coordinator_cpu_ms_per_gather": round(1000 * hub_cpu / args.rounds, 1),
                       "gathers_missing_replies": missed, "load_average_1min": round(os.getloadavg()[0], 2)}))
     return 0

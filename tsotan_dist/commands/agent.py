@@ -75,8 +75,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
                         "default: the first run that sends this robot a plan or a tick")
     parser.add_argument("--no-prefetch", action="store_true",
-                        help="do not compute the fields of tasks announced on tasks/events before the cost "
-                             "gather asks (default: compute them while idle)")
+                        help="compute every field inside the cost gather (default: the fields of tasks "
+                             "announced on tasks/events, and of new tasks an answer did without, while idle)")
     parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     add_session_arguments(parser, connect_timeout_ms=2000)
 
