@@ -46,7 +46,8 @@ class SessionOptions:
     credentials: str | None = None    # a mission's secrets file: the hub authenticates and applies access rules
     user: str | None = None           # with `credentials`, the user a client logs in as
     # Zenoh's shared-memory transport (messages >= 3 KiB between processes of one machine). Off: it
-    # costs every process a watchdog thread, and a launched 50-robot gather took ~15 % longer with it.
+    # costs every process a watchdog thread and its pools; a launched 50-robot gather took ~15 % longer
+    # with it, and the fleet's summed memory was 2.9 instead of 2.0 GiB.
     shared_memory: bool = False
 
     def __post_init__(self) -> None:
