@@ -46,6 +46,15 @@ def _rounds(draw, cells, tasks, occupied):
     return rounds
 
 
+def _previous_matrix(grid, connectivity, speed, terrain, tasks, route_start, occupied):
+    """The previous implementation's matrix for one round (the robot's own cell never blocked for it)."""
+    blocked = frozenset(c for c in occupied if c != route_start.standing)
+    expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell, list(tasks))
+    if route_start.modified:
+        expected[0, 1:] += route_start.remaining_cost
+    return expected
+
+
 @settings(max_examples=120, deadline=None)
 @given(missions(), st.data())
 def test_rebuilt_deltas_equal_whole_matrices_and_the_previous_implementation(case, data):
@@ -63,12 +72,8 @@ def test_rebuilt_deltas_equal_whole_matrices_and_the_previous_implementation(cas
 
         whole = robot_matrix(RobotGraph(grid, connectivity, speed, terrain), request, "r0")
         assert np.array_equal(matrix, whole)
-        blocked = frozenset(c for c in round_occupied if c != route_start.standing)
-        expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell,
-                                            list(round_tasks))
-        if route_start.modified:
-            expected[0, 1:] += route_start.remaining_cost
-        assert np.array_equal(matrix, expected)
+        assert np.array_equal(matrix, _previous_matrix(grid, connectivity, speed, terrain, round_tasks,
+                                                       route_start, round_occupied))
 
 
 @settings(max_examples=120, deadline=None)
@@ -88,12 +93,8 @@ def test_deltas_with_fields_owed_equal_the_previous_implementation(case, data):
         held.keep("r0", number, matrix)
         if data.draw(st.booleans()):   # the agent was idle before the next round: owed fields computed
             agent_graph.topology.fields([agent_graph.topology.flat(c) for c in memory.owed])
-        blocked = frozenset(c for c in round_occupied if c != route_start.standing)
-        expected = previous_complete_matrix(grid, connectivity, speed, terrain, blocked, route_start.cell,
-                                            list(round_tasks))
-        if route_start.modified:
-            expected[0, 1:] += route_start.remaining_cost
-        assert np.array_equal(matrix, expected)
+        assert np.array_equal(matrix, _previous_matrix(grid, connectivity, speed, terrain, round_tasks,
+                                                       route_start, round_occupied))
 
 
 def _grid(width=12, height=8):
@@ -101,8 +102,8 @@ def _grid(width=12, height=8):
 
 
 def _one_new_task(monkeypatch, defer_fields):
-    """Round 2 of a 24-task mission with one new task (11, 7): (memory, graph, delta, request, first,
-    the whole searches and the stopping searches it made)."""
+    """Round 2 of a 24-task mission with one new task (11, 7), checked against `robot_matrix`:
+    (memory, the whole searches and the stopping searches the round made)."""
     graph = RobotGraph(_grid())
     tasks = tuple((x, y) for x in range(0, 12, 2) for y in range(0, 8, 2))   # 24 tasks
     memory = AnswerMemory(defer_fields=defer_fields)
