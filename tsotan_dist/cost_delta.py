@@ -170,7 +170,7 @@ def _owed_distances(topology, here: int, owed: list[int], at_here: np.ndarray,
         pair[i, 1 + i] = 0 if topology.traversable(cell) else unreachable   # as the cell's own field says
         left = []   # ends the landmarks do not settle: the route start, and the owed cells after i
         for end in [0, *range(2 + i, len(owed) + 1)]:
-            settled = landmark_distance(at[1 + i], at[end], unreachable) if len(at_here) else None
+            settled = landmark_distance(at[1 + i], at[end], unreachable)
             if settled is None:
                 left.append(end)
             else:

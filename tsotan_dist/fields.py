@@ -181,7 +181,7 @@ class Topology:
             if all(field is not None for field in found):   # an agent's usual round: nothing to search
                 CACHE.touch_all(self, sources)
                 return found
-            missing = list(dict.fromkeys(s for s in sources if s not in self._fields))
+            missing = list(dict.fromkeys(s for s, field in zip(sources, found) if field is None))
             step = max(1, BATCH_CELLS // max(1, self.width * self.height))
             for begin in range(0, len(missing), step):
                 for source, field in zip(missing[begin:begin + step], self._search(missing[begin:begin + step])):
