@@ -261,7 +261,10 @@ def _hub(options: CoordinatorOptions):
     try:
         session = open_guarded(hub_config(options.listen, options.session))
     except zenoh.ZError as error:
-        raise CoordinatorError(f"cannot listen on {', '.join(options.listen)}: {zenoh_reason(error)}") from None
+        where = f"cannot listen on {', '.join(options.listen)}"
+        if options.session.config_file is not None:    # the file may be the culprit as much as the endpoint
+            where += f" with the Zenoh config {options.session.config_file}"
+        raise CoordinatorError(f"{where}: {zenoh_reason(error)}") from None
     try:
         yield session
     finally:

@@ -57,7 +57,7 @@ class MapConfig:
         _check(_integer(self.height) and self.height >= 2, f"map.height must be an integer >= 2, got {self.height!r}")
         _check(_number(self.obstacle_density) and 0 <= self.obstacle_density < 1,
                f"map.obstacle_density must be in [0, 1), got {self.obstacle_density!r}")
-        _check(_integer(self.seed), f"map.seed must be an integer, got {self.seed!r}")
+        _check(_integer(self.seed) and self.seed >= 0, f"map.seed must be an integer >= 0, got {self.seed!r}")
 
 
 @dataclass(frozen=True)
@@ -270,7 +270,7 @@ def spec_from_dict(data: dict[str, Any], base_dir: str | Path = ".") -> MissionS
     faults = data.get("faults", [])
     _check(isinstance(faults, list), "faults must be an array of tables [[faults]]")
     seed = data.get("seed", 0)
-    _check(_integer(seed), f"seed must be an integer, got {seed!r}")
+    _check(_integer(seed) and seed >= 0, f"seed must be an integer >= 0, got {seed!r}")
     return MissionSpec(
         map=_table(MapConfig, data.get("map", {}), "map"),
         robots=_table(RobotsConfig, data.get("robots", {}), "robots", {"list": RobotEntry}),

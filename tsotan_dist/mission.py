@@ -71,6 +71,8 @@ def _draw_cells(rng: np.random.Generator, free: list[Coord], count: int, taken: 
 
 def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
     seed = spec.seed if seed is None else seed
+    if seed < 0:     # numpy's generators take no negative seed: say so in the user's words
+        raise ConfigError(f"--seed must be an integer >= 0, got {seed}")
     rng = np.random.default_rng(seed)
     grid = load_grid(spec)
     cfg = spec.robots

@@ -3,6 +3,7 @@ listed as rejected in the result; bad cost replies are thrown away; nothing cras
 
 import json
 import math
+from pathlib import Path
 
 import msgpack
 import numpy as np
@@ -135,3 +136,51 @@ def test_nan_and_negative_cost_replies_are_thrown_away(running):
     assert answered, "the coordinator never asked"
     assert result["completed"] and all(t["status"] == "completed" for t in result["tasks"])
     check_result(result)
+
+
+# Bad input on the command line: one line on stderr naming the problem, exit code 2, no traceback. Each case
+# fails before anything is started (no hub, no process), so they run in this process.
+def _files(tmp_path):
+    (tmp_path / "neg-seed.toml").write_text("seed = -1\n")
+    (tmp_path / "neg-map-seed.toml").write_text("[map]\nseed = -4\n")
+    (tmp_path / "unknown-key.json5").write_text('{ mode: "client", bogus_key: 1 }')
+    (tmp_path / "malformed.json5").write_text("{ this is not json")
+    return tmp_path
+
+
+BAD_COMMAND_LINES = {
+    "simulate negative --seed": (["simulate", "configs/default.toml", "--seed", "-1"], "--seed must be an integer >= 0"),
+    "launch negative --seed": (["launch", "--seed", "-1"], "--seed must be an integer >= 0"),
+    "coordinator negative --seed": (["coordinator", "--seed", "-1", "--no-journal"], ">= 0"),
+    "config seed = -1": (["simulate", "{d}/neg-seed.toml"], "seed must be an integer >= 0"),
+    "config [map] seed = -4": (["simulate", "{d}/neg-map-seed.toml"], "map.seed must be an integer >= 0"),
+    "submit, unknown Zenoh key": (["submit", "--mission", "m", "--config", "{d}/unknown-key.json5", "1", "1"],
+                                  "unknown field `bogus_key`"),
+    "submit, malformed Zenoh config": (["submit", "--mission", "m", "--config", "{d}/malformed.json5", "1", "1"],
+                                       "malformed.json5: line 1, column 1"),
+    "view, unknown Zenoh key": (["view", "--mission", "m", "--config", "{d}/unknown-key.json5"], "bogus_key"),
+    "view, malformed Zenoh config": (["view", "--mission", "m", "--config", "{d}/malformed.json5"], "line 1"),
+    "agent, unknown Zenoh key": (["agent", "--mission", "m", "--id", "r0", "--generator", "office", "--start", "1",
+                                  "1", "--config", "{d}/unknown-key.json5"], "bogus_key"),
+    "agent, malformed Zenoh config": (["agent", "--mission", "m", "--id", "r0", "--generator", "office", "--start",
+                                       "1", "1", "--config", "{d}/malformed.json5"], "malformed.json5"),
+    "launch, malformed --zenoh-config": (["launch", "--zenoh-config", "{d}/malformed.json5", "--out",
+                                          "{d}/never/r.json"], "Zenoh config file"),
+    "coordinator, unknown-key --zenoh-config": (["coordinator", "--zenoh-config", "{d}/unknown-key.json5",
+                                                 "--no-journal"], "Zenoh config file"),
+}
+
+
+@pytest.mark.parametrize("label", BAD_COMMAND_LINES)
+def test_bad_command_lines_are_one_line_errors(label, tmp_path, capsys, monkeypatch):
+    from tsotan_dist.cli import main
+
+    argv, words = BAD_COMMAND_LINES[label]
+    folder = _files(tmp_path)
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])      # configs/ as in a clone
+    assert main([arg.format(d=folder) for arg in argv]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], captured.err
+    assert "Traceback" not in captured.err + captured.out
+    assert not (folder / "never").exists()           # refused before anything was written or started

@@ -290,7 +290,7 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 def run(args: argparse.Namespace) -> int:
     from agents.robot import agent_command
     from coordinator.service import HUB_READY, new_instance
-    from ..transport.sessions import check_endpoints
+    from ..transport.sessions import check_endpoints, read_config_file
 
     spec = load_spec(args.config)
     try:
@@ -301,6 +301,8 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(error)) from None
     try:
         listen = check_endpoints(args.listen or [DEFAULT_LISTEN], "--listen")
+        if args.zenoh_config:       # checked here, so that its error is not taken for the endpoint's
+            read_config_file(args.zenoh_config)
     except ValueError as error:
         raise UserError(str(error)) from None
     out = args.out or Path("results") / f"{name}-seed{setup.seed}.json"

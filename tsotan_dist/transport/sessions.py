@@ -59,8 +59,8 @@ class SessionOptions:
             raise ValueError(f"connect_timeout_ms must be an integer >= -1, got {self.connect_timeout_ms!r}")
         if not (0 < self.retry_initial_ms <= self.retry_max_ms):
             raise ValueError("retry delays must satisfy 0 < retry_initial_ms <= retry_max_ms")
-        if self.config_file is not None and not Path(self.config_file).is_file():
-            raise ValueError(f"Zenoh config file not found: {self.config_file}")
+        if self.config_file is not None:
+            read_config_file(self.config_file)       # a bad file is a one-line error now, not a ZError later
         if self.credentials is not None and not Path(self.credentials).is_file():
             raise ValueError(f"credentials file not found: {self.credentials}")
 
@@ -91,9 +91,37 @@ def zenoh_reason(error: BaseException) -> str:
     return text.strip()
 
 
+_SERDE_MESSAGE = re.compile(r'msg: "(?P<msg>.*)", location: Some\(Location \{ line: (?P<line>\d+), column: (?P<col>\d+)')
+_PEST_LOCATION = re.compile(r"-->\s*(?P<line>\d+):(?P<col>\d+)")
+
+
+def config_file_reason(error: BaseException) -> str:
+    """Zenoh's complaint about a config file as one line: what is wrong, and where."""
+    text = str(error)
+    serde = _SERDE_MESSAGE.search(text)
+    if serde:             # a key or a value Zenoh does not know
+        return f"line {serde['line']}, column {serde['col']}: {serde['msg']}"
+    pest = _PEST_LOCATION.search(text)
+    if pest:              # not JSON5 at all: the parser draws the spot over several lines
+        lines = [line.strip(" =") for line in text.splitlines() if line.strip().startswith("=")]
+        what = _SOURCE_LOCATION.sub("", lines[-1]).strip() if lines else "invalid JSON5"
+        return f"line {pest['line']}, column {pest['col']}: {what}"
+    return zenoh_reason(error)
+
+
+def read_config_file(path: str) -> zenoh.Config:
+    """A Zenoh JSON5 config file, or a one-line `ValueError` saying why it cannot be used."""
+    if not Path(path).is_file():
+        raise ValueError(f"Zenoh config file not found: {path}")
+    try:
+        return zenoh.Config.from_file(path)
+    except zenoh.ZError as error:
+        raise ValueError(f"Zenoh config file {path}: {config_file_reason(error)}") from None
+
+
 def _base(options: SessionOptions) -> zenoh.Config:
     if options.config_file is not None:
-        return zenoh.Config.from_file(options.config_file)
+        return read_config_file(options.config_file)
     config = zenoh.Config()
     config.insert_json5("scouting/multicast/enabled", json.dumps(options.multicast_scouting))
     config.insert_json5("scouting/gossip/enabled", "false")
