@@ -139,7 +139,8 @@ class Journal:
             for suffix in ("", "-wal", "-shm"):
                 Path(f"{self.path}{suffix}").unlink(missing_ok=True)
         elif not self.path.is_file():
-            raise JournalError(f"no journal at {self.path} to resume from")
+            raise JournalError(f"no journal at {self.path} to resume from (without --resume, the mission starts "
+                               f"anew)")
         try:
             self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
             self._db.execute("PRAGMA journal_mode=WAL")

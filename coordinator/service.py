@@ -39,7 +39,7 @@ from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
                                    SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
-from tsotan_dist.transport.sessions import zenoh_reason
+from tsotan_dist.transport.sessions import local_endpoint, zenoh_reason
 
 from .journal import Journal, JournalError, Restored
 from .reports import ReportCheck
@@ -139,11 +139,9 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
     journal = None
     carried: tuple = ()   # tasks accepted by a run killed before its first checkpoint
     if options.journal is not None:
-        resume = options.resume and Path(options.journal).is_file()
-        if options.resume and not resume:
-            # Killed before it wrote anything (e.g. while starting up): no robot has moved yet.
-            log.warning("no journal at %s yet: starting the mission from the beginning", options.journal)
-            options = dataclasses.replace(options, resume=False)
+        # No journal to resume is an error: a user asking to continue must not get a new mission silently
+        # (a launcher restarting a coordinator killed before it journaled anything restarts it afresh).
+        resume = options.resume
         try:
             journal = Journal.open(options.journal, setup) if resume else \
                 Journal.create(options.journal, setup, options.instance)
@@ -211,7 +209,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         previous = _install_signal_handlers(world)
         try:
             announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): {HUB_READY} "
-                     f"{len(setup.robots)} robots (submit tasks with: tsotan submit --mission {setup.name} X Y)")
+                     f"{len(setup.robots)} robots (submit tasks with: {submit_hint(setup.name, options)})")
             resume = None
             if restored is None:
                 robot_ids = [robot.id for robot in setup.robots]
@@ -253,6 +251,17 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             bus.close()
             presence.close()
     return result
+
+
+def submit_hint(mission: str, options: CoordinatorOptions) -> str:
+    """The `tsotan submit` line that reaches this hub: on a secure hub it needs the submitter's client config
+    (`tsotan launch` writes it beside the secrets as NAME.submitter.json5)."""
+    if options.session.credentials is None:
+        return f"tsotan submit --mission {mission} --connect {local_endpoint(options.listen[0])} X Y"
+    secrets = Path(options.session.credentials)
+    submitter = secrets.with_name(secrets.name.removesuffix(".secrets.json") + ".submitter.json5")
+    shown = submitter if secrets.name.endswith(".secrets.json") and submitter.is_file() else "SUBMITTER.json5"
+    return f"tsotan submit --mission {mission} --config {shown} X Y"
 
 
 @contextlib.contextmanager

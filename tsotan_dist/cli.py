@@ -34,19 +34,44 @@ def _command_module(name: str):
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="tsotan", description="TSOTAN multi-robot task assignment and path finding")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    parser.commands = {}             # name -> its subparser
     for name, help_text in COMMANDS.items():
-        command = sub.add_parser(name, help=help_text, description=help_text)
+        command = parser.commands[name] = sub.add_parser(name, help=help_text, description=help_text)
         if only == name:
             _command_module(name).add_arguments(command)
     return parser
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return version("tsotan-dist")
+    except PackageNotFoundError:       # run from a checkout that was never installed
+        return "(not installed)"
+
+
+def _unrecognized(command: str, extra: list[str]) -> None:
+    """Refuse options `command` does not take with its own usage (argparse would print the top-level one),
+    naming the commands that do take them."""
+    words = " ".join(extra)
+    for option in (arg.split("=")[0] for arg in extra if arg.startswith("--")):
+        owners = [f"tsotan {name}" for name in COMMANDS if name != command and
+                  any(option in action.option_strings for action in build_parser(name).commands[name]._actions)]
+        if owners:
+            words += f" ({option} is an option of {', '.join(owners)})"
+            break
+    build_parser(command).commands[command].error(f"unrecognized arguments: {words}")
 
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     chosen = next((arg for arg in argv if not arg.startswith("-")), None)
     parser = build_parser(chosen if chosen in COMMANDS else None)
-    args = parser.parse_args(argv)
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        _unrecognized(args.command, extra)
     try:
         return int(_command_module(args.command).run(args) or 0)
     except UserError as error:

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Mapping
 
 ACTIONS = {"kill": signal.SIGKILL, "hang": signal.SIGSTOP, "resume": signal.SIGCONT}
+FLAGS = {"kill": "--kill", "hang": "--hang", "resume": "--cont"}     # each action's `tsotan launch` option
 _SPEC = re.compile(r"([A-Za-z0-9_-]+)@(\d+)")
 
 
@@ -51,7 +52,7 @@ def parse_injection(text: str, action: str) -> Injection:
     """``ROBOT@T`` (e.g. ``r2@30``) as an injection of ``action``."""
     match = _SPEC.fullmatch(text.strip())
     if match is None:
-        raise FaultSpecError(f"--{action} {text!r}: expected ROBOT@T, e.g. r2@30")
+        raise FaultSpecError(f"{FLAGS.get(action, action)} {text!r}: expected ROBOT@T, e.g. r2@30")
     return Injection(match.group(1), int(match.group(2)), action)
 
 
@@ -62,7 +63,7 @@ def check_injections(injections: Iterable[Injection], robot_ids: Iterable[str]) 
     stopped: set[str] = set()
     gone: set[str] = set()
     for injection in ordered:
-        where = f"--{injection.action} {injection.robot}@{injection.t}"
+        where = f"{FLAGS[injection.action]} {injection.robot}@{injection.t}"
         if injection.robot not in known:
             raise FaultSpecError(f"{where}: unknown robot {injection.robot!r} (robots: {', '.join(known)})")
         if injection.robot in gone:

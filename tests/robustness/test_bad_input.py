@@ -168,6 +168,11 @@ BAD_COMMAND_LINES = {
                                           "{d}/never/r.json"], "Zenoh config file"),
     "coordinator, unknown-key --zenoh-config": (["coordinator", "--zenoh-config", "{d}/unknown-key.json5",
                                                  "--no-journal"], "Zenoh config file"),
+    "coordinator --resume with no journal": (["coordinator", "--journal", "{d}/none.sqlite", "--resume", "--quiet"],
+                                             "no journal at"),
+    "submit a cell with a negative row": (["submit", "--mission", "m", "99", "-1"], "(99, -1) is outside the map"),
+    "launch --view on no port": (["launch", "--view", "70000", "--out", "{d}/never/r.json"],
+                                 "--view must be a port"),
 }
 
 
@@ -184,3 +189,30 @@ def test_bad_command_lines_are_one_line_errors(label, tmp_path, capsys, monkeypa
     assert len(lines) == 1 and words in lines[0], captured.err
     assert "Traceback" not in captured.err + captured.out
     assert not (folder / "never").exists()           # refused before anything was written or started
+
+
+def test_a_view_port_in_use_is_refused_before_the_hub_starts(tmp_path, capsys):
+    import socket
+
+    from tsotan_dist.cli import main
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["launch", "--view", str(port), "--out", str(tmp_path / "never" / "r.json")]) == 2
+    captured = capsys.readouterr()
+    assert captured.err.strip().splitlines() == [captured.err.strip()] and f"--view {port}" in captured.err
+    assert captured.out == "" and not (tmp_path / "never").exists()       # no hub, no credentials written
+
+
+def test_an_option_of_another_command_is_refused_with_the_commands_own_usage(capsys):
+    from tsotan_dist.cli import main
+
+    with pytest.raises(SystemExit) as stopped:
+        main(["simulate", "configs/default.toml", "--kill", "r1@3"])
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert err.startswith("usage: tsotan simulate") and "Traceback" not in err
+    assert err.strip().splitlines()[-1] == ("tsotan simulate: error: unrecognized arguments: --kill r1@3 "
+                                            "(--kill is an option of tsotan launch)")

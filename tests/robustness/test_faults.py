@@ -1,4 +1,4 @@
-"""Robots killed (SIGKILL) or hung (SIGSTOP) mid-mission by `tsotan launch --kill/--hang/--resume` and [[faults]]."""
+"""Robots killed (SIGKILL) or hung (SIGSTOP) mid-mission by `tsotan launch --kill/--hang/--cont` and [[faults]]."""
 
 import json
 import socket
@@ -59,7 +59,7 @@ def test_hung_robot_rejoins_after_sigcont_and_gets_plans_again(launcher, tmp_pat
     # is back was done by the rejoined r1, following the plans it got again.
     config = mission_toml(robots=2, initial=3, queued=4, probability=0.3, tick_s=0.05, seed=5)
     code, result, stderr = launch(launcher, tmp_path, endpoint, mission, config,
-                                  "--kill", "r0@2", "--hang", "r1@6", "--resume", "r1@30")
+                                  "--kill", "r0@2", "--hang", "r1@6", "--cont", "r1@30")
     assert code == 0, stderr
     assert result["completed"], result["stopped_reason"]
     events = [e for e in result["events"] if e.get("robot") == "r1" and e["type"] in ("robot_failed", "robot_rejoined")]
@@ -83,7 +83,7 @@ def test_hung_robot_rejoins_after_sigcont_and_gets_plans_again(launcher, tmp_pat
     (["--kill", "r9@3"], "unknown robot 'r9'"),
     (["--hang", "r1"], "expected ROBOT@T"),
     (["--kill", "r1@-2"], "expected ROBOT@T"),
-    (["--resume", "r1@5"], "not hung"),
+    (["--cont", "r1@5"], "not hung"),
     (["--kill", "r1@5", "--hang", "r1@9"], "already killed"),
 ])
 def test_bad_fault_specs_are_one_line_errors(launcher, tmp_path, endpoint, mission, flags, words):

@@ -65,9 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--density", type=float, default=0.2, help="obstacle density, random maps (default 0.2)")
     parser.add_argument("--map-seed", type=int, default=0, help="generator seed (default 0)")
     parser.add_argument("--start", type=int, nargs=2, required=True, metavar=("X", "Y"), help="start cell")
-    parser.add_argument("--radius", type=float, default=0.3)
+    parser.add_argument("--radius", type=float, default=0.3, help="robot radius in cells (default 0.3)")
     parser.add_argument("--speed", type=int, default=1, help="moves per timestep (default 1)")
-    parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8))
+    parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8),
+                        help="moves per cell: 4 (straight) or 8 (also diagonal) (default 4)")
     parser.add_argument("--terrain", default="", help="extra terrain letters the robot may enter, e.g. SW")
     parser.add_argument("--credentials", metavar="SECRETS.json",
                         help="the mission's credentials file (tsotan launch writes it beside the result): "
@@ -77,7 +78,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-prefetch", action="store_true",
                         help="compute every field inside the cost gather (default: the fields of tasks "
                              "announced on tasks/events, and of new tasks an answer did without, while idle)")
-    parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
+    parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"),
+                        help="what the agent logs on stderr (default warning)")
     add_session_arguments(parser, connect_timeout_ms=2000)
 
 

@@ -13,7 +13,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("instance", metavar="INSTANCE.json",
                         help='{"costs": [robot (M+1)x(M+1) matrices], "previous": [[tasks], ...] (optional)}')
     parser.add_argument("--mu", type=float, default=1.0, help="suboptimality bound μ >= 1 (default 1: exact)")
-    parser.add_argument("--method", choices=("optimal", "greedy"), default="optimal")
+    parser.add_argument("--method", choices=("optimal", "greedy"), default="optimal",
+                        help="optimal: Algorithm 1, makespan within --mu of the optimum; greedy: each task appended "
+                             "to the robot that then finishes first, no bound (default optimal)")
     parser.add_argument("--time-limit", type=float, default=10.0, metavar="S", help="seconds (default 10)")
 
 

@@ -14,7 +14,8 @@ from .simulate import summary_line
 
 def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments `tsotan coordinator` and `tsotan launch` share (CONTRACT section 1)."""
-    parser.add_argument("config", nargs="?", help="mission config (TOML); default: the built-in demo mission")
+    parser.add_argument("config", nargs="?", help="mission config (TOML); default: the built-in mission named `default` "
+                        "(configs/default.toml: 4 robots, 32x32 office)")
     parser.add_argument("--seed", type=int, help="mission seed (default: the config's `seed`, else 0)")
     parser.add_argument("--out", type=Path, help="write the result JSON here")
     parser.add_argument("--mission", help="mission name, the Zenoh key prefix tsotan/<mission>/ (default: the config's)")
@@ -22,7 +23,7 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
                         help="endpoint(s) the hub listens on, e.g. tcp/0.0.0.0:7447 (default tcp/127.0.0.1:7447)")
     parser.add_argument("--zenoh-config", metavar="ZENOH.json5",
                         help="a Zenoh JSON5 config for the hub (TLS, authentication, ...); --listen still applies")
-    parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh lease: a hung robot is seen after about this long")
+    parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh lease in ms: a hung robot is seen after about this long (default 1000)")
     parser.add_argument("--credentials", metavar="SECRETS.json",
                         help="the mission's credentials file: authenticate every client and apply the mission's "
                              "access rules (tsotan launch writes one beside the result)")

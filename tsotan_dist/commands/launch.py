@@ -26,7 +26,7 @@ coordinator's); on an open hub, with faults to inject or with a live view
 (`--view`, which must see the mission from its first tick), only once the hub
 listens.
 
-Faults (``--kill``, ``--hang``, ``--resume`` and the config's ``[[faults]]``)
+Faults (``--kill``, ``--hang``, ``--cont`` and the config's ``[[faults]]``)
 are injected by the launcher: once the coordinator listens, it opens a Zenoh
 client session of its own and listens to the mission ``clock``, and only then
 starts the agents (so it hears every tick: the mission starts when they are
@@ -57,6 +57,7 @@ from ..config import ConfigError
 from ..fault_injection import FaultInjector, FaultSpecError, Injection, check_injections, parse_injection
 from ..keys import KeyNameError, MissionKeys, check_chunk
 from ..mission import build_mission
+from ..transport.sessions import local_endpoint
 from .coordinator import add_mission_arguments, agent_map_source, load_spec
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
@@ -76,16 +77,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--insecure", action="store_true",
                         help="an open hub: no credentials, no access control (for experiments on a trusted machine)")
     for action, what in (("kill", "SIGKILL robot ROBOT's agent"), ("hang", "SIGSTOP (hang) robot ROBOT's agent"),
-                         ("resume", "SIGCONT a hung robot's agent (it rejoins)")):
+                         ("cont", "SIGCONT a hung robot's agent (it rejoins)")):
         parser.add_argument(f"--{action}", action="append", default=[], metavar="ROBOT@T",
                             help=f"{what} when the mission clock reaches timestep T (repeatable)")
+    # The old spelling of --cont; `coordinator --resume` means "continue from the journal", so it goes.
+    parser.add_argument("--resume", action="append", default=[], metavar="ROBOT@T", dest="cont_deprecated",
+                        help="deprecated spelling of --cont")
 
 
 def mission_injections(args: argparse.Namespace, setup) -> tuple[Injection, ...]:
     """The config's [[faults]] and the command line's, checked against the mission's robots."""
+    if args.cont_deprecated:
+        print("tsotan launch: warning: --resume ROBOT@T is deprecated, use --cont ROBOT@T "
+              "(tsotan coordinator --resume continues a mission from its journal)", file=sys.stderr, flush=True)
     injections = [Injection(fault.robot, fault.t, fault.kind) for fault in setup.faults]
-    for action in ("kill", "hang", "resume"):
-        injections += [parse_injection(text, action) for text in getattr(args, action)]
+    for action, texts in (("kill", args.kill), ("hang", args.hang), ("resume", args.cont + args.cont_deprecated)):
+        injections += [parse_injection(text, action) for text in texts]
     return check_injections(injections, [robot.id for robot in setup.robots])
 
 
@@ -105,13 +112,6 @@ def _die_with_parent() -> None:
     """In the child, before exec: get SIGTERM when the launcher goes away, however it goes."""
     if _PRCTL is not None:
         _PRCTL(PR_SET_PDEATHSIG, signal.SIGTERM)
-
-
-def local_endpoint(listen: str) -> str:
-    """Where agents on this machine connect for a hub listening on `listen`."""
-    for wildcard, loopback in (("0.0.0.0", "127.0.0.1"), ("[::]", "[::1]")):
-        listen = listen.replace(f"/{wildcard}:", f"/{loopback}:")
-    return listen
 
 
 def _spawn(command: list[str], **kwargs) -> subprocess.Popen:
@@ -252,6 +252,22 @@ def _start_view(name: str, endpoint: str, port: int, lease_ms: int,
     raise UserError(f"the live view did not start: {error[-1] if error else f'no page after {VIEW_START_TIMEOUT_S:g} s'}")
 
 
+def check_view_port(port: int) -> None:
+    """A --view port that cannot be served is refused before any hub or agent starts."""
+    import socket
+    if not 0 <= port <= 65535:
+        raise UserError(f"--view must be a port in [0, 65535], got {port}")
+    if port == 0:                      # any free port: nothing to check
+        return
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)     # as the view's server binds
+        try:
+            probe.bind(("127.0.0.1", port))
+        except OSError as error:
+            raise UserError(f"--view {port}: cannot serve the live view on 127.0.0.1:{port}: "
+                            f"{error.strerror or error}") from None
+
+
 def write_mission_credentials(out: Path, mission: str, robot_ids: list[str], endpoint: str,
                               lease_ms: int) -> tuple[Path, Path]:
     """The mission's secrets beside the result, and the submitter's and viewer's client configs (all 0600)."""
@@ -289,6 +305,7 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 
 def run(args: argparse.Namespace) -> int:
     from agents.robot import agent_command
+    from coordinator.journal import default_journal_path
     from coordinator.service import HUB_READY, new_instance
     from ..transport.sessions import check_endpoints, read_config_file
 
@@ -305,7 +322,10 @@ def run(args: argparse.Namespace) -> int:
             read_config_file(args.zenoh_config)
     except ValueError as error:
         raise UserError(str(error)) from None
+    if args.view is not None:
+        check_view_port(args.view)
     out = args.out or Path("results") / f"{name}-seed{setup.seed}.json"
+    journal = default_journal_path(name, out)        # where the coordinator journals (it is given no --journal)
     instance = new_instance()   # this run's id: its agents act on nothing else (a restarted coordinator keeps it)
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
@@ -402,9 +422,12 @@ def run(args: argparse.Namespace) -> int:
                     restarts >= COORDINATOR_RESTARTS:
                 break
             restarts += 1
-            print(f"tsotan launch: the coordinator died ({signal.Signals(-hub.returncode).name}); "
-                  f"restarting it with --resume ({restarts}/{COORDINATOR_RESTARTS})", file=sys.stderr, flush=True)
-            hub = _spawn([*coordinator, "--resume"], stdout=subprocess.PIPE, text=True)
+            # Killed before it journaled anything (while starting up), it has nothing to resume: a fresh start.
+            again = [*coordinator, "--resume"] if journal.is_file() else coordinator
+            print(f"tsotan launch: the coordinator died ({signal.Signals(-hub.returncode).name}); restarting it"
+                  f"{' with --resume' if journal.is_file() else ' (nothing journaled yet)'} "
+                  f"({restarts}/{COORDINATOR_RESTARTS})", file=sys.stderr, flush=True)
+            hub = _spawn(again, stdout=subprocess.PIPE, text=True)
             relay = StreamRelay(hub.stdout, sys.stdout, HUB_READY)
     finally:
         if watcher is not None:

@@ -12,7 +12,7 @@ import sys
 
 from ..cli import UserError
 from ..keys import KeyNameError, MissionKeys
-from ..protocol import MSGPACK, ProtocolError, TaskReply, TaskSubmit
+from ..protocol import MAX_COORD, MSGPACK, ProtocolError, TaskReply, TaskSubmit
 from .agent import add_session_arguments, endpoints, session_options
 
 
@@ -29,6 +29,9 @@ def run(args: argparse.Namespace) -> int:
     import zenoh
     from ..transport.sessions import client_config, open_session
 
+    # The protocol's range check would speak of fields, not of the map (which the coordinator checks).
+    if min(args.x, args.y) < 0 or max(args.x, args.y) > MAX_COORD:
+        raise UserError(f"cell ({args.x}, {args.y}) is outside the map: cell coordinates are in [0, {MAX_COORD}]")
     try:
         keys = MissionKeys(args.mission)
         request = TaskSubmit(args.x, args.y, args.id)

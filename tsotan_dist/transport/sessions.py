@@ -83,6 +83,13 @@ def check_endpoints(endpoints: Sequence[str], what: str) -> list[str]:
     return endpoints
 
 
+def local_endpoint(listen: str) -> str:
+    """Where a client on this machine connects for a hub listening on `listen`."""
+    for wildcard, loopback in (("0.0.0.0", "127.0.0.1"), ("[::]", "[::1]")):
+        listen = listen.replace(f"/{wildcard}:", f"/{loopback}:")
+    return listen
+
+
 def zenoh_reason(error: BaseException) -> str:
     """A Zenoh error as one readable line (without the Rust source locations it carries)."""
     text = _SOURCE_LOCATION.sub("", str(error).splitlines()[0] if str(error) else type(error).__name__)
