@@ -325,7 +325,7 @@ def _install_signal_handlers(world: ZenohWorld):
     previous = {}
     for signum in (signal.SIGINT, signal.SIGTERM):
         previous[signum] = signal.signal(signum, lambda num, _frame: world.request_stop(
-            f"interrupted by {signal.Signals(num).name}"))
+            f"interrupted by {signal.Signals(num).name}{' (Ctrl-C)' if num == signal.SIGINT else ''}"))
     return previous
 
 

@@ -238,11 +238,16 @@ def mission_result(outcome: MissionOutcome) -> dict:
         entry = {"id": task.id, "cell": list(task.cell) if task.cell is not None else None, "released_at": task.released_at, "status": task.status}
         if task.status == "completed":
             entry.update(completed_at=task.completed_at, completed_by=task.completed_by)
+        elif task.status == "rejected":
+            entry["reason"] = task.reason or "rejected"
         else:
-            entry["status"] = "rejected"
-            entry["reason"] = task.reason or f"not completed: the mission stopped ({outcome.stopped})"
+            # Still open (pending or assigned) when the mission stopped: nobody refused it (docs/result.md).
+            entry["status"] = "unfinished"
+            entry["reason"] = f"not completed: the mission stopped ({outcome.stopped})"
         tasks.append(entry)
     completed = [task.completed_at for task in policy.tasks.values() if task.status == "completed"]
+    # A mission that stopped before its end has no makespan: the last completion would understate it.
+    makespan = max(completed, default=0) if outcome.stopped is None else None
     return {
         "schema": RESULT_SCHEMA,
         "method": setup.params.method,
@@ -252,7 +257,7 @@ def mission_result(outcome: MissionOutcome) -> dict:
         "map": {"width": setup.grid.width, "height": setup.grid.height, "rows": setup.grid.plain_rows()},
         "robots": robots,
         "tasks": tasks,
-        "makespan": max(completed, default=0),
+        "makespan": makespan,
         "completed": outcome.stopped is None,
         "stopped_reason": outcome.stopped,
         "runtime_s": round(policy.runtime_s, 6),

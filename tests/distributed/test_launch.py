@@ -45,8 +45,12 @@ def test_sigint_stops_the_mission_cleanly(launcher, endpoint, mission, small_con
     stdout, stderr = process.communicate(timeout=30)
     assert process.returncode == 1, stderr
     result = json.loads(out.read_text())
-    assert not result["completed"] and "SIGTERM" in result["stopped_reason"]
-    assert all(task["status"] in ("completed", "rejected") for task in result["tasks"])
+    assert not result["completed"] and result["stopped_reason"] == "interrupted by SIGINT (Ctrl-C)"
+    assert result["makespan"] is None                      # an unfinished mission has no makespan
+    statuses = {task["status"] for task in result["tasks"]}
+    assert "unfinished" in statuses and statuses <= {"completed", "unfinished"}, statuses
+    assert all(task["reason"].startswith("not completed: the mission stopped (interrupted by SIGINT")
+               for task in result["tasks"] if task["status"] == "unfinished")
     assert mission_processes(mission) == []
 
 

@@ -61,9 +61,11 @@ def check_result(result: dict, accepted_ids: set[str] = frozenset()) -> None:
     missing = set(accepted_ids) - tasks.keys()
     assert not missing, f"accepted tasks missing from the result: {sorted(missing)}"
     for task in tasks.values():
-        assert task["status"] in ("completed", "rejected"), task
-        if task["status"] == "rejected":
+        assert task["status"] in ("completed", "rejected", "unfinished"), task
+        if task["status"] != "completed":
             assert task.get("reason"), task
+        if task["status"] == "unfinished":         # only a mission that stopped early leaves tasks open
+            assert not result["completed"] and result["makespan"] is None, task
     robots = {robot["id"]: robot for robot in result["robots"]}
     horizon = max(len(r["path"]) for r in robots.values())
     # Paths move at most one 4-connected step per timestep, on free cells.

@@ -414,7 +414,7 @@ def run(args: argparse.Namespace) -> int:
                 if stopping["signal"] is not None and not forwarded:
                     print(f"tsotan launch: {signal.Signals(stopping['signal']).name}: stopping the mission",
                           file=sys.stderr)
-                    hub.send_signal(signal.SIGTERM)
+                    hub.send_signal(stopping["signal"])      # the coordinator names the signal the user sent
                     forwarded = True
                 time.sleep(0.05)
             # A coordinator killed by a signal (not one we forwarded) is started again on its journal.

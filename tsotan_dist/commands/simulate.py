@@ -27,8 +27,10 @@ def summary_line(result: dict) -> str:
     statuses = [task["status"] for task in result["tasks"]]
     counts = result["reassignments"]
     state = "completed" if result["completed"] else f"STOPPED: {result['stopped_reason']}"
-    return (f"{result['method']}: makespan {result['makespan']}, {statuses.count('completed')}/{len(statuses)} tasks done"
-            f" ({statuses.count('rejected')} rejected), runtime {result['runtime_s']:.3f} s"
+    makespan = "none (unfinished)" if result["makespan"] is None else result["makespan"]
+    open_tasks = f", {statuses.count('unfinished')} unfinished" if "unfinished" in statuses else ""
+    return (f"{result['method']}: makespan {makespan}, {statuses.count('completed')}/{len(statuses)} tasks done"
+            f" ({statuses.count('rejected')} rejected{open_tasks}), runtime {result['runtime_s']:.3f} s"
             f" (initial {result['initial_runtime_s']:.3f} s), partial {counts['partial']}, complete {counts['complete']},"
             f" deadlocks {result['deadlocks']} [{state}]")
 
