@@ -399,10 +399,7 @@ def agent_command(mission: str, spec: RobotSpec, connect: Sequence[str], *, map_
     return [*command, *extra]
 
 
-def main(argv: list[str] | None = None) -> int:
-    from tsotan_dist.cli import main as cli_main
-    return cli_main(["agent", *(sys.argv[1:] if argv is None else argv)])
+if __name__ == "__main__":     # `python -m agents.robot ARGS` is `tsotan agent ARGS` (the CLI, run as a program)
+    from tsotan_dist.cli import main
 
-
-if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(["agent", *sys.argv[1:]]))

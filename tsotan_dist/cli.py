@@ -11,6 +11,10 @@ import argparse
 import importlib
 import sys
 
+from .errors import UserError
+
+__all__ = ["COMMANDS", "UserError", "build_parser", "main"]
+
 COMMANDS = {
     "launch": "start a coordinator and one agent process per robot over Zenoh and run a mission",
     "simulate": "run a mission in one process (no Zenoh)",
@@ -22,10 +26,6 @@ COMMANDS = {
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",
 }
-
-
-class UserError(Exception):
-    """Bad input from the user: reported as one line on stderr, exit code 2."""
 
 
 def _command_module(name: str):

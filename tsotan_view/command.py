@@ -9,8 +9,8 @@ import signal
 import sys
 from pathlib import Path
 
-from tsotan_dist.cli import UserError
-from tsotan_dist.commands.agent import add_session_arguments, endpoints, session_options
+from tsotan_dist.errors import UserError
+from tsotan_dist.transport.session_args import add_session_arguments, endpoints, session_options
 
 DEFAULT_PORT = 8470
 DEFAULT_HOST = "127.0.0.1"

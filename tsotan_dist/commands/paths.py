@@ -7,7 +7,7 @@ import json
 from ..cli import UserError
 from ..paths import DeadlockDetector, make_planner, run_windowed
 from ..paths.instance import InstanceError, parse_instance
-from ..paths.planner import PLANNER_NAMES
+from ..paths.registry import PLANNER_NAMES
 
 
 def add_arguments(parser) -> None:

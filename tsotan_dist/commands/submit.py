@@ -13,7 +13,7 @@ import sys
 from ..cli import UserError
 from ..keys import KeyNameError, MissionKeys
 from ..protocol import MAX_COORD, MSGPACK, ProtocolError, TaskReply, TaskSubmit
-from .agent import add_session_arguments, endpoints, session_options
+from ..transport.session_args import add_session_arguments, endpoints, session_options
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

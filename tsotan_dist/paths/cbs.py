@@ -16,7 +16,6 @@ import heapq
 import time
 from typing import Sequence
 
-import numpy as np
 
 from ..coords import Coord
 from .agent import PlanningAgent
@@ -24,8 +23,6 @@ from .conflicts import ConflictFinder
 from .geometry import swept_conflict
 from .lowlevel import MoveConstraints, plan_single
 from .motion import move_table
-from .pbs import priority_search
-from .planner import FallbackChain
 
 
 def conflict_search(agents: Sequence[PlanningAgent], window: int, deadline: float,
@@ -74,13 +71,3 @@ def conflict_search(agents: Sequence[PlanningAgent], window: int, deadline: floa
                                   child_constraints, child_conflicts, child_positions))
     return None
 
-
-class CBSPlanner(FallbackChain):
-    """Windowed CBS; past its budget: PBS, then prioritized planning, then waiting."""
-
-    def __init__(self, time_limit_s: float = 1.0, node_limit: int = 5_000,
-                 rng: np.random.Generator | None = None) -> None:
-        super().__init__(time_limit_s, rng, node_limit)
-
-    def searches(self):
-        return (("cbs", conflict_search), ("pbs", priority_search))

@@ -12,13 +12,12 @@ import time
 from dataclasses import dataclass
 from typing import Sequence
 
-import numpy as np
 
 from ..coords import Coord
 from .agent import PlanningAgent
 from .conflicts import ConflictFinder
 from .lowlevel import plan_single
-from .planner import FallbackChain, reservations_for
+from .planner import reservations_for
 
 
 @dataclass
@@ -78,15 +77,3 @@ def _prioritise(agents, window, finder, node: _Node, high: int, low: int) -> _No
         paths[i], costs[i] = found.cells, found.weight
     return _Node(paths, costs, above)
 
-
-class PBSPlanner(FallbackChain):
-    """Windowed PBS; if it finds no priority order within its budget: CBS, prioritized planning, waiting."""
-
-    def __init__(self, time_limit_s: float = 1.0, rng: np.random.Generator | None = None,
-                 node_limit: int = 10_000) -> None:
-        super().__init__(time_limit_s, rng, node_limit)
-
-    def searches(self):
-        from .cbs import conflict_search   # cbs imports this module
-
-        return (("pbs", priority_search), ("cbs", conflict_search))

@@ -1,4 +1,4 @@
-"""The `Planner` seam and the fallback chain every planner ends in.
+"""The `Planner` seam and the fallback chain every planner ends in (the planners by name: `registry.py`).
 
 A planner never raises on a hard instance and never runs unbounded: when its
 search runs out of budget (or, for PBS, which is incomplete, finds no
@@ -142,23 +142,3 @@ class FallbackChain:
             if time.perf_counter() >= deadline:
                 backoff.failed()
         return self.record("pibt", self.pibt.plan(agents, window))
-
-
-PLANNER_NAMES = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs")
-
-
-def make_planner(name: str, **params) -> Planner:
-    """``"cbs"``, ``"pbs"``, ``"pibt"``, ``"lacam"`` or ``"lacam+pbs"`` with that planner's keyword parameters."""
-    from .cbs import CBSPlanner
-    from .hybrid import LaCAMPBSPlanner
-    from .lacam import LaCAMPlanner
-    from .pbs import PBSPlanner
-
-    if name == "pibt":
-        # PIBT has no search to budget: callers that pass every planner a time limit may.
-        params.pop("time_limit_s", None)
-    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner,
-                "lacam+pbs": LaCAMPBSPlanner}
-    if name not in planners:
-        raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}")
-    return planners[name](**params)
