@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
@@ -27,7 +29,7 @@ def _appended(problem, previous, result):
 @given(problem_with_previous())
 def test_previous_tasks_keep_their_robot_and_reordering_never_hurts(case):
     problem, previous = case
-    result = partial_assign(problem, previous, time_limit_s=10)
+    result = partial_assign(problem, previous, time_limit_s=math.inf)
     assert sorted(t for r in result.routes for t in r) == list(range(1, problem.n_tasks + 1))
     for i, (before, after) in enumerate(zip(previous, result.routes)):
         assert set(before) <= set(after), f"robot {i} lost a previous task"
@@ -51,7 +53,7 @@ def test_appending_is_optimal_for_the_modified_problem(case):
         return
     modified = modified_problem(problem, previous, new_tasks)
     best, _ = optimum(modified.costs, modified.idle_cost)
-    result = partial_assign(problem, previous, time_limit_s=10)
+    result = partial_assign(problem, previous, time_limit_s=math.inf)
     assert result.stats["append_makespan"] == best
     # Re-sequencing only shortens routes, so the final makespan is no worse than the best plain append.
     assert result.makespan <= best

@@ -156,12 +156,14 @@ def test_inexact_scaling_is_left_to_the_circuit_model():
 
 
 def test_lp_is_stronger_than_the_arc_flow_lp_on_a_grid_instance():
-    problem = _grid_problem(4, 14, seed=6)
-    exact = solve(problem, time_limit_s=30, oracle="bisection")
+    # No wall-clock limit anywhere (the circuit model proves this optimum in about 0.1 s): the verdict cannot
+    # depend on how busy the machine is. (4, 14, seed 6) took the circuit model 28 s on a loaded machine.
+    problem = _grid_problem(4, 10, seed=2)
+    exact = solve(problem, time_limit_s=math.inf, oracle="bisection")
     assert exact.optimal
     outcome = sp.set_partitioning(problem, scale_costs(problem), reach_bound(problem), exact.routes,
                                   math.inf, 1.0, math.inf)
-    arc_flow = lp_bound(problem, reach_bound(problem), exact.makespan, time_limit_s=30)
+    arc_flow = lp_bound(problem, reach_bound(problem), exact.makespan, time_limit_s=math.inf)
     assert arc_flow <= outcome.stats["sp_lp_bound"] <= exact.makespan
     assert outcome.stats["sp_lp_bound"] > arc_flow
     assert (outcome.lower_bound, *evaluate(problem, outcome.routes)) == \
@@ -170,9 +172,9 @@ def test_lp_is_stronger_than_the_arc_flow_lp_on_a_grid_instance():
 
 def test_solve_falls_back_to_the_circuit_model_when_routes_are_too_many(monkeypatch):
     problem = _grid_problem(3, 10, seed=2)
-    expected = solve(problem, time_limit_s=30, oracle="bisection")
+    expected = solve(problem, time_limit_s=math.inf, oracle="bisection")
     monkeypatch.setattr(sp, "MAX_PREFIXES", 5)
-    result = solve(problem, time_limit_s=30)
+    result = solve(problem, time_limit_s=math.inf)
     assert result.optimal and (result.makespan, result.sum_of_costs) == (expected.makespan, expected.sum_of_costs)
     assert result.stats.get("sp_lp_complete") is not True and not result.stats.get("settled")
 
@@ -188,7 +190,7 @@ def test_out_of_time_keeps_a_valid_bound():
 
 def test_same_input_same_output_on_a_paper_sized_instance():
     problem = _grid_problem(6, 20, seed=3, size=50)
-    first, second = solve(problem, time_limit_s=30), solve(problem, time_limit_s=30)
+    first, second = solve(problem, time_limit_s=math.inf), solve(problem, time_limit_s=math.inf)
     assert first.optimal and first.stats["settled"]
     assert (first.routes, first.makespan, first.sum_of_costs, first.lower_bound) == \
         (second.routes, second.makespan, second.sum_of_costs, second.lower_bound)

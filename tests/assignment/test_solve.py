@@ -72,7 +72,7 @@ def test_non_integer_costs_are_solved_exactly():
 @given(metric_problem(max_robots=3, max_tasks=6, min_tasks=1), st.sampled_from(ORACLES))
 def test_exact_matches_brute_force(problem, oracle):
     best, total = optimum(problem.costs)
-    result = solve(problem, mu=1.0, time_limit_s=20, oracle=oracle)
+    result = solve(problem, mu=1.0, time_limit_s=math.inf, oracle=oracle)
     _valid(problem, result)
     assert result.optimal
     assert result.makespan == best
@@ -86,9 +86,9 @@ def test_exact_matches_brute_force_without_triangle_inequality(problem, oracle):
     best, total = optimum(problem.costs, problem.idle_cost)
     if math.isinf(best):
         with pytest.raises(ValueError, match="cannot be"):
-            solve(problem, mu=1.0, time_limit_s=20, oracle=oracle)
+            solve(problem, mu=1.0, time_limit_s=math.inf, oracle=oracle)
         return
-    result = solve(problem, mu=1.0, time_limit_s=20, oracle=oracle)
+    result = solve(problem, mu=1.0, time_limit_s=math.inf, oracle=oracle)
     _valid(problem, result)
     assert result.makespan == best and result.sum_of_costs == total and result.optimal
 
@@ -98,7 +98,7 @@ def test_exact_matches_brute_force_without_triangle_inequality(problem, oracle):
 def test_one_task_is_solved_by_enumeration_exactly(problem, mu):
     # Ties (equal idle costs, equal reaches) are frequent with these small integers.
     best, total = optimum(problem.costs, problem.idle_cost)
-    result = solve(problem, mu=mu, time_limit_s=5)
+    result = solve(problem, mu=mu, time_limit_s=math.inf)
     _valid(problem, result)
     assert (result.makespan, result.sum_of_costs) == (best, total)
     assert result.optimal and result.lower_bound == best
@@ -109,7 +109,7 @@ def test_one_task_is_solved_by_enumeration_exactly(problem, mu):
        st.sampled_from(ORACLES))
 def test_mu_bound_holds(problem, mu, oracle):
     best, _ = optimum(problem.costs)
-    result = solve(problem, mu=mu, time_limit_s=20, oracle=oracle)
+    result = solve(problem, mu=mu, time_limit_s=math.inf, oracle=oracle)
     _valid(problem, result)
     assert result.makespan <= mu * best + 1e-9
     assert result.lower_bound <= best + 1e-9
@@ -127,7 +127,7 @@ def _grid_problem(n_robots, n_tasks, seed, size=30):
 
 def test_same_input_same_output():
     problem = _grid_problem(3, 9, seed=4)
-    first, second = solve(problem, time_limit_s=20), solve(problem, time_limit_s=20)
+    first, second = solve(problem, time_limit_s=math.inf), solve(problem, time_limit_s=math.inf)
     assert first.optimal
     assert (first.routes, first.makespan, first.sum_of_costs, first.lower_bound) == \
         (second.routes, second.makespan, second.sum_of_costs, second.lower_bound)

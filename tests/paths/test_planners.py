@@ -1,3 +1,4 @@
+import math
 import time
 
 import numpy as np
@@ -12,7 +13,7 @@ PLANNERS = ("cbs", "pbs")
 
 
 def plan_and_check(name, agents, window=10, method=None):
-    planner = make_planner(name, time_limit_s=5.0)
+    planner = make_planner(name, time_limit_s=math.inf)      # node limits only: no verdict on wall-clock
     paths = planner.plan(agents, window)
     assert validate_paths(agents, paths, upto=window) == []
     assert validate_paths(agents, paths, check_goals=True, upto=0) == []
@@ -189,7 +190,18 @@ def test_same_input_same_output(name):
 
 
 def test_a_search_that_runs_out_of_time_sits_out_the_next_windows(monkeypatch):
-    from tsotan_dist.paths import cbs
+    from tsotan_dist.paths import cbs, planner as chain
+
+    # The chain's clock jumps to the deadline when the stand-in search gives up: it ran out of time without
+    # spending any, and PBS after it gets a budget no busy machine exhausts (a verdict free of load).
+    skipped = {"s": 0.0}
+
+    class Clock:
+        @staticmethod
+        def perf_counter() -> float:
+            return time.perf_counter() + skipped["s"]
+
+    monkeypatch.setattr(chain, "time", Clock)
 
     graph = ascii_graph("""
 .....
@@ -200,12 +212,11 @@ def test_a_search_that_runs_out_of_time_sits_out_the_next_windows(monkeypatch):
 
     def out_of_time(agents, window, deadline, node_limit):
         calls.append(len(calls))
-        while time.perf_counter() < deadline:
-            pass
+        skipped["s"] = deadline - time.perf_counter()
         return None
 
     monkeypatch.setattr(cbs, "conflict_search", out_of_time)
-    planner = CBSPlanner(time_limit_s=0.01)
+    planner = CBSPlanner(time_limit_s=60.0)
     for _ in range(7):
         paths = planner.plan(agents, 6)
         assert planner.last_method == "pbs" and validate_paths(agents, paths, upto=6) == []
