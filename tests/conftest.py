@@ -13,6 +13,18 @@ import uuid
 import pytest
 
 from launching import REPO, TSOTAN, mission_processes, python_env
+from result_schema import install_result_validation, validate_written_results
+
+install_result_validation()      # before any test module imports mission_result
+
+
+@pytest.fixture(autouse=True)
+def results_follow_the_schema(request):
+    """Every result file a test wrote (or had a process write) in its tmp_path matches tsotan.result/1."""
+    yield
+    folder = request.node.funcargs.get("tmp_path")
+    if folder is not None and request.node.get_closest_marker("handmade_results") is None:
+        validate_written_results(folder)
 
 
 @pytest.fixture

@@ -75,6 +75,7 @@ def test_gif_every_k_keeps_the_last_timestep(tmp_path, result):
         assert gif.n_frames == rendering.frames == 5
 
 
+@pytest.mark.handmade_results     # a trimmed result: the renderer needs only some fields
 def test_long_missions_get_an_automatic_stride_and_say_so(tmp_path, result, capsys):
     # r0 now paces along the top row until timestep 307. It must keep moving: Pillow merges identical
     # consecutive frames, and on a 2-px-a-cell picture the title's counter is cut off.

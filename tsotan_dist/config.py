@@ -1,5 +1,5 @@
 """Mission configuration: parameter dataclasses that validate themselves and load
-from TOML tables mirroring them (CONTRACT section 2).
+from TOML tables mirroring them (README, "Mission configs").
 
 Unknown keys are errors, so a typo never silently falls back to a default.
 """

@@ -1,6 +1,6 @@
 """Every Zenoh key expression of a mission, built here and nowhere else.
 
-All keys live under ``tsotan/<mission>/`` (CONTRACT section 6). Mission names
+All keys live under ``tsotan/<mission>/`` (docs/protocol.md). Mission names
 and robot ids become key chunks, so they are restricted to key-safe
 characters: a wildcard (``*``), a verbatim marker (``$``), a separator (``/``)
 or a selector character (``?``, ``#``) in an id would make one robot's key

@@ -218,7 +218,7 @@ def progress_line(snapshot: dict) -> str:
 
 
 def mission_result(outcome: MissionOutcome) -> dict:
-    """The result JSON of CONTRACT section 3."""
+    """The result JSON, ``tsotan.result/1`` (docs/result.md)."""
     policy, setup = outcome.policy, outcome.setup
     end = outcome.end_t
     robots = []

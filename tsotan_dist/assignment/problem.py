@@ -243,7 +243,7 @@ class AssignmentResult:
                 "optimal": bool(self.optimal), "runtime_s": round(self.runtime_s, 4)}
 
     def to_json(self) -> str:
-        """The answer JSON of CONTRACT section 4."""
+        """The answer JSON of `tsotan assign` (docs/assignment.md)."""
         return json.dumps(self.to_dict())
 
 

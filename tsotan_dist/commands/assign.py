@@ -1,4 +1,4 @@
-"""``tsotan assign INSTANCE.json``: one task-assignment solve, answer JSON on stdout (CONTRACT section 4)."""
+"""``tsotan assign INSTANCE.json``: one task-assignment solve, answer JSON on stdout (docs/assignment.md)."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ from .simulate import summary_line
 
 
 def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments `tsotan coordinator` and `tsotan launch` share (CONTRACT section 1)."""
+    """Arguments `tsotan coordinator` and `tsotan launch` share (README, "Commands")."""
     parser.add_argument("config", nargs="?", help="mission config (TOML); default: the built-in mission named `default` "
                         "(configs/default.toml: 4 robots, 32x32 office)")
     parser.add_argument("--seed", type=int, help="mission seed (default: the config's `seed`, else 0)")

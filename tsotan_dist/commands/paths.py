@@ -1,4 +1,4 @@
-"""``tsotan paths INSTANCE.json``: one windowed path-finding run (CONTRACT section 5)."""
+"""``tsotan paths INSTANCE.json``: one windowed path-finding run (docs/paths.md)."""
 
 from __future__ import annotations
 

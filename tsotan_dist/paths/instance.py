@@ -1,4 +1,4 @@
-"""The `tsotan paths` instance (CONTRACT section 5), read and checked."""
+"""The `tsotan paths` instance (docs/paths.md), read and checked."""
 
 from __future__ import annotations
 
