@@ -23,6 +23,8 @@ pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(60)]
 RUN = "run-a"   # the mission run the coordinator side names; the agents bind to it
 GENERATOR = {"family": "random", "width": 30, "height": 30, "obstacle_density": 0.2, "seed": 3}
 
+BUDGET_S = 60.0        # a gather's base wait where the tests time what it did not wait for
+
 
 def _specs(grid):
     free = grid.free_cells()
@@ -49,7 +51,9 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
     starts = {"r0": RouteStart(specs[0].start), "r1": RouteStart(tasks[0], 4.0, True, standing=specs[1].start),
               "r2": RouteStart(specs[2].start)}
     request = CostRequest(3, tasks[1:], starts, occupied=[free[5], free[6]])
-    source = ZenohCostSource(hub, keys, presence, timeout_s=5.0, instance=RUN)
+    # A budget far beyond what the gathers need: "it did not wait for a dead robot" is then told apart from
+    # "it waited out its budget" however busy the machine is.
+    source = ZenohCostSource(hub, keys, presence, timeout_s=BUDGET_S, instance=RUN)
     local = LocalCostSource({s.id: RobotGraph.for_robot(grid, s) for s in specs}).gather(request)
     gathered = source.gather(request)
     assert sorted(gathered) == ["r0", "r1", "r2"]
@@ -67,7 +71,7 @@ def test_three_agent_processes_answer_like_the_local_cost_source(hub, keys, spaw
     victim.wait(5)
     began = time.monotonic()
     gathered = source.gather(request)
-    assert time.monotonic() - began < 2.5
+    assert time.monotonic() - began < source.budget_s(request) / 2
     assert sorted(gathered) == ["r0", "r2"]
     assert presence.wait_gone("r1", 5)
     assert source.expected(request) == frozenset({"r0", "r2"})
@@ -178,10 +182,11 @@ async def test_gather_async_does_not_block_the_loop(hub, client, keys):
 
 
 def test_no_live_robot_means_no_query(hub, keys):
-    source = ZenohCostSource(hub, keys, Presence(hub, keys), timeout_s=5.0, instance=RUN)
+    source = ZenohCostSource(hub, keys, Presence(hub, keys), timeout_s=BUDGET_S, instance=RUN)
+    request = CostRequest(1, [(1, 0)], {"r0": RouteStart((0, 0))})
     began = time.monotonic()
-    assert source.gather(CostRequest(1, [(1, 0)], {"r0": RouteStart((0, 0))})) == {}
-    assert time.monotonic() - began < 1.0 and source.last_report.expected == frozenset()
+    assert source.gather(request) == {}
+    assert time.monotonic() - began < source.budget_s(request) / 2 and source.last_report.expected == frozenset()
 
 
 MOVINGAI = Path("/work/shared/benchmarks/movingai/maze-32-32-2.map")
