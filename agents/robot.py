@@ -59,6 +59,7 @@ from tsotan_dist.protocol import (COST_REPLY_VERSION, MAX_ROBOTS, MSGPACK, Clock
                                   OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown,
                                   TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
+from tsotan_dist.transport.delivery import Delivery, Request, tag_options
 from tsotan_dist.transport.liveliness import declare_presence
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session, open_guarded
 
@@ -259,12 +260,12 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         publish = dict(encoding=zenoh.Encoding(MSGPACK), congestion_control=zenoh.CongestionControl.BLOCK)
         state_out = session.declare_publisher(keys.agent_state(robot_id), **publish)
         hello_out = session.declare_publisher(keys.agent_hello(robot_id), **publish)
+        state_tag = tag_options(keys.agent_state(robot_id))   # the receiver checks it (`delivery`)
 
-        def on_cost(query: zenoh.Query) -> None:
+        def on_cost(query: Request) -> None:
             last_busy[0] = loop.time()
             try:
-                payload = query.payload.to_bytes() if query.payload is not None else b""
-                query_message = CostQuery.decode_for(payload, robot_id)
+                query_message = CostQuery.decode_for(query.payload or b"", robot_id)
                 if not robot.ours(query_message.instance):
                     return   # another mission run's coordinator: not ours to answer
                 reply = robot.answer(query_message.request, query_message.bases.get(robot_id),
@@ -282,33 +283,33 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             if robot.prefetch.held:
                 loop.call_later(OWED_HOLD_S, release_owed)
 
-        def on_hello_query(query: zenoh.Query) -> None:
+        def on_hello_query(query: Request) -> None:
             query.reply(keys.agent_hello(robot_id), robot.hello().encode(), encoding=zenoh.Encoding(MSGPACK))
 
-        def decoded(sample: zenoh.Sample, kind):
-            if sample.kind != zenoh.SampleKind.PUT:
+        def decoded(sample: Delivery, kind):
+            if not sample.is_put:
                 return None
             try:
-                return kind.decode(sample.payload.to_bytes(), sample.encoding)
+                return kind.decode(sample.payload, sample.encoding)
             except ProtocolError as error:
                 log.warning("robot %s: dropped a message on %s: %s", robot_id, sample.key_expr, error.reason)
                 return None
 
-        def on_plan(sample: zenoh.Sample) -> None:
+        def on_plan(sample: Delivery) -> None:
             last_busy[0] = loop.time()
             plan = decoded(sample, Plan)
             if plan is not None and robot.ours(plan.instance):
                 robot.take_plan(plan)
                 release_owed()
 
-        def on_tick(sample: zenoh.Sample) -> None:
+        def on_tick(sample: Delivery) -> None:
             last_busy[0] = loop.time()
             tick = decoded(sample, ClockTick)
             state = robot.step(tick.t) if tick is not None and robot.ours(tick.instance) else None
             if state is not None:
-                state_out.put(state.encode())
+                state_out.put(state.encode(), **state_tag)
 
-        def on_occupied(sample: zenoh.Sample) -> None:
+        def on_occupied(sample: Delivery) -> None:
             message = decoded(sample, OccupiedCells)
             if message is not None and robot.ours(message.instance):
                 robot.take_occupied(message)
@@ -334,12 +335,12 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             if robot.prefetch.held and robot.prefetch.release():
                 compute_when_idle()
 
-        def on_task_event(sample: zenoh.Sample) -> None:
+        def on_task_event(sample: Delivery) -> None:
             event = decoded(sample, TaskEvent)
             if event is not None and event.event == "accepted" and robot.prefetch.heard(event.cell):
                 compute_when_idle()
 
-        def on_control(sample: zenoh.Sample) -> None:
+        def on_control(sample: Delivery) -> None:
             message = decoded(sample, Shutdown)
             if message is not None and not robot.ours(message.instance, bind=False):
                 log.warning("robot %s: ignored a shutdown for mission run %s", robot_id, message.instance)
@@ -357,7 +358,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
             bridge.subscribe(keys.tasks_events, on_task_event)
         # The token goes last: once the coordinator sees it, everything it may ask is already declared.
         token = declare_presence(session, keys, robot_id)
-        hello_out.put(robot.hello().encode())
+        hello_out.put(robot.hello().encode(), **tag_options(keys.agent_hello(robot_id)))
         log.info("robot %s ready on mission %s", robot_id, config.mission)
         await stop.wait()
         token.undeclare()

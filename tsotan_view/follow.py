@@ -19,6 +19,7 @@ from tsotan_dist.keys import MissionKeys
 from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan, ProtocolError,
                                   RobotHello, RobotState, Shutdown, TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
+from tsotan_dist.transport.delivery import Delivery, misdelivered
 
 from .model import MissionView
 
@@ -55,17 +56,19 @@ class BusFollower:
                                         consolidation=zenoh.ConsolidationMode.NONE)
         for reply in replies:
             if reply.ok is not None:
-                self._take(reply.ok, kind)
+                self._take(Delivery.of(reply.ok), kind)
 
     def _handler(self, kind: type[Message]):
-        def handle(sample: zenoh.Sample) -> None:
-            if sample.kind == zenoh.SampleKind.PUT:
+        def handle(sample: Delivery) -> None:
+            if sample.is_put:
                 self._take(sample, kind)
         return handle
 
-    def _take(self, sample: zenoh.Sample, kind: type[Message]) -> None:
+    def _take(self, sample: Delivery, kind: type[Message]) -> None:
+        if misdelivered(sample.key_expr, sample.attachment):   # a reply to a get (samples are checked by the bridge)
+            return
         try:
-            message = kind.decode(sample.payload.to_bytes(), sample.encoding)
+            message = kind.decode(sample.payload, sample.encoding)
         except ProtocolError as error:
             log.warning("dropped a message on %s: %s", sample.key_expr, error.reason)
             return
@@ -76,7 +79,7 @@ class BusFollower:
         self.view.apply(message)
         self.changed()
 
-    def _liveliness(self, sample: zenoh.Sample) -> None:
+    def _liveliness(self, sample: Delivery) -> None:
         robot_id = self.keys.robot_of(sample.key_expr)
         if robot_id is not None:
             self.view.set_alive(robot_id, sample.kind == zenoh.SampleKind.PUT)

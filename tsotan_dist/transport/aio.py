@@ -2,8 +2,15 @@
 
 Zenoh calls back on its own threads; everything a process decides happens on
 its event loop. The bridge's callbacks run directly on Zenoh's network thread
-(``indirect=False``) and do nothing but hand the item to the loop with
+(``indirect=False``) and do nothing but copy what the handler needs into plain
+data (`delivery.Delivery` for a sample, `delivery.Request` for a query: key,
+payload bytes, encoding, attachment, parameters) and hand that to the loop with
 ``call_soon_threadsafe``, so:
+
+* a handler never reads a Zenoh object after Zenoh's callback returned;
+* a sample whose key tag names another key than the one it arrived on (a
+  Zenoh reconnect mixed up key ids: `delivery`) is dropped there, counted in
+  `misdelivered`, and never reaches a handler;
 
 * items reach the loop in the order they arrived, across all subscriptions of
   the bridge (a plan published before a clock tick is handled before it);
@@ -25,10 +32,12 @@ from typing import Any, Awaitable, Callable
 
 import zenoh
 
+from .delivery import Delivery, MisdeliveryLog, Request, misdelivered
+
 log = logging.getLogger(__name__)
 
-SampleHandler = Callable[[zenoh.Sample], Any]
-QueryHandler = Callable[[zenoh.Query], Awaitable[None] | None]
+SampleHandler = Callable[[Delivery], Any]
+QueryHandler = Callable[[Request], Awaitable[None] | None]
 
 
 class AioBridge:
@@ -40,6 +49,7 @@ class AioBridge:
         self.closed = False
         self._entities: list[Any] = []
         self._tasks: set[asyncio.Task] = set()
+        self.misdelivered = MisdeliveryLog()   # samples dropped for a key tag of another key
 
     # -- delivery --------------------------------------------------------------------
     def _post(self, function: Callable[..., Any], *args: Any) -> bool:
@@ -81,23 +91,36 @@ class AioBridge:
                 finalize()
 
     def _forward(self, handler: SampleHandler) -> zenoh.handlers.Callback:
-        return zenoh.handlers.Callback(lambda item: self._post(self._run, handler, item, None), indirect=False)
+        def arrived(sample: zenoh.Sample) -> None:
+            if self.closed:
+                return
+            delivery = Delivery.of(sample)   # copied now: nothing is read from Zenoh's sample later
+            if misdelivered(delivery.key_expr, delivery.attachment):
+                self._post(self.misdelivered.dropped, delivery.key_expr)
+                return
+            self._post(self._run, handler, delivery, None)
+        return zenoh.handlers.Callback(arrived, indirect=False)
 
     # -- declarations ------------------------------------------------------------------
     def subscribe(self, key: str, handler: SampleHandler) -> None:
-        """Call ``handler(sample)`` on the loop for every sample on ``key``."""
+        """Call ``handler(delivery)`` on the loop for every sample on ``key`` (a `Delivery`: plain copies)."""
         self._entities.append(self.session.declare_subscriber(key, self._forward(handler)))
 
     def subscribe_liveliness(self, key: str, handler: SampleHandler, history: bool = True) -> None:
-        """Call ``handler(sample)`` on the loop when a token on ``key`` appears (PUT) or goes (DELETE)."""
+        """Call ``handler(delivery)`` on the loop when a token on ``key`` appears (PUT) or goes (DELETE)."""
         self._entities.append(self.session.liveliness().declare_subscriber(key, self._forward(handler),
                                                                            history=history))
 
     def queryable(self, key: str, handler: QueryHandler) -> None:
-        """Call ``handler(query)`` on the loop (it may be async); the query is dropped when it returns."""
+        """Call ``handler(request)`` on the loop (it may be async; a `Request`: key, parameters, payload and
+        encoding copied, and the query kept only to reply); the query is dropped when it returns."""
         def arrived(query: zenoh.Query) -> None:
-            if not self._post(self._run, handler, query, query.drop):
+            if self.closed:
                 query.drop()
+                return
+            request = Request(query)
+            if not self._post(self._run, handler, request, request.drop):
+                request.drop()
         self._entities.append(self.session.declare_queryable(
             key, zenoh.handlers.Callback(arrived, indirect=False)))
 

@@ -12,6 +12,10 @@ state report of another run is dropped, and so is a report the optional
 Callbacks (``on_state``, ``on_hello``) run on a thread of their own (one per
 subscription, not Zenoh's network thread): they may block, and must be
 thread-safe.
+
+Every message it publishes carries the tag of its key, and a report whose tag
+names another key is dropped and counted (`misdelivered`): Zenoh can mix up
+keys when a client reconnects (`transport.delivery`).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from ..coords import Coord
 from ..keys import MissionKeys
 from ..protocol import (MSGPACK, ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan,
                         ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
+from .delivery import MisdeliveryLog, misdelivered, tag_options
 
 log = logging.getLogger(__name__)
 
@@ -54,6 +59,7 @@ class CoordinatorBus:
         self._states: dict[str, RobotState] = {}
         self._state_changed = threading.Condition()
         self._closed = False
+        self.misdelivered = MisdeliveryLog("coordinator")   # reports dropped for a key tag of another key
         self._subscribers = [
             session.declare_subscriber(keys.all_states, self._state),
             session.declare_subscriber(keys.all_hellos, self._hello),
@@ -66,7 +72,7 @@ class CoordinatorBus:
             publisher = self.session.declare_publisher(key, encoding=zenoh.Encoding(MSGPACK),
                                                        congestion_control=zenoh.CongestionControl.BLOCK)
             self._publishers[key] = publisher
-        publisher.put(message.encode())
+        publisher.put(message.encode(), **tag_options(key))
 
     def publish_plan(self, plan: Plan) -> None:
         """Publish a plan for this mission run (``plan.instance`` is set to the bus's)."""
@@ -106,6 +112,10 @@ class CoordinatorBus:
     # -- collecting -----------------------------------------------------------------------
     def _decoded(self, sample: zenoh.Sample, kind: type[Message]) -> Message | None:
         if self._closed or sample.kind != zenoh.SampleKind.PUT:
+            return None
+        attachment = sample.attachment
+        if misdelivered(str(sample.key_expr), attachment.to_bytes() if attachment is not None else None):
+            self.misdelivered.dropped(str(sample.key_expr))
             return None
         try:
             message = kind.decode(sample.payload.to_bytes())

@@ -38,6 +38,7 @@ from ..coords import Coord
 from ..keys import MissionKeys
 from ..maps import TERRAIN, GridMap
 from ..protocol import MSGPACK, ProtocolError, TaskEvent, TaskReply, TaskSubmit, wire_format
+from .delivery import tag_options
 
 log = logging.getLogger(__name__)
 
@@ -197,7 +198,7 @@ class SubmissionService:
         try:
             event = TaskEvent(reply.status, reply.task_id or "unnamed", reply.cell, self.clock(),
                               reason=reply.reason)
-            self._entities[2].put(event.encode())
+            self._entities[2].put(event.encode(), **tag_options(self._keys.tasks_events))
         except Exception:   # noqa: BLE001 - the reply already went out; an event is best effort
             log.exception("could not publish the event for %s", reply)
 
