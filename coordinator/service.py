@@ -8,6 +8,11 @@ reconnect by themselves), restores the policy from the journal, reads where
 the robots stand from their hellos and continues the mission from the
 journaled timestep. The clock is the coordinator's: while it is down no tick
 is sent, so the robots stand still.
+
+SIGTERM and SIGINT always end with the result of the mission so far written
+(`StopSignals`, installed before anything else): during the mission the loop
+stops at the next timestep; before it starts (waiting for the robots) the
+result says nothing moved and no task was done.
 """
 
 from __future__ import annotations
@@ -36,7 +41,7 @@ from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
-from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission
+from tsotan_dist.runner import MissionOutcome, ResumePoint, mission_result, progress_line, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
                                    SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
 from tsotan_dist.transport.sessions import zenoh_reason
@@ -53,6 +58,41 @@ HUB_READY = "waiting for"   # in the line announcing that the hub listens (a lau
 
 class CoordinatorError(RuntimeError):
     """The mission could not start or run (e.g. agents never showed up)."""
+
+
+class StopSignals:
+    """SIGTERM and SIGINT from the moment it is entered until the result is written.
+
+    A signal is remembered as the reason to stop and handed to the mission's
+    world once there is one (`attach`); nothing is cut off halfway, so the
+    result of the mission so far is always written. Outside the main thread
+    it does nothing (Python delivers signals to the main thread only)."""
+
+    def __init__(self) -> None:
+        self.reason: str | None = None
+        self._world: ZenohWorld | None = None
+        self._previous: dict = {}
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for signum in (signal.SIGINT, signal.SIGTERM):
+                self._previous[signum] = signal.signal(signum, self._received)
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        for signum, handler in self._previous.items():
+            signal.signal(signum, handler)
+        self._previous.clear()
+
+    def _received(self, signum, _frame) -> None:
+        self.reason = self.reason or f"interrupted by {signal.Signals(signum).name}"
+        if self._world is not None:
+            self._world.request_stop(self.reason)
+
+    def attach(self, world: ZenohWorld) -> None:
+        self._world = world
+        if self.reason is not None:
+            world.request_stop(self.reason)
 
 
 @dataclass(frozen=True)
@@ -105,13 +145,14 @@ def mission_info(setup: MissionSetup) -> MissionInfo:
 
 
 def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
-                     announce: Callable[[str], None]) -> bool:
-    """Wait for every robot, with a progress line each second while a large fleet comes up."""
+                     announce: Callable[[str], None], stopped: Callable[[], bool] = lambda: False) -> bool:
+    """Wait for every robot, with a progress line each second while a large fleet comes up (until
+    ``stopped()``: then False at once)."""
     deadline = time.monotonic() + timeout_s
     wanted = set(robot_ids)
     shown = -1
-    while not presence.wait_for(robot_ids, min(PROGRESS_S, max(0.0, deadline - time.monotonic()))):
-        if time.monotonic() >= deadline:
+    while not presence.wait_for(robot_ids, min(PROGRESS_S / 4, max(0.0, deadline - time.monotonic()))):
+        if time.monotonic() >= deadline or stopped():
             return False
         up = len(wanted & presence.alive)
         if up != shown:
@@ -131,8 +172,19 @@ def decisions_ahead(setup: MissionSetup) -> ThreadedDecisions | None:
 
 
 def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = CoordinatorOptions(),
-                    out: Path | None = None, announce: Callable[[str], None] | None = None) -> dict:
-    """Run one mission to its end over Zenoh (or resume it) and return the result (also written to `out`)."""
+                    out: Path | None = None, announce: Callable[[str], None] | None = None,
+                    stops: StopSignals | None = None) -> dict:
+    """Run one mission to its end over Zenoh (or resume it) and return the result (also written to `out`).
+
+    ``stops``: signal handling a caller entered earlier (e.g. before building the mission); by default
+    it starts here."""
+    with contextlib.ExitStack() as stack:
+        stops = stops or stack.enter_context(StopSignals())
+        return _run_coordinator(setup, options, out, announce, stops)
+
+
+def _run_coordinator(setup: MissionSetup, options: CoordinatorOptions, out: Path | None,
+                     announce: Callable[[str], None] | None, stops: StopSignals) -> dict:
     announce = announce or (lambda line: print(line, flush=True))
     if options.instance is None:
         options = dataclasses.replace(options, instance=new_instance())
@@ -162,7 +214,7 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
                 journal.record_submission(task)
             options = dataclasses.replace(options, resume=False)
     try:
-        result = _serve(setup, options, journal, announce, carried)
+        result = _serve(setup, options, journal, announce, carried, stops)
     finally:
         if journal is not None:
             journal.close()
@@ -173,7 +225,7 @@ def run_coordinator(setup: MissionSetup, options: CoordinatorOptions = Coordinat
 
 
 def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | None,
-           announce: Callable[[str], None], carried: tuple = ()) -> dict:
+           announce: Callable[[str], None], carried: tuple = (), stops: StopSignals | None = None) -> dict:
     keys = MissionKeys(setup.name)
     fields.set_budget(setup.params.field_cache_mib)
     with _hub(options) as session:
@@ -208,14 +260,18 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             world.resume(policy, restored.plan_round + 2 * len(setup.robots))
         if journal is not None:
             journal.plan_round = lambda: world.plan_round
-        previous = _install_signal_handlers(world)
+        stops = stops or StopSignals()
+        stops.attach(world)
         try:
             announce(f"mission {setup.name} on {', '.join(options.listen)} (run {options.instance}): {HUB_READY} "
                      f"{len(setup.robots)} robots (submit tasks with: tsotan submit --mission {setup.name} X Y)")
             resume = None
             if restored is None:
                 robot_ids = [robot.id for robot in setup.robots]
-                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce):
+                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce,
+                                        lambda: stops.reason is not None):
+                    if stops.reason is not None:
+                        return _not_started(setup, policy, world, bus, stops.reason)
                     missing = sorted(set(robot_ids) - presence.alive)
                     raise CoordinatorError(f"robots {', '.join(missing)} did not connect within "
                                            f"{options.agent_wait_s:g} s")
@@ -248,7 +304,6 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                     result["recovery"] = {"journal": str(journal.path), "resumed_at": journal.resumed_at(),
                                           "journal_costs_since_resume": journal.costs.to_json()}
         finally:
-            _restore_signal_handlers(previous)
             submissions.close()
             bus.close()
             presence.close()
@@ -307,16 +362,12 @@ def with_mission_name(setup: MissionSetup, name: str | None) -> MissionSetup:
     return dataclasses.replace(setup, name=name)
 
 
-def _install_signal_handlers(world: ZenohWorld):
-    if threading.current_thread() is not threading.main_thread():
-        return None
-    previous = {}
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        previous[signum] = signal.signal(signum, lambda num, _frame: world.request_stop(
-            f"interrupted by {signal.Signals(num).name}"))
-    return previous
-
-
-def _restore_signal_handlers(previous) -> None:
-    for signum, handler in (previous or {}).items():
-        signal.signal(signum, handler)
+def _not_started(setup: MissionSetup, policy: TsotanPolicy, world: ZenohWorld, bus: CoordinatorBus,
+                 reason: str) -> dict:
+    """The result of a mission stopped before it started: every robot at its start, the tasks known at
+    timestep 0 listed as not done, and the agents that came up told to shut down."""
+    for release in world.releases(0):
+        policy.add_task(release.id, release.cell, 0)
+    bus.shutdown(reason)
+    outcome = MissionOutcome(policy, setup, 0, f"{reason} before the mission started", 0.0)
+    return {**mission_result(outcome), "transport": "zenoh"}

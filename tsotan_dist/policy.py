@@ -66,8 +66,9 @@ from .config import TsotanParams
 from .coords import Coord, as_coord
 from .cost_source import CostRequest, CostSource, RouteStart
 from .graphs import RobotGraph, RobotSpec
+from .incidents import IncidentLog
 from .maps import GridMap
-from .paths import DeadlockDetector, PlanningAgent, Planner, make_planner
+from .paths import DeadlockDetector, PlanningAgent, Planner, UnreachableGoal, make_planner
 
 log = logging.getLogger("tsotan.policy")
 
@@ -167,6 +168,7 @@ class TsotanPolicy:
         self.events: list[Event] = []
         self.counts = {"partial": 0, "complete": 0, "greedy": 0}
         self.deadlocks = 0
+        self.incidents = IncidentLog()   # failures a decision survived (tsotan_dist/incidents.py)
         self.runtime_s = 0.0
         self.initial_runtime_s = 0.0
         self.gathers = GatherTally()
@@ -277,10 +279,10 @@ class TsotanPolicy:
     def begin(self, t: int = 0) -> None:
         """The initial assignment of the tasks known now, and the first window's paths."""
         start = self.clock()
-        decided = self._reassign(t, initial=True)
+        decided = self._reassign_safely(t, initial=True)
         self.initial_runtime_s = self.clock() - start
         start = self.clock()
-        self._plan(t)
+        self._plan_safely(t)
         planned = self.clock() - start
         self.runtime_s += planned
         self._close_decision(decided, planned)
@@ -294,9 +296,9 @@ class TsotanPolicy:
         self.omega = max(self.omega - elapsed, 0.0)
         self.window_start = t
         self._detect_deadlocks(t)
-        decided = self._reassign(t, initial=False)
+        decided = self._reassign_safely(t, initial=False)
         planning = self.clock()
-        self._plan(t)
+        self._plan_safely(t)
         self._close_decision(decided, self.clock() - planning)
         spent = self.clock() - start
         self.runtime_s += spent
@@ -329,6 +331,7 @@ class TsotanPolicy:
         twin.unassigned = list(self.unassigned)
         twin.bounds, twin.events = list(self.bounds), list(self.events)
         twin.counts, twin.gathers = dict(self.counts), dataclasses.replace(self.gathers)
+        twin.incidents = self.incidents.copy()
         twin.detector = DeadlockDetector(patience_windows=self.params.deadlock_patience)
         twin.detector.restore(self.detector.state())
         return twin
@@ -342,6 +345,7 @@ class TsotanPolicy:
         self.omega, self.round, self.deadlocks = decided.omega, decided.round, decided.deadlocks
         self.window_start = decided.window_start + shift
         self.counts, self.gathers, self._team = dict(decided.counts), decided.gathers, decided._team
+        self.incidents = decided.incidents.copy()
         self.runtime_s = decided.runtime_s
         self.detector.restore(decided.detector.state())
         self.bounds.extend(decided.bounds[len(self.bounds):])
@@ -372,6 +376,7 @@ class TsotanPolicy:
             "initial_runtime_s": self.initial_runtime_s, "started": self._started,
             "unassigned": list(self.unassigned), "detector": self.detector.state(),
             "events": len(self.events), "bounds": len(self.bounds), "gathers": dataclasses.asdict(self.gathers),
+            "incidents": self.incidents.to_json(),
             "team": sorted(self._team) if self._team is not None else None,
             # A refused submission may have no readable cell.
             "tasks": [{"id": task.id, "cell": list(task.cell) if task.cell is not None else None,
@@ -396,6 +401,7 @@ class TsotanPolicy:
         self.unassigned = list(state["unassigned"])
         self.detector.restore(state["detector"])
         self.gathers = GatherTally(**state["gathers"])
+        self.incidents = IncidentLog.from_json(state.get("incidents"))   # journals written before had none
         self._team = frozenset(state["team"]) if state["team"] is not None else None
         self.events = list(events)[:state["events"]]
         self.bounds = list(bounds)[:state["bounds"]]
@@ -569,6 +575,49 @@ class TsotanPolicy:
         for robot in answered:
             self._complete_arrivals(robot, t)
         return entry
+
+    def _reassign_safely(self, t: int, initial: bool) -> dict | None:
+        """`_reassign`, or, if it raises, no decision: the routes in force are kept (an incident)."""
+        try:
+            return self._reassign(t, initial)
+        except Exception as error:   # noqa: BLE001 - no failure in a decision may end the mission
+            entry = self.incidents.record(t, "assignment", error, "the routes in force are kept",
+                                          initial=initial, round=self.round)
+            self._log_incident(entry)
+            return None
+
+    def _log_incident(self, entry: dict) -> None:
+        self._log(entry["t"], "incident", **{key: value for key, value in entry.items() if key != "t"})
+
+    def _plan_safely(self, t: int) -> None:
+        """`_plan`, surviving what the planner raises.
+
+        A robot whose goals the planner finds unreachable hands its tasks back
+        (as a deadlocked robot does: they go to the pool for the next
+        reassignment) and the window is planned again; any other failure
+        leaves every robot standing still until the next window (a still
+        fleet never collides). Each is an incident."""
+        for _ in range(len(self.robots) + 1):
+            try:
+                self._plan(t)
+                return
+            except UnreachableGoal as error:
+                robot = self.robots.get(error.agent_id) if error.agent_id is not None else None
+                if robot is None or not robot.route:
+                    break_error: Exception = error
+                    break
+                entry = self.incidents.record(t, "planning", error, f"robot {robot.id} hands its tasks back",
+                                              robot=robot.id, tasks=list(robot.route))
+                self._log_incident(entry)
+                self._release_route(robot, t)
+            except Exception as error:   # noqa: BLE001 - no failure in a decision may end the mission
+                break_error = error
+                break
+        else:
+            break_error = RuntimeError("the planner kept failing after every robot's tasks were handed back")
+        entry = self.incidents.record(t, "planning", break_error, "every robot stands still until the next window")
+        self._log_incident(entry)
+        self.stand_still(t)
 
     def _close_decision(self, entry: dict | None, plan_s: float) -> None:
         """The decision's planning time, and its whole runtime, go into its `bounds` entry."""

@@ -261,6 +261,8 @@ def mission_result(outcome: MissionOutcome) -> dict:
         "reassignments": {"partial": policy.counts["partial"], "complete": policy.counts["complete"],
                           "greedy": policy.counts["greedy"]},
         "deadlocks": policy.deadlocks,
+        # Failures decisions survived (tsotan_dist/incidents.py): {"count", "list"}.
+        "incidents": policy.incidents.to_json(),
         "bounds": policy.bounds,
         "gathers": policy.gathers.to_json(),
         "clock": outcome.clock,

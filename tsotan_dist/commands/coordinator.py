@@ -75,6 +75,13 @@ def agent_command_lines(spec: MissionSpec, setup, connect: str, instance: str | 
 
 
 def run(args: argparse.Namespace) -> int:
+    from coordinator.service import StopSignals
+    # From the first moment: a SIGTERM while the mission is built still ends with its (empty) result.
+    with StopSignals() as stops:
+        return _run(args, stops)
+
+
+def _run(args: argparse.Namespace, stops) -> int:
     from coordinator.journal import default_journal_path
     from coordinator.service import CoordinatorError, CoordinatorOptions, run_coordinator, with_mission_name
     from ..keys import KeyNameError
@@ -104,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
             print(line)
         return 0
     try:
-        result = run_coordinator(setup, options, args.out)
+        result = run_coordinator(setup, options, args.out, stops=stops)
     except CoordinatorError as error:
         raise UserError(str(error)) from None
     print(summary_line(result))

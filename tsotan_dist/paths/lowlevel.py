@@ -118,7 +118,11 @@ class SinglePath:
 
 
 class UnreachableGoal(ValueError):
-    """An agent's goal sequence cannot be completed on its own graph."""
+    """An agent's goal sequence cannot be completed on its own graph (``agent_id`` names the agent)."""
+
+    def __init__(self, message: str, agent_id: str | None = None) -> None:
+        super().__init__(message)
+        self.agent_id = agent_id
 
 
 def _leg_fields(agent: PlanningAgent):
@@ -132,7 +136,7 @@ def _leg_fields(agent: PlanningAgent):
     for field, index in zip(fields, [previous] + indices[:-1]):
         legs.append(field[index])
     if any(math.isinf(leg) for leg in legs):
-        raise UnreachableGoal(f"agent {agent.id}: goal sequence unreachable on its graph")
+        raise UnreachableGoal(f"agent {agent.id}: goal sequence unreachable on its graph", agent.id)
     suffix = [0] * (len(targets) + 1)
     for k in range(len(targets) - 2, -1, -1):
         suffix[k] = suffix[k + 1] + math.ceil(fields[k + 1][indices[k]] / speed)
