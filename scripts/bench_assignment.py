@@ -19,6 +19,12 @@ search limit; its model building comes on top and is in its wall time) and greed
 
     python scripts/bench_assignment.py --ladder --seeds 5 --budgets 1 10
 
+With ``--ladder --mus 1 1.05 --no-routing`` each budget runs ``solve`` at every μ, side by side with
+``plain_pyvrp_bisection`` (a plain PyVRP bisection on ``max_distance``, what a user of the engine alone
+would write) instead of OR-Tools; the table then compares each μ with μ = 1 and with that bisection.
+
+    python scripts/bench_assignment.py --ladder --mus 1 1.05 --no-routing --ladder-sizes 50x200x128 100x400x128
+
 ``--partial`` times partial reassignment at scale (default 50 robots × 300 open tasks on 128×128, seeds
 0..2): the first M − k tasks are assigned by greedy as the previous routes, k tasks are new (``--new``,
 default 10 and 1); each repetition builds a fresh ``AssignmentProblem`` from the raw matrices the way the policy of the code
@@ -81,7 +87,51 @@ def fleet_instance(n_robots: int, n_tasks: int, side: int, seed: int) -> Assignm
     return AssignmentProblem(tuple(complete_matrix(graph, s, cells[n_robots:]) for s in cells[:n_robots]))
 
 
+def plain_pyvrp_bisection(problem: AssignmentProblem, budget: float, seed: int = 1) -> float:
+    """The engine alone: PyVRP on one matrix (robot starts, a shared free end, the tasks; every robot may
+    leave only its own start), a first solve without a cap (15 % of the budget), then bisection on every
+    vehicle's ``max_distance`` between 0 and the best makespan, no warm start, equal probes. Valid for
+    the ladder's instances, where every robot has the same task-to-task costs. Returns the best makespan."""
+    import pyvrp
+    from pyvrp import Client, Depot, Location, ProblemData, VehicleType
+    from pyvrp.stop import MaxRuntime
+    began = time.perf_counter()
+    n, m = problem.n_robots, problem.n_tasks
+    size, huge = n + 1 + m, 10**9
+    matrix = np.full((size, size), huge, dtype=np.int64)
+    block = problem.costs[0][1:, 1:]
+    matrix[n + 1:, n + 1:] = np.where(np.isfinite(block), block, huge).astype(np.int64)
+    for i in range(n):
+        row = problem.costs[i][0, 1:]
+        matrix[i, n + 1:] = np.where(np.isfinite(row), row, huge).astype(np.int64)
+    matrix[:, n] = 0
+    np.fill_diagonal(matrix, 0)
+
+    def data(cap):
+        limit = {} if cap is None else {"max_distance": int(cap)}
+        types = [VehicleType(1, start_depot=i, end_depot=n, **limit) for i in range(n)]
+        return ProblemData([Location(0, 0) for _ in range(size)], [Client(n + 1 + k) for k in range(m)],
+                           [Depot(i) for i in range(n + 1)], types, [matrix], [np.zeros_like(matrix)])
+
+    def makespan(solution) -> float:
+        return max((route.distance() for route in solution.routes()), default=0)
+
+    first = pyvrp.solve(data(None), stop=MaxRuntime(0.15 * budget), seed=seed, display=False).best
+    best, low = makespan(first), 0
+    while low < best - 1 and time.perf_counter() - began < budget - 0.02:
+        cap = (low + best) // 2
+        seconds = min(0.85 * budget / 8, budget - (time.perf_counter() - began))
+        found = pyvrp.solve(data(cap), stop=MaxRuntime(max(0.01, seconds)), seed=seed, display=False).best
+        if found.is_feasible():
+            best = min(best, makespan(found))
+        else:
+            low = cap
+    return float(best)
+
+
 def ladder(args, command: str) -> str:
+    if args.mus_given or args.no_routing:
+        return ladder_by_mu(args, command)
     rows = []
     for spec in args.ladder_sizes:
         n, m, side = (int(v) for v in spec.split("x"))
@@ -107,6 +157,43 @@ def ladder(args, command: str) -> str:
                       f"{ours_s:.2f}s) routing {routing:g} ({routing_s:.2f}s) greedy {greedy.makespan:g}",
                       file=sys.stderr, flush=True)
     return render_ladder(rows, command)
+
+
+def ladder_by_mu(args, command: str) -> str:
+    """Each budget: ``solve`` at every μ and the plain PyVRP bisection, on the same instance."""
+    rows = []
+    for spec in args.ladder_sizes:
+        n, m, side = (int(v) for v in spec.split("x"))
+        for seed in range(args.seeds):
+            problem = fleet_instance(n, m, side, seed)
+            for budget in args.budgets:
+                row = dict(size=f"{n} × {m}", seed=seed, budget=budget)
+                for mu in args.mus:
+                    began = time.perf_counter()
+                    result = solve(problem, mu=mu, time_limit_s=budget)
+                    row[mu] = (result.makespan, time.perf_counter() - began, result.lower_bound)
+                began = time.perf_counter()
+                row["pyvrp"] = (plain_pyvrp_bisection(problem, budget), time.perf_counter() - began)
+                rows.append(row)
+                print(f"{n}x{m} seed={seed} budget={budget:g}s: " + ", ".join(
+                    f"mu={mu:g} {row[mu][0]:g} ({row[mu][1]:.2f}s)" for mu in args.mus) +
+                    f", plain pyvrp {row['pyvrp'][0]:g} ({row['pyvrp'][1]:.2f}s); load {os.getloadavg()[0]:.1f}",
+                    file=sys.stderr, flush=True)
+    mus = args.mus
+    lines = [f"Command: `{command}`", "",
+             "| N × M | budget | seed | " + " | ".join(f"μ = {mu:g}: makespan (wall s)" for mu in mus) +
+             " | plain PyVRP bisection (wall s) | " + " | ".join(f"μ = {mu:g} / PyVRP" for mu in mus) +
+             " | " + " | ".join(f"μ = {mu:g} / μ = {mus[0]:g}" for mu in mus[1:]) + " | proven bound |",
+             "|" + "---|" * (4 + 2 * len(mus) + len(mus) - 1 + 1)]
+    for row in rows:
+        cells = [row["size"], f"{row['budget']:g} s", str(row["seed"])]
+        cells += [f"{row[mu][0]:g} ({row[mu][1]:.2f})" for mu in mus]
+        cells.append(f"{row['pyvrp'][0]:g} ({row['pyvrp'][1]:.2f})")
+        cells += [f"{row[mu][0] / row['pyvrp'][0]:.3g}" for mu in mus]
+        cells += [f"{row[mu][0] / row[mus[0]][0]:.3g}" for mu in mus[1:]]
+        cells.append(f"{max(row[mu][2] for mu in mus):g}")
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def render_ladder(rows, command) -> str:
@@ -211,7 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--maps", nargs="+", default=["random", "office", "forest"])
     parser.add_argument("--sizes", nargs="+", type=int, default=[10, 20, 30, 40])
     parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--mus", nargs="+", type=float, default=[1.0, 1.05, 1.5])
+    parser.add_argument("--mus", nargs="+", type=float, default=None,
+                        help="μ values (default 1 1.05 1.5; with --ladder: solve at each, beside plain PyVRP)")
+    parser.add_argument("--no-routing", action="store_true", help="--ladder: leave OR-Tools routing out")
     parser.add_argument("--oracles", nargs="+", default=["minmax", "bisection"])
     parser.add_argument("--time-limit", type=float, default=30.0, help="per solve, seconds")
     parser.add_argument("--mip-time-limit", type=float, default=30.0, help="per MILP bisection, seconds")
@@ -232,6 +321,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--baseline", help="a checkout of other code, timed side by side (--partial)")
     parser.add_argument("--partial-worker", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
+    args.mus_given = args.mus is not None
+    args.mus = args.mus or [1.0, 1.05, 1.5]
     if args.partial_worker:
         print(json.dumps(partial_timings(args.partial_size, args.seeds, args.new, args.reps)))
         return 0

@@ -85,3 +85,36 @@ def test_console_script_end_to_end():
                           timeout=60)
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["makespan"] == 5
+
+
+def test_numpy_reading_and_the_item_by_item_check_agree(tmp_path, monkeypatch):
+    from tsotan_dist.commands import assign
+    data = {"costs": [[[0, 5, None], [0, 0, 4.5], [0, "inf", 0]], [[0, 7, 3], [0, 0, 4], [0, 4, 0]]]}
+    path = _instance(tmp_path, data)
+    fast, _ = assign.load_instance(str(path))
+    monkeypatch.setattr(assign, "_fast_matrices", lambda text, costs: None)
+    slow, _ = assign.load_instance(str(path))
+    assert all((a == b).all() for a, b in zip(fast.costs, slow.costs)) and len(fast.costs) == 2
+    assert fast.costs[0][0, 2] == float("inf") and fast.costs[0][2, 1] == float("inf")
+
+
+@pytest.mark.parametrize("text", ['{"costs": [[[0, true], [0, 0]]]}', '{"costs": [[[0, NaN], [0, 0]]]}',
+                                  '{"costs": [[[0, "nan"], [0, 0]]]}'])
+def test_what_numpy_would_misread_is_still_refused(tmp_path, capsys, text):
+    code, out, err = _run(capsys, _instance(tmp_path, text, raw=True))
+    assert code == 2 and out == "" and err.count("\n") == 1
+
+
+def test_the_solve_gets_what_reading_left_of_the_budget(capsys, monkeypatch):
+    import tsotan_dist.assignment as assignment
+    given = []
+    real = assignment.solve
+
+    def solve(problem, **options):
+        given.append(options["time_limit_s"])
+        return real(problem, **options)
+    monkeypatch.setattr(assignment, "solve", solve)
+    code, _, err = _run(capsys, EXAMPLES / "assign-small.json", "--time-limit", "5")
+    assert code == 0, err
+    # Reading the instance (and starting the process) came out of the 5 s: the solve was given less.
+    assert len(given) == 1 and 0 < given[0] < 5.0

@@ -70,3 +70,15 @@ def test_bisection_stops_when_the_bound_is_met(mu):
     # A caller's bound at the greedy makespan: nothing to do, no probe runs.
     best, probes = vrp_bisection(problem, 1, makespan, start, mu, deadline=_after(5))
     assert best == start and probes == []
+
+
+def test_a_loose_mu_bisects_like_mu_one_instead_of_starting_at_its_target():
+    """μ = 1.05 over a bound below 20 has its target, ⌊μ·low⌋, at the bound itself: the first probe must
+    still bisect the bracket (it used to go to the target and spend the budget there)."""
+    problem = _mixed_fleet(n_tasks=20)
+    start = greedy_assign(problem).routes
+    high = int(evaluate(problem, start)[0])
+    low = 5                                     # a weak but valid bound (every route costs more)
+    assert int(1.05 * low) == low and high - low > 2
+    _, probes = vrp_bisection(problem, 1, low, start, 1.05, deadline=_after(0.5))
+    assert probes and probes[0].cap == (low + high) // 2

@@ -152,12 +152,14 @@ def vrp_bisection(problem: AssignmentProblem, scale: int, proven: float, incumbe
         if high <= (low if mu == 1.0 else mu * low) or left <= 0.02:
             break
         # With μ > 1 any makespan <= μ·low ends the search, so no probe goes below that target: a cap
-        # under it is harder and proves nothing more. A probe that failed at the target (a heuristic
-        # failure: too little time) is repeated there with more time, as only the target can meet μ.
+        # under it is harder and proves nothing more. Otherwise μ > 1 probes exactly as μ = 1 does, so
+        # it never ends worse (it only stops sooner, once proven within μ). It used to go straight to
+        # the target when the target was the floor (μ·low < low + 1, as for μ = 1.05 and low < 20) and
+        # spend the whole budget on that one cap, which lies below J* when the bound is not tight:
+        # 100 × 400 ended at the greedy makespan, 2× μ = 1's (docs/assignment.md).
         target = math.floor(mu * low + 1e-9) if mu > 1.0 else -1
-        at_target = mu > 1.0 and (floor == target or target == high - 1)
-        if at_target or high - floor <= 1:
-            cap = target if at_target else high - 1
+        if high - floor <= 1:
+            cap = high - 1
             seconds = left if stuck else min(left, max(0.1, left / 3))
         else:
             cap = max((floor + high) // 2, target)
@@ -174,7 +176,7 @@ def vrp_bisection(problem: AssignmentProblem, scale: int, proven: float, incumbe
             stuck = 0
         else:
             floor = max(floor, cap)
-            stuck += high - floor <= 1 or at_target
+            stuck += high - floor <= 1
     return best, probes
 
 
