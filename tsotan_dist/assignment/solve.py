@@ -165,17 +165,24 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
                 return finish(routes, bound, outcome.min_sum)
             # The set-partitioning LP implies the arc-flow LP (a mix of routes is an arc flow).
             strong_lp = outcome.stats["sp_lp_complete"]
+    # Two guided-local-search runs, from our routes and from scratch: they often end far apart.
+    # CP-SAT rarely improves routes from M ≈ 30 on, so routing gets more time as M grows.
+    # Below LP_FULL_TASKS the bisection probes find good routes themselves (measured), so routing gets less.
+    per_task = 0.05 if problem.n_tasks >= LP_FULL_TASKS else 0.015
+    routing_wanted = min(0.3 * time_limit_s, per_task * problem.n_tasks) if problem.n_tasks > ROUTING_MIN_TASKS else 0.0
+    lp_first = False
     if mu > 1.0 and not strong_lp:
-        # A loose μ is often settled by the LP alone, before paying for routing.
+        # A loose μ is often settled by the LP alone, before paying for routing; but only when what is
+        # left leaves routing its share after the LP. Otherwise the LP comes after routing, as for μ = 1:
+        # at 6 × 30 with 1 s the LP first left routing nothing (44 where μ = 1 found 36).
+        lp_wanted = min(1.5, 0.15 * time_limit_s) if problem.n_tasks >= LP_FULL_TASKS else min(0.3, 0.05 * time_limit_s)
+        lp_first = deadline - time.perf_counter() >= lp_wanted + routing_wanted
+    if lp_first:
         bound = stats["lp_bound"] = raise_lp_bound()
         if within():
             return finish(routes, bound)
     if problem.n_tasks > ROUTING_MIN_TASKS and not is_proven(makespan, bound) and time.perf_counter() < deadline:
-        # Two guided-local-search runs, from our routes and from scratch: they often end far apart.
-        # CP-SAT rarely improves routes from M ≈ 30 on, so routing gets more time as M grows.
-        # Below LP_FULL_TASKS the bisection probes find good routes themselves (measured), so routing gets less.
-        per_task = 0.05 if problem.n_tasks >= LP_FULL_TASKS else 0.015
-        routing_s = min(0.3 * time_limit_s, per_task * problem.n_tasks, deadline - time.perf_counter())
+        routing_s = min(routing_wanted, deadline - time.perf_counter())
         for start, share in ((routes, routing_s / 3), (None, 2 * routing_s / 3)):
             improved = routing_routes(problem, share, start=start)
             if improved is not None and evaluate(problem, improved) < evaluate(problem, routes):
@@ -184,8 +191,10 @@ def solve(problem: AssignmentProblem, mu: float = 1.0, time_limit_s: float = 10.
         stats["routing_makespan"] = makespan
         if within():
             return finish(routes, bound)
-    if mu == 1.0 and not strong_lp and not is_proven(makespan, bound) and time.perf_counter() < deadline:
+    if not lp_first and not strong_lp and not is_proven(makespan, bound) and time.perf_counter() < deadline:
         bound = stats["lp_bound"] = raise_lp_bound()
+        if within():
+            return finish(routes, bound)
     if time.perf_counter() >= deadline:
         return finish(routes, bound, min_sum=False)
     cap = min(cap, makespan)
