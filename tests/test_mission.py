@@ -50,3 +50,45 @@ def test_fault_for_unknown_robot_is_rejected():
     spec = spec_from_dict({"robots": {"count": 2}, "faults": [{"robot": "r9", "t": 3}]})
     with pytest.raises(ConfigError, match="unknown robot"):
         build_mission(spec)
+
+
+def _starts_listed_afresh(spec, seed):
+    """The starts as build_mission drew them before robot placement kept its pool: the free cells listed
+    again for every robot (the draws the pool must reproduce exactly)."""
+    import numpy as np
+    from tsotan_dist.mission import load_grid
+    rng, grid, taken, starts = np.random.default_rng(seed), load_grid(spec), set(), []
+    entries = spec.robots.list or tuple(None for _ in range(spec.robots.count))
+    for entry in entries:
+        terrain = frozenset(entry.terrain if entry is not None and entry.terrain is not None else spec.robots.terrain)
+        start = entry.start if entry is not None else None
+        if start is None:
+            free = [c for c in grid.free_cells(terrain) if c not in taken]
+            start = free[int(rng.integers(len(free)))]
+        if start in taken:
+            return "two robots start at the same cell"
+        taken.add(start)
+        starts.append(start)
+    return starts
+
+
+def _starts(spec, seed):
+    try:
+        return [r.start for r in build_mission(spec, seed).robots]
+    except ConfigError as error:
+        assert "two robots start at" in str(error)
+        return "two robots start at the same cell"
+
+
+def test_robot_placement_draws_the_same_starts_as_listing_free_cells_for_each_robot(tmp_path):
+    many = spec_from_dict({"map": {"generator": "warehouse", "width": 40, "height": 30}, "robots": {"count": 60}})
+    (tmp_path / "s.map").write_text("type octile\nheight 3\nwidth 6\nmap\n..SS..\n.@SS@.\n..SS..\n")
+    mixed = spec_from_dict({"map": {"file": "s.map"}, "robots": {"list": [
+        {"id": "a"}, {"id": "w", "terrain": "S"}, {"id": "b", "start": [0, 0]}, {"id": "x", "terrain": "S"},
+        {"id": "c"}, {"id": "y", "terrain": "S", "start": [2, 1]}, {"id": "d"}]}}, tmp_path)
+    outcomes = []
+    for spec in (many, mixed):
+        for seed in range(6):
+            outcomes.append(_starts(spec, seed))
+            assert outcomes[-1] == _starts_listed_afresh(spec, seed)
+    assert sum(isinstance(o, list) for o in outcomes) >= 8      # most draws place every robot

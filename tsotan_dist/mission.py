@@ -6,6 +6,7 @@ the mission seed, so the same config and seed always give the same mission.
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,6 +70,34 @@ def _draw_cells(rng: np.random.Generator, free: list[Coord], count: int, taken: 
     return [free[int(i)] for i in picks]
 
 
+def _row_major(cell: Coord) -> tuple[int, int]:
+    return cell[1], cell[0]
+
+
+class _StartPool:
+    """The free cells no robot has taken yet, per terrain, in row-major order (`GridMap.free_cells`).
+
+    `build_mission` draws each robot's start from it: the same list, hence the same draws, as listing
+    the free cells afresh for every robot, but each robot costs one bisection and one deletion per
+    terrain instead of a pass over the map (500 robots: 28.7 s of set-up before)."""
+
+    def __init__(self, grid: GridMap) -> None:
+        self.grid = grid
+        self.pools: dict[frozenset[str], list[Coord]] = {}
+
+    def cells(self, terrain: frozenset[str], taken: set[Coord]) -> list[Coord]:
+        pool = self.pools.get(terrain)
+        if pool is None:
+            pool = self.pools[terrain] = [c for c in self.grid.free_cells(terrain) if c not in taken]
+        return pool
+
+    def take(self, cell: Coord) -> None:
+        for pool in self.pools.values():
+            i = bisect.bisect_left(pool, _row_major(cell), key=_row_major)
+            if i < len(pool) and pool[i] == cell:
+                del pool[i]
+
+
 def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
     seed = spec.seed if seed is None else seed
     rng = np.random.default_rng(seed)
@@ -77,11 +106,12 @@ def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
     entries = cfg.list or tuple(None for _ in range(cfg.count))
     robots: list[RobotSpec] = []
     taken: set[Coord] = set()
+    pool = _StartPool(grid)
     for index, entry in enumerate(entries):
         terrain = frozenset(entry.terrain if entry is not None and entry.terrain is not None else cfg.terrain)
         start = entry.start if entry is not None else None
         if start is None:
-            free = [c for c in grid.free_cells(terrain) if c not in taken]
+            free = pool.cells(terrain, taken)
             if not free:
                 raise ConfigError("not enough free cells for every robot's start")
             start = free[int(rng.integers(len(free)))]
@@ -90,6 +120,7 @@ def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
         if start in taken:
             raise ConfigError(f"two robots start at {list(start)}")
         taken.add(start)
+        pool.take(start)
         try:
             robots.append(RobotSpec(
                 id=entry.id if entry is not None else f"r{index}",
