@@ -159,3 +159,42 @@ def test_feasible_when_greedy_gets_stuck(oracle):
     problem = AssignmentProblem.from_lists([[[0, 1, 5], [0, 0, None], [0, 1, 0]]])
     result = solve(problem, oracle=oracle)
     assert result.routes == ((2, 1),) and result.makespan == 6 and result.optimal
+
+
+@pytest.mark.parametrize("spent, budget, first", [(0.8, 1.0, "routing"), (0.0, 10.0, "lp")])
+def test_a_loose_mu_runs_the_lp_before_routing_only_when_routing_keeps_its_share(monkeypatch, spent, budget, first):
+    """μ > 1 used to run the LP bound first whatever was left after set partitioning; with 1 s that left
+    routing nothing, and μ = 1.05 ended worse than μ = 1 (6 × 30: 44 vs 36). The clock is advanced by
+    hand: set partitioning 'spends' ``spent`` of the budget."""
+    import types
+    import importlib
+    solve_module = importlib.import_module("tsotan_dist.assignment.solve")   # the package exports the function
+    from tsotan_dist.assignment.minmax import OracleOutcome
+    grid = generate("random", 32, 32, seed=0, obstacle_density=0.2)
+    free = grid.free_cells()
+    cells = [free[i] for i in np.random.default_rng(0).choice(len(free), 36, replace=False)]
+    problem = AssignmentProblem(tuple(complete_matrix(RobotGraph(grid), s, cells[6:]) for s in cells[:6]))
+    offset, order = [0.0], []
+    real_clock = solve_module.time.perf_counter
+    monkeypatch.setattr(solve_module, "time", types.SimpleNamespace(perf_counter=lambda: real_clock() + offset[0]))
+
+    def set_partitioning(problem, scaled, bound, routes, cap, mu, deadline, lp_deadline):
+        offset[0] += spent * budget
+        return types.SimpleNamespace(routes=routes, lower_bound=bound, min_sum=False,
+                                     stats={"settled": False, "sp_lp_complete": False})
+
+    def lp_bound(problem, bound, makespan, time_limit_s, enough):
+        order.append("lp")
+        return bound
+
+    def routing_routes(problem, seconds, start=None):
+        order.append("routing")
+        return None
+    monkeypatch.setattr(solve_module, "set_partitioning", set_partitioning)
+    monkeypatch.setattr(solve_module, "lp_bound", lp_bound)
+    monkeypatch.setattr(solve_module, "routing_routes", routing_routes)
+    monkeypatch.setitem(solve_module.ORACLES, "bisection",
+                        lambda problem, scaled, bound, routes, cap, mu, deadline: OracleOutcome(routes, bound, False))
+    result = solve(problem, mu=1.05, time_limit_s=budget)
+    assert order and order[0] == first
+    _valid(problem, result)
