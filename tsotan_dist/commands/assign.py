@@ -28,7 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='{"costs": [robot (M+1)x(M+1) matrices], "previous": [[tasks], ...] (optional)}')
     parser.add_argument("--mu", type=float, default=1.0, help="suboptimality bound μ >= 1 (default 1: exact)")
     parser.add_argument("--method", choices=("optimal", "greedy"), default="optimal")
-    parser.add_argument("--time-limit", type=float, default=10.0, metavar="S", help="seconds (default 10)")
+    parser.add_argument("--time-limit", type=float, default=10.0, metavar="S",
+                        help="seconds for the whole command, reading the instance included (default 10)")
 
 
 def load_instance(path: str):
