@@ -9,7 +9,8 @@ pickle:
 
 * ``steps``: per timestep, what the world told the mission (robot cells, tasks
   released, robots lost or back) and the last plan round published; one small
-  transaction per timestep, written *before* the policy takes it in;
+  transaction per timestep, written *before* the policy takes it in (with the
+  task cancellations it brought, in ``cancels``);
 * ``submissions``: every task ``tasks/submit`` accepted, written before the
   submitter gets its "accepted" reply, so no accepted task can be lost;
 * after each window-end routine (and the initial assignment) one transaction:
@@ -66,6 +67,7 @@ CREATE TABLE IF NOT EXISTS events (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, 
 CREATE TABLE IF NOT EXISTS bounds (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, omega REAL NOT NULL,
                                    assignment_makespan REAL NOT NULL, decision TEXT NOT NULL, reason TEXT NOT NULL,
                                    detail TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS cancels (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, id TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS resumes (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, wall_time REAL NOT NULL);
 """
 
@@ -208,6 +210,8 @@ class Journal:
                int(self.plan_round()))
         with self._writing() as db:
             db.execute("INSERT OR REPLACE INTO steps VALUES (?, ?, ?, ?, ?, ?)", row)
+            db.execute("DELETE FROM cancels WHERE t = ?", (step.t,))
+            db.executemany("INSERT INTO cancels (t, id) VALUES (?, ?)", [(step.t, i) for i in step.cancelled])
         self.costs.steps += 1
         self.costs.step_s += time.perf_counter() - start
 
@@ -221,8 +225,10 @@ class Journal:
     def record_window(self, policy: TsotanPolicy, t: int) -> None:
         start = time.perf_counter()
         state = policy.checkpoint_state()
+        # A cancelled task's `completed_at` column holds when it was cancelled (it was never completed).
         tasks = [(task["id"], seq, *(task["cell"] or (None, None)), task["released_at"], task["status"], task["robot"],
-                  task["completed_at"], task["completed_by"], task["reason"])
+                  task["cancelled_at"] if task["status"] == "cancelled" else task["completed_at"],
+                  task["completed_by"], task["reason"])
                  for seq, task in enumerate(state.pop("tasks"))]
         robots = [(robot["id"], *robot["cell"], json.dumps(robot["route"]), robot["failed_at"],
                    robot["parked_until"], json.dumps(robot["plan"]), robot["plan_t"], robot["completed"],
@@ -288,7 +294,8 @@ class Journal:
             checkpoint_t, state = row[0], json.loads(row[1])
             state["tasks"] = [
                 {"id": i, "cell": [x, y] if x is not None else None, "released_at": released, "status": status, "robot": robot,
-                 "completed_at": completed_at, "completed_by": completed_by, "reason": reason}
+                 "completed_at": None if status == "cancelled" else completed_at, "completed_by": completed_by,
+                 "reason": reason, "cancelled_at": completed_at if status == "cancelled" else None}
                 for i, x, y, released, status, robot, completed_at, completed_by, reason in db.execute(
                     "SELECT id, x, y, released_at, status, robot, completed_at, completed_by, reason "
                     "FROM tasks ORDER BY seq")]
@@ -310,6 +317,9 @@ class Journal:
                                  "ORDER BY seq")]
             steps = db.execute("SELECT t, cells, released, lost, back, plan_round FROM steps WHERE t > ? "
                                "ORDER BY t", (checkpoint_t,)).fetchall()
+            cancels: dict[int, list[str]] = {}
+            for t, task_id in db.execute("SELECT t, id FROM cancels WHERE t > ? ORDER BY seq", (checkpoint_t,)):
+                cancels.setdefault(t, []).append(task_id)
             last = db.execute("SELECT t, plan_round FROM steps ORDER BY t DESC LIMIT 1").fetchone()
             submitted = _submitted(db)
             resumes = db.execute("SELECT COUNT(*) FROM resumes").fetchone()[0]
@@ -318,7 +328,8 @@ class Journal:
             apply_step(policy, StepInputs(
                 t, {r: as_coord(c) for r, c in json.loads(cells).items()},
                 tuple(TaskRelease(i, (x, y), release) for i, x, y, release in json.loads(released)),
-                tuple(json.loads(lost)), {r: as_coord(c) for r, c in json.loads(back).items()}))
+                tuple(json.loads(lost)), {r: as_coord(c) for r, c in json.loads(back).items()},
+                tuple(cancels.get(t, ()))))
         self._events_written, self._bounds_written = state["events"], state["bounds"]
         self._path_written = {robot["id"]: robot["path_length"] for robot in state["robots"]}
         pending = tuple(task for task in submitted if task.task_id not in policy.tasks)

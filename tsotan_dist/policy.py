@@ -12,6 +12,9 @@ now until every known task is done):
   any schedule from the new state, prefixed by the window just executed, is a
   schedule from the old one;
 * adding tasks or losing robots can only raise the optimum, so Ω stays valid;
+* cancelling an open task can lower it (a robot has one stop fewer), so Ω
+  restarts from 0, a bound of any state, and the next round raises it to the
+  reach bound again, as when a robot comes back (docs/assignment.md);
 * the reach bound (the farthest task from its nearest robot) is a lower bound
   at any time, so Ω is raised to it when that is higher;
 * after a μ-bounded complete solve, Ω is reset to that solve's proven bound;
@@ -61,6 +64,8 @@ import numpy as np
 
 from .assignment import (AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, read_only,
                          solve)
+from .assignment.problem import make_result
+from .assignment.tsp import best_order
 from .background import BackgroundSolve, late_bound
 from .config import TsotanParams
 from .coords import Coord, as_coord
@@ -77,11 +82,12 @@ class Task:
     id: str
     cell: Coord
     released_at: int
-    status: str = "pending"          # pending -> assigned -> completed; or rejected
+    status: str = "pending"          # pending -> assigned -> completed; or rejected; or cancelled while open
     robot: str | None = None
     completed_at: int | None = None
     completed_by: str | None = None
     reason: str | None = None
+    cancelled_at: int | None = None
 
     @property
     def open(self) -> bool:
@@ -180,6 +186,7 @@ class TsotanPolicy:
         self.background_request: BackgroundSolve | None = None
         self.background_answer: tuple[BackgroundSolve, AssignmentResult] | None = None
         self.background_verdict: dict | None = None
+        self._resequence: set[str] = set()   # robots a cancellation took a task from: re-ordered next round
 
     # -- what the driver reads --------------------------------------------------
     @property
@@ -273,6 +280,34 @@ class TsotanPolicy:
         robot.plan, robot.plan_t = [cell], t
         self._log(t, "robot_rejoined", robot=robot_id, cell=list(cell))
 
+    def cancel(self, task_id: str, t: int) -> str:
+        """Cancel task `task_id` at timestep t: ``"cancelled"`` (now or earlier), ``"done"`` (it was
+        completed before) or ``"unknown"`` (no such task in the mission, or a rejected one).
+
+        An open task leaves the pool or its robot's route (that robot's remaining tasks are
+        re-sequenced by the single-robot step at the next round); it is never reached as a task
+        afterwards. Ω restarts from 0 (the module docstring says why)."""
+        task = self.tasks.get(task_id)
+        if task is None or task.status == "rejected":
+            return "unknown"
+        if task.status == "completed":
+            return "done"
+        if task.status == "cancelled":
+            return "cancelled"
+        robot_id = task.robot
+        if task_id in self.unassigned:
+            self.unassigned.remove(task_id)
+        if robot_id is not None and task_id in self.robots[robot_id].route:
+            self.robots[robot_id].route.remove(task_id)
+            self._resequence.add(robot_id)
+        task.status, task.robot, task.cancelled_at = "cancelled", None, t
+        self._log(t, "task_cancelled", task=task_id, robot=robot_id)
+        if self.omega > 0:
+            self._log(t, "omega_reset", reason=f"task {task_id} cancelled: Omega restarts from the reach bound",
+                      robots=[])
+        self.omega = 0.0
+        return "cancelled"
+
     # -- decisions ------------------------------------------------------------------
     def begin(self, t: int = 0) -> None:
         """The initial assignment of the tasks known now, and the first window's paths."""
@@ -327,6 +362,7 @@ class TsotanPolicy:
                        for robot_id, robot in self.robots.items()}
         twin.tasks = {task_id: dataclasses.replace(task) for task_id, task in self.tasks.items()}
         twin.unassigned = list(self.unassigned)
+        twin._resequence = set(self._resequence)
         twin.bounds, twin.events = list(self.bounds), list(self.events)
         twin.counts, twin.gathers = dict(self.counts), dataclasses.replace(self.gathers)
         twin.detector = DeadlockDetector(patience_windows=self.params.deadlock_patience)
@@ -346,15 +382,24 @@ class TsotanPolicy:
         self.detector.restore(decided.detector.state())
         self.bounds.extend(decided.bounds[len(self.bounds):])
         self.events.extend(decided.events[events_from:])
+        # Tasks cancelled here since the fork stay cancelled: off the pool and the routes the fork made.
+        cancelled = {task_id for task_id, task in self.tasks.items()
+                     if task.status == "cancelled" and decided.tasks.get(task_id, task).status != "cancelled"}
         for task_id, task in decided.tasks.items():
+            if task_id in cancelled:
+                continue
             mine = self.tasks[task_id]
             mine.status, mine.robot, mine.reason = task.status, task.robot, task.reason
             mine.completed_at, mine.completed_by = task.completed_at, task.completed_by
-        self.unassigned = list(decided.unassigned) + [task_id for task_id in self.unassigned
-                                                      if task_id not in decided.tasks]
+        self.unassigned = [task_id for task_id in decided.unassigned if task_id not in cancelled] + [
+            task_id for task_id in self.unassigned if task_id not in decided.tasks]
+        self._resequence = set(decided._resequence) | self._resequence
         for robot_id, robot in decided.robots.items():
             mine = self.robots[robot_id]
-            mine.route, mine.plan, mine.plan_t = list(robot.route), list(robot.plan), robot.plan_t + shift
+            route = [task_id for task_id in robot.route if task_id not in cancelled]
+            if len(route) < len(robot.route):
+                self._resequence.add(robot_id)
+            mine.route, mine.plan, mine.plan_t = route, list(robot.plan), robot.plan_t + shift
             mine.parked_until = robot.parked_until + shift if robot.parked_until >= 0 else robot.parked_until
             mine.watched = robot.watched
 
@@ -377,7 +422,8 @@ class TsotanPolicy:
             "tasks": [{"id": task.id, "cell": list(task.cell) if task.cell is not None else None,
                        "released_at": task.released_at,
                        "status": task.status, "robot": task.robot, "completed_at": task.completed_at,
-                       "completed_by": task.completed_by, "reason": task.reason} for task in self.tasks.values()],
+                       "completed_by": task.completed_by, "reason": task.reason, "cancelled_at": task.cancelled_at}
+                      for task in self.tasks.values()],
             "robots": [{"id": robot.id, "cell": list(robot.cell), "route": list(robot.route),
                         "failed_at": robot.failed_at, "parked_until": robot.parked_until,
                         "plan": [list(c) for c in robot.plan], "plan_t": robot.plan_t, "completed": robot.completed,
@@ -404,7 +450,7 @@ class TsotanPolicy:
             cell = as_coord(entry["cell"]) if entry["cell"] is not None else None
             self.tasks[entry["id"]] = Task(entry["id"], cell, entry["released_at"], entry["status"],
                                            entry["robot"], entry["completed_at"], entry["completed_by"],
-                                           entry["reason"])
+                                           entry["reason"], entry.get("cancelled_at"))
         for entry in state["robots"]:
             robot = self.robots[entry["id"]]
             robot.cell = as_coord(entry["cell"])
@@ -527,13 +573,15 @@ class TsotanPolicy:
         solving = self.clock()
         in_force = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
         adopted, weighed = self._weigh_background(t, problem, position, answered, missing, in_force)
-        if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
+        reordered = any(robot.id in self._resequence for robot in answered)   # a cancellation shortened a route
+        if adopted is None and (not self.unassigned or set(self.unassigned) <= held) and not reordered:
             return None
         previous = adopted[0] if adopted else in_force
         result, decision, reason = self._decide(problem, previous, initial, missing)
         if adopted:
             # The background answer is the plan in force now; the window still decides from it (γ test).
             decision, reason = ("background" if decision == "partial" else decision), f"{adopted[1]}; then {reason}"
+        result = self._resequence_cancelled(problem, answered, result, decision)
         solve_s = self.clock() - solving
         if decision == "complete":
             self._ask_background(t, problem, tasks, answered, result)
@@ -569,6 +617,23 @@ class TsotanPolicy:
         for robot in answered:
             self._complete_arrivals(robot, t)
         return entry
+
+    def _resequence_cancelled(self, problem: AssignmentProblem, answered: list[Robot], result: AssignmentResult,
+                              decision: str) -> AssignmentResult:
+        """The single-robot step (exact open-path TSP, never worse than the order kept) for every robot
+        a cancellation took a task from; a complete solve has already ordered every route afresh."""
+        touched = [k for k, robot in enumerate(answered) if robot.id in self._resequence]
+        for robot in answered:
+            self._resequence.discard(robot.id)
+        if not touched or decision in ("initial", "complete"):
+            return result
+        routes = [list(route) for route in result.routes]
+        budget = self.params.solve_time_limit_s / len(touched)
+        for k in touched:
+            if len(routes[k]) > 1:
+                routes[k] = list(best_order(problem.costs[k], routes[k], budget, fallback=routes[k])[0])
+        return make_result(problem, routes, result.lower_bound, result.runtime_s, result.method,
+                           **result.stats)
 
     def _close_decision(self, entry: dict | None, plan_s: float) -> None:
         """The decision's planning time, and its whole runtime, go into its `bounds` entry."""
@@ -735,6 +800,8 @@ class TsotanPolicy:
         for event in self.events:
             if event.t > job.t and event.kind in ("robot_failed", "robot_rejoined", "deadlock"):
                 return f"{event.kind.replace('_', ' ')}: {event.detail['robot']} at t={event.t}"
+            if event.t > job.t and event.kind == "task_cancelled":   # the optimum may have dropped
+                return f"task {event.detail['task']} cancelled at t={event.t}"
         team, then = {robot.id for robot in answered}, set(job.robots)
         if team != then:
             return f"the team changed (joined: {sorted(team - then)}, gone: {sorted(then - team)})"

@@ -34,6 +34,10 @@ class World(Protocol):
         """Failed robots that are back by timestep t, with the cell they report."""
         ...
 
+    def cancellations(self, t: int) -> list[str]:
+        """Ids of the tasks whose cancellation was asked by timestep t (each returned once)."""
+        ...
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
         """Advance to timestep t: every live robot moves to its planned cell; returns where they stand."""
         ...
@@ -73,13 +77,17 @@ class StepInputs:
     released: tuple[TaskRelease, ...] = ()
     lost: tuple[str, ...] = ()
     back: dict[str, Coord] = field(default_factory=dict)
+    cancelled: tuple[str, ...] = ()
 
 
 def apply_step(policy: TsotanPolicy, step: StepInputs) -> None:
-    """The policy takes in one timestep, in the order the mission loop always uses."""
+    """The policy takes in one timestep, in the order the mission loop always uses (a task reached at
+    t is done before a cancellation taken in at t can cancel it)."""
     policy.observe(step.t, step.cells)
     for release in step.released:
         policy.add_task(release.id, release.cell, step.t)
+    for task_id in step.cancelled:
+        policy.cancel(task_id, step.t)
     for robot_id in step.lost:
         policy.fail(robot_id, step.t)
     for robot_id, cell in step.back.items():
@@ -122,11 +130,15 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
     decider = AheadDecisions(policy, ahead, mission.background_solves) if ahead is not None else None
 
     def advance(t: int, cells: dict[str, Coord], back: dict[str, Coord], replan: bool) -> None:
-        step = StepInputs(t, cells, tuple(world.releases(t)), tuple(world.failures(t)), {**world.rejoins(t), **back})
+        step = StepInputs(t, cells, tuple(world.releases(t)), tuple(world.failures(t)), {**world.rejoins(t), **back},
+                          tuple(world.cancellations(t)))
         if journal is not None:
             journal.record_step(step)
+        # A robot heading for a task cancelled off its route replans at once.
+        rerouted = any(task_id in policy.tasks and policy.tasks[task_id].status == "assigned"
+                       for task_id in step.cancelled)
         apply_step(policy, step)
-        urgent = bool(replan or step.lost or step.back)
+        urgent = bool(replan or step.lost or step.back or rerouted)
         if decider is not None:
             decided = decider.after_step(t, step.cells, urgent)
         elif urgent or policy.window_due(t):
@@ -147,7 +159,7 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
 
     if resume is None:
         t = 0
-        step = StepInputs(0, {}, tuple(world.releases(0)))
+        step = StepInputs(0, {}, tuple(world.releases(0)), cancelled=tuple(world.cancellations(0)))
         if journal is not None:
             journal.record_step(step)
         apply_step(policy, step)
@@ -193,6 +205,7 @@ def progress_snapshot(policy: TsotanPolicy, t: int) -> dict:
         "done": statuses.count("completed"),
         "pending": statuses.count("pending") + statuses.count("assigned"),
         "rejected": statuses.count("rejected"),
+        "cancelled": statuses.count("cancelled"),
         "J": policy.assignment_makespan(),
         "omega": round(policy.omega, 3),
     }
@@ -207,6 +220,8 @@ def progress_line(snapshot: dict) -> str:
     decision's time went, e.g. ``decision t=40 212 ms = gather 95 + solve 110 + plan 7``."""
     line = (f"t={snapshot['t']:>4}  done {snapshot['done']}  pending {snapshot['pending']}  "
             f"rejected {snapshot['rejected']}  J={snapshot['J']}  Omega={snapshot['omega']}")
+    if snapshot.get("cancelled"):
+        line += f"  cancelled {snapshot['cancelled']}"
     if "late_ticks" in snapshot:
         line += f"  late ticks {snapshot['late_ticks']}"
     decision = snapshot.get("decision")
@@ -238,6 +253,8 @@ def mission_result(outcome: MissionOutcome) -> dict:
         entry = {"id": task.id, "cell": list(task.cell) if task.cell is not None else None, "released_at": task.released_at, "status": task.status}
         if task.status == "completed":
             entry.update(completed_at=task.completed_at, completed_by=task.completed_by)
+        elif task.status == "cancelled":
+            entry["cancelled_at"] = task.cancelled_at
         else:
             entry["status"] = "rejected"
             entry["reason"] = task.reason or f"not completed: the mission stopped ({outcome.stopped})"

@@ -18,7 +18,7 @@ from .runner import MissionOutcome, ProgressHook, run_mission
 class SimulatedWorld:
     """Releases the scheduled tasks on time and injects the configured faults."""
 
-    def __init__(self, setup: MissionSetup) -> None:
+    def __init__(self, setup: MissionSetup, cancellations: dict[int, list[str]] | None = None) -> None:
         self._releases: dict[int, list[TaskRelease]] = defaultdict(list)
         for release in setup.releases:
             self._releases[release.release].append(release)
@@ -26,8 +26,10 @@ class SimulatedWorld:
         self._faults: dict[int, list[str]] = defaultdict(list)
         for fault in setup.faults:
             self._faults[fault.t].append(fault.robot)
+        self._cancels = {t: list(ids) for t, ids in (cancellations or {}).items()}   # timestep -> task ids
         self._released_until = -1
         self._failed_until = -1
+        self._cancelled_until = -1
 
     def _take(self, table: dict, t: int, mark: str) -> list:
         since = getattr(self, mark)
@@ -42,6 +44,9 @@ class SimulatedWorld:
 
     def rejoins(self, t: int) -> dict[str, Coord]:
         return {}
+
+    def cancellations(self, t: int) -> list[str]:
+        return self._take(self._cancels, t, "_cancelled_until")
 
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
         return planned
