@@ -37,13 +37,14 @@ from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission
-from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
-                                   SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
+from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorBus, GatherBudget, Presence,
+                                   SessionOptions, SubmissionService, ZenohCostSource, close_session, hub_config,
+                                   open_guarded)
 from tsotan_dist.transport.sessions import zenoh_reason
 
 from .journal import Journal, JournalError, Restored
 from .reports import ReportCheck
-from .world import ZenohWorld
+from .world import ZenohWorld, cancel_outcome
 
 log = logging.getLogger("coordinator")
 PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
@@ -200,8 +201,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             submissions.reserve(task.task_id, task.cell)
             submissions.accepted.put(task)
         submissions.serve(session, keys)
+        cancels = CancelService().serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s)
+                           step_timeout_s=options.step_timeout_s, cancels=cancels)
         if restored is not None:
             # Plans published after the last journaled step may have taken up to one round per robot,
             # and the resume step publishes one more per robot.
@@ -237,6 +239,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             outcome = run_mission(setup, policy, world, on_progress, journal=journal, resume=resume,
                                   ahead=decisions_ahead(setup))
             world.sync(policy, outcome.end_t)
+            cancels.finish(lambda task_id: cancel_outcome(policy, task_id, over=True))
             world.publish_status(policy, outcome.end_t)
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
@@ -249,6 +252,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                                           "journal_costs_since_resume": journal.costs.to_json()}
         finally:
             _restore_signal_handlers(previous)
+            cancels.close()
             submissions.close()
             bus.close()
             presence.close()

@@ -30,6 +30,11 @@ submission only while the open tasks, the accepted ones not yet taken in and
 the scheduled ones still to come stay below that; beyond, submissions are
 refused ("the mission is full") rather than letting the next gather fail.
 
+Cancellations asked on ``tasks/cancel`` (`CancelService`) are taken in at the
+next timestep, after that timestep's releases; one for a submission accepted
+but not taken in yet waits one step more. Each is answered after the policy
+decided it (`cancel_outcome`), at the next `sync`.
+
 Every submission the `SubmissionService` rejects becomes a rejected task of
 the mission (under an id of its own, ``<id>.rejected<n>`` or
 ``rejected.<n>``, which no submission can take), so the result lists it.
@@ -47,9 +52,9 @@ from collections import deque
 from tsotan_dist.coords import Coord
 from tsotan_dist.mission import MissionSetup, TaskRelease
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskEvent, TaskReply
+from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskCancelReply, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
-from tsotan_dist.transport import CoordinatorBus, Presence, SubmissionService
+from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SubmissionService
 
 log = logging.getLogger("coordinator")
 
@@ -59,13 +64,33 @@ NO_ROBOT = "no robot alive"
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
-               "task_rejected": "rejected"}
+               "task_rejected": "rejected", "task_cancelled": "cancelled"}
+
+
+def cancel_outcome(policy: TsotanPolicy, task_id: str, over: bool = False) -> TaskCancelReply:
+    """What the mission says to a cancellation of `task_id` once the policy has taken it in (or, with
+    `over`, once the mission ended)."""
+    task = policy.tasks.get(task_id)
+    if task is None:
+        return TaskCancelReply("unknown", task_id, f"no task {task_id} in the mission")
+    if task.status == "cancelled":
+        return TaskCancelReply("cancelled", task_id, f"cancelled at t={task.cancelled_at}", task.cancelled_at)
+    if task.status == "completed":
+        return TaskCancelReply("done", task_id, f"completed at t={task.completed_at} by {task.completed_by}",
+                               task.completed_at)
+    if task.status == "rejected":
+        return TaskCancelReply("unknown", task_id, f"task {task_id} was rejected: {task.reason}")
+    reason = "the mission is over" if over else "not cancelled"
+    return TaskCancelReply("unknown", task_id, reason)
 
 
 class ZenohWorld:
     def __init__(self, setup: MissionSetup, bus: CoordinatorBus, presence: Presence,
-                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0) -> None:
+                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0,
+                 cancels: CancelService | None = None) -> None:
         self.setup = setup
+        self.cancels = cancels
+        self._policy: TsotanPolicy | None = None
         self.bus = bus
         self.presence = presence
         self.submissions = submissions
@@ -138,7 +163,16 @@ class ZenohWorld:
             self._nobody_since = None
         return cells
 
+    def cancellations(self, t: int) -> list[str]:
+        if self.cancels is None:
+            return []
+        policy = self._policy
+        # A task the submission service accepted is taken in with the next releases: wait for it.
+        return self.cancels.take(lambda task_id: policy is not None and task_id not in policy.tasks
+                                 and self.submissions.knows(task_id))
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
+        self._policy = policy
         self.sync(policy, t - 1)
         self._record_refused(policy, t)
         with self._admit_lock:
@@ -245,6 +279,8 @@ class ZenohWorld:
             self.bus.publish_event(TaskEvent(name, task.id, task.cell, event.t, robot=event.detail.get("robot"),
                                              reason=event.detail.get("reason")))
         self._events_sent = len(events)
+        if self.cancels is not None:
+            self.cancels.answer(lambda task_id: cancel_outcome(policy, task_id))
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:
         snapshot = progress_snapshot(policy, t)

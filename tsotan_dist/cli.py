@@ -19,6 +19,7 @@ COMMANDS = {
     "agent": "run one robot agent process",
     "coordinator": "run the coordinator process",
     "submit": "submit one task to a running mission",
+    "cancel": "cancel a task of a running mission",
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",
 }

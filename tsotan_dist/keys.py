@@ -59,6 +59,10 @@ class MissionKeys:
         return f"{self.prefix}/tasks/submit"
 
     @property
+    def tasks_cancel(self) -> str:
+        return f"{self.prefix}/tasks/cancel"
+
+    @property
     def tasks_events(self) -> str:
         return f"{self.prefix}/tasks/events"
 

@@ -418,6 +418,7 @@ class TsotanPolicy:
             "unassigned": list(self.unassigned), "detector": self.detector.state(),
             "events": len(self.events), "bounds": len(self.bounds), "gathers": dataclasses.asdict(self.gathers),
             "team": sorted(self._team) if self._team is not None else None,
+            "resequence": sorted(self._resequence),
             # A refused submission may have no readable cell.
             "tasks": [{"id": task.id, "cell": list(task.cell) if task.cell is not None else None,
                        "released_at": task.released_at,
@@ -443,6 +444,7 @@ class TsotanPolicy:
         self.detector.restore(state["detector"])
         self.gathers = GatherTally(**state["gathers"])
         self._team = frozenset(state["team"]) if state["team"] is not None else None
+        self._resequence = set(state.get("resequence", ()))
         self.events = list(events)[:state["events"]]
         self.bounds = list(bounds)[:state["bounds"]]
         self.tasks = {}

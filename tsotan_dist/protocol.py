@@ -68,8 +68,9 @@ _INF_MARKS = {dtype: np.iinfo(dtype).max for dtype in UNSIGNED_DTYPES}   # np.ii
 # matrix (tsotan_dist/cost_delta.py). A coordinator names the newest it reads in its request.
 COST_REPLY_VERSION = 2
 
-TASK_EVENTS = ("accepted", "assigned", "completed", "rejected")
+TASK_EVENTS = ("accepted", "assigned", "completed", "rejected", "cancelled")
 REPLY_STATUSES = ("accepted", "rejected")
+CANCEL_STATUSES = ("cancelled", "done", "unknown")   # a cancellation's outcome (TaskCancelReply)
 
 
 class ProtocolError(ValueError):
@@ -835,6 +836,62 @@ class TaskEvent(Message):
                    body.optional("robot"), body.optional("reason"))
 
 
+@dataclass(frozen=True)
+class TaskCancel(Message):
+    """Cancel a submitted task: ``{"id": ..}`` (JSON or msgpack), on ``tasks/cancel``."""
+
+    TYPE: ClassVar[str] = "task_cancel"
+    ACCEPTS_JSON: ClassVar[bool] = True
+    LENIENT: ClassVar[bool] = True
+
+    task_id: str
+
+    def __post_init__(self) -> None:
+        _set(self, "task_id", _chunk(self.task_id, "id"))
+
+    def _fields(self) -> dict[str, Any]:
+        return {"id": self.task_id}
+
+    @classmethod
+    def _from_body(cls, body: _Body) -> TaskCancel:
+        return cls(body.required("id"))
+
+
+@dataclass(frozen=True)
+class TaskCancelReply(Message):
+    """The answer to a cancellation: ``cancelled`` (now or before), ``done`` (completed before it could
+    be), or ``unknown`` (no such task, a rejected one, or an unreadable request), with a reason."""
+
+    TYPE: ClassVar[str] = "task_cancel_reply"
+    ACCEPTS_JSON: ClassVar[bool] = True
+    LENIENT: ClassVar[bool] = True
+
+    status: str
+    task_id: str | None = None
+    reason: str | None = None
+    t: int | None = None
+
+    def __post_init__(self) -> None:
+        _choice(self.status, "status", CANCEL_STATUSES)
+        if self.task_id is not None:
+            _set(self, "task_id", _chunk(self.task_id, "id"))
+        if self.reason is not None:
+            _set(self, "reason", _text(self.reason[:MAX_TEXT], "reason"))
+        if self.t is not None:
+            _set(self, "t", _int(self.t, "t"))
+
+    def _fields(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"status": self.status}
+        for name, value in (("id", self.task_id), ("reason", self.reason), ("t", self.t)):
+            if value is not None:
+                out[name] = value
+        return out
+
+    @classmethod
+    def _from_body(cls, body: _Body) -> TaskCancelReply:
+        return cls(body.required("status"), body.optional("id"), body.optional("reason"), body.optional("t"))
+
+
 # -- mission ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class MissionStatus(Message):
@@ -950,7 +1007,7 @@ class Shutdown(Message):
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = {cls.TYPE: cls for cls in (
     RobotHello, CostQuery, CostReply, Plan, ClockTick, RobotState, OccupiedCells,
-    TaskSubmit, TaskReply, TaskEvent, MissionStatus, MissionInfo, Shutdown)}
+    TaskSubmit, TaskReply, TaskEvent, TaskCancel, TaskCancelReply, MissionStatus, MissionInfo, Shutdown)}
 
 
 def decode_message(data: Any, encoding: object = None) -> Message:

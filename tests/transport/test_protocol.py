@@ -11,7 +11,8 @@ from tsotan_dist.cost_delta import CostDelta
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
                                   ClockTick, CostQuery, CostReply, MissionInfo, MissionStatus, OccupiedCells, Plan,
-                                  ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent, TaskReply, TaskSubmit,
+                                  ProtocolError, RobotHello, RobotState, Shutdown, TaskCancel, TaskCancelReply, TaskEvent, TaskReply,
+                                  TaskSubmit,
                                   decode_message, wire_format)
 
 REQUEST = CostRequest(7, [(1, 2), (3, 4)], {"r0": RouteStart((0, 0)),
@@ -34,6 +35,10 @@ EXAMPLES = [
     TaskReply.reject("cell [4, 5] is an obstacle", cell=(4, 5)),
     TaskEvent("assigned", "t3", (4, 5), 9, robot="r0"),
     TaskEvent("rejected", "t4", (0, 0), 9, reason="unreachable"),
+    TaskEvent("cancelled", "t4", (0, 0), 9, robot="r1"),
+    TaskCancel("job-1"),
+    TaskCancelReply("cancelled", "job-1", "cancelled at t=9", 9),
+    TaskCancelReply("unknown", reason="no task job-2 in the mission"),
     MissionStatus(30, 4, 6, 1, 57.0, 41.0),
     MissionStatus(0, 0, 10, 0, math.inf, None),
     MissionInfo("m-1", ("..@", "S.W"), 1.5, "tsotan", 10, 5, 0.1),

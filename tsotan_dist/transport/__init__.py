@@ -14,6 +14,7 @@ _HOMES = {
     "DEFAULT_ENDPOINT": "sessions", "SessionOptions": "sessions", "client_config": "sessions",
     "close_session": "sessions", "hub_config": "sessions", "open_guarded": "sessions", "open_session": "sessions",
     "AcceptedTask": "submissions", "Reachability": "submissions", "SubmissionService": "submissions",
+    "CancelService": "cancels",
 }
 
 __all__ = sorted(_HOMES)

@@ -16,7 +16,7 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
   holds only the token ``alive/rX``, hears ``clock``, ``control``,
   ``occupied`` and its own ``agents/rX/plan``, and is asked the cost and hello
   queries;
-* ``submitter`` queries ``tasks/submit`` (and gets the reply) and hears
+* ``submitter`` queries ``tasks/submit`` and ``tasks/cancel`` (and gets the replies) and hears
   ``tasks/events`` and ``status``;
 * ``viewer`` only reads: it subscribes to every key of the mission and its
   liveliness tokens, and may ask for ``mission`` (the map) and the robots'
@@ -144,8 +144,8 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
         ])
     listened = [keys.tasks_events, keys.status]
     role(SUBMITTER, [SUBMITTER], [
-        _rule("submitter-asks", ["query"], [keys.tasks_submit], ["ingress"]),
-        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit], ["egress"]),
+        _rule("submitter-asks", ["query"], [keys.tasks_submit, keys.tasks_cancel], ["ingress"]),
+        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit, keys.tasks_cancel], ["egress"]),
         _rule("submitter-subscribes", ["declare_subscriber"], listened),
         _rule("submitter-hears", ["put"], listened, ["egress"]),
     ])

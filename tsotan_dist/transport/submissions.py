@@ -91,6 +91,11 @@ class SubmissionService:
         with self._lock:
             self._cells[task_id] = cell
 
+    def knows(self, task_id: str) -> bool:
+        """Whether `task_id` was accepted (or reserved) here."""
+        with self._lock:
+            return task_id in self._cells
+
     def refuse_new(self, reason: str) -> None:
         """From now on, reject every submission with ``reason`` (e.g. the mission is over)."""
         with self._lock:
