@@ -38,8 +38,8 @@ from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorBus, GatherBudget, Presence,
-                                   SessionOptions, SubmissionService, ZenohCostSource, close_session, hub_config,
-                                   open_guarded)
+                                   SessionOptions, SnapshotService, SubmissionService, ZenohCostSource, close_session,
+                                   hub_config, open_guarded)
 from tsotan_dist.transport.sessions import zenoh_reason
 
 from .journal import Journal, JournalError, Restored
@@ -202,8 +202,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             submissions.accepted.put(task)
         submissions.serve(session, keys)
         cancels = CancelService().serve(session, keys)
+        snapshots = SnapshotService().serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s, cancels=cancels)
+                           step_timeout_s=options.step_timeout_s, cancels=cancels, snapshots=snapshots)
         if restored is not None:
             # Plans published after the last journaled step may have taken up to one round per robot,
             # and the resume step publishes one more per robot.
@@ -241,6 +242,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             world.sync(policy, outcome.end_t)
             cancels.finish(lambda task_id: cancel_outcome(policy, task_id, over=True))
             world.publish_status(policy, outcome.end_t)
+            snapshots.finish(lambda: world.snapshot(policy, outcome.end_t))
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
             if journal is not None:
@@ -253,6 +255,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         finally:
             _restore_signal_handlers(previous)
             cancels.close()
+            snapshots.close()
             submissions.close()
             bus.close()
             presence.close()

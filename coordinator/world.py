@@ -54,7 +54,9 @@ from tsotan_dist.mission import MissionSetup, TaskRelease
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskCancelReply, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
-from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SubmissionService
+from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SnapshotService, SubmissionService
+
+from .snapshot import mission_snapshot
 
 log = logging.getLogger("coordinator")
 
@@ -87,9 +89,11 @@ def cancel_outcome(policy: TsotanPolicy, task_id: str, over: bool = False) -> Ta
 class ZenohWorld:
     def __init__(self, setup: MissionSetup, bus: CoordinatorBus, presence: Presence,
                  submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0,
-                 cancels: CancelService | None = None) -> None:
+                 cancels: CancelService | None = None, snapshots: SnapshotService | None = None) -> None:
         self.setup = setup
         self.cancels = cancels
+        self.snapshots = snapshots
+        self.history: list[tuple[int, float, float]] = []   # (t, J, Ω) of every status published
         self._policy: TsotanPolicy | None = None
         self.bus = bus
         self.presence = presence
@@ -281,15 +285,29 @@ class ZenohWorld:
         self._events_sent = len(events)
         if self.cancels is not None:
             self.cancels.answer(lambda task_id: cancel_outcome(policy, task_id))
+        if self.snapshots is not None:
+            self.snapshots.answer(lambda: self.snapshot(policy, t))
+
+    def snapshot(self, policy: TsotanPolicy, t: int):
+        """The mission after timestep t, for a display joining now (coordinator/snapshot.py)."""
+        return mission_snapshot(policy, max(t, 0), self.history, self._notice(policy))
+
+    def _notice(self, policy: TsotanPolicy) -> str | None:
+        if not policy.live_robots():
+            return f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
+        return None
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:
         snapshot = progress_snapshot(policy, t)
         alive = len(policy.live_robots())
-        notice = None
-        if alive == 0:
-            notice = f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
-        self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
-                                              snapshot["J"], snapshot["omega"], alive, notice))
+        status = MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
+                               snapshot["J"], snapshot["omega"], alive, self._notice(policy))
+        self.bus.publish_status(status)
+        point = (status.t, status.assignment_makespan, status.omega)
+        if self.history and self.history[-1][0] == point[0]:
+            self.history[-1] = point     # a display keeps one point per timestep too
+        else:
+            self.history.append(point)
         return snapshot
 
     def _admission(self) -> str | None:

@@ -59,6 +59,10 @@ class MissionKeys:
         return f"{self.prefix}/tasks/submit"
 
     @property
+    def snapshot(self) -> str:
+        return f"{self.prefix}/snapshot"
+
+    @property
     def tasks_cancel(self) -> str:
         return f"{self.prefix}/tasks/cancel"
 

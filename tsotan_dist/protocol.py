@@ -980,6 +980,147 @@ class MissionInfo(Message):
                    body.optional("tick_s", 0.0))
 
 
+SNAPSHOT_ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
+SNAPSHOT_TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
+MAX_SNAPSHOT_TASKS = 1_000_000
+
+
+@dataclass(frozen=True)
+class SnapshotRobot:
+    """One robot in a `MissionSnapshot`: as the coordinator counts it at the snapshot's timestep."""
+
+    robot_id: str
+    cell: Coord
+    state: str                                  # SNAPSHOT_ROBOT_STATES
+    route: tuple[str, ...] = ()                 # its tasks, in order
+    failed_at: int | None = None
+    plan_t: int = 0                             # its plan in force: the cells from timestep plan_t on
+    plan: tuple[Coord, ...] = ()
+
+    def __post_init__(self) -> None:
+        _set(self, "robot_id", _chunk(self.robot_id, "robot id"))
+        _set(self, "cell", _cell(self.cell, "cell"))
+        _choice(self.state, "state", SNAPSHOT_ROBOT_STATES)
+        if not isinstance(self.route, (list, tuple)) or len(self.route) > MAX_TASKS:
+            raise ProtocolError(f"route must be a list of at most {MAX_TASKS} task ids")
+        _set(self, "route", tuple(_chunk(task_id, "route[]") for task_id in self.route))
+        if self.failed_at is not None:
+            _set(self, "failed_at", _int(self.failed_at, "failed_at"))
+        _set(self, "plan_t", _int(self.plan_t, "plan_t"))
+        _set(self, "plan", _cells(self.plan, "plan"))
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"id": self.robot_id, "cell": list(self.cell), "state": self.state, "route": list(self.route),
+                "failed_at": self.failed_at, "plan_t": self.plan_t, "plan": [list(c) for c in self.plan]}
+
+    @classmethod
+    def from_wire(cls, value: Any) -> SnapshotRobot:
+        if not isinstance(value, dict):
+            raise ProtocolError("robots[] must be maps")
+        body = _Body(value, "robot")
+        return cls(body.required("id"), body.required("cell"), body.required("state"), body.optional("route", ()),
+                   body.optional("failed_at"), body.optional("plan_t", 0), body.optional("plan", ()))
+
+
+@dataclass(frozen=True)
+class SnapshotTask:
+    """One task in a `MissionSnapshot`; `ended_at` is when it was done or cancelled."""
+
+    task_id: str
+    cell: Coord | None
+    state: str                                  # SNAPSHOT_TASK_STATES
+    released_at: int = 0
+    robot: str | None = None                    # assigned to, or done by
+    ended_at: int | None = None
+    reason: str | None = None                   # why it was rejected
+
+    def __post_init__(self) -> None:
+        # A rejected submission is kept under an id of its own (`<id>.rejected<n>`): text, not a key chunk.
+        _set(self, "task_id", _text(self.task_id, "task id"))
+        if self.cell is not None:
+            _set(self, "cell", _cell(self.cell, "cell"))
+        _choice(self.state, "state", SNAPSHOT_TASK_STATES)
+        _set(self, "released_at", _int(self.released_at, "released_at"))
+        if self.robot is not None:
+            _set(self, "robot", _chunk(self.robot, "robot"))
+        if self.ended_at is not None:
+            _set(self, "ended_at", _int(self.ended_at, "ended_at"))
+        if self.reason is not None:
+            _set(self, "reason", _text(self.reason[:MAX_TEXT], "reason"))
+
+    def to_wire(self) -> dict[str, Any]:
+        return {"id": self.task_id, "cell": list(self.cell) if self.cell is not None else None, "state": self.state,
+                "released_at": self.released_at, "robot": self.robot, "ended_at": self.ended_at,
+                "reason": self.reason}
+
+    @classmethod
+    def from_wire(cls, value: Any) -> SnapshotTask:
+        if not isinstance(value, dict):
+            raise ProtocolError("tasks[] must be maps")
+        body = _Body(value, "task")
+        return cls(body.required("id"), body.optional("cell"), body.required("state"), body.optional("released_at", 0),
+                   body.optional("robot"), body.optional("ended_at"), body.optional("reason"))
+
+
+@dataclass(frozen=True)
+class MissionSnapshot(Message):
+    """The whole mission as the coordinator holds it after timestep ``t``, the reply to a `get` on
+    ``snapshot``: what a display that joins late applies first, before the stream."""
+
+    TYPE: ClassVar[str] = "snapshot"
+
+    t: int
+    status: MissionStatus
+    robots: tuple[SnapshotRobot, ...] = ()
+    tasks: tuple[SnapshotTask, ...] = ()
+    occupied: tuple[Coord, ...] = ()
+    history: tuple[tuple[int, float | None, float | None], ...] = ()   # (t, J, Ω) of every status so far
+    cancelled: int = 0
+
+    def __post_init__(self) -> None:
+        _set(self, "t", _int(self.t, "t"))
+        if not isinstance(self.status, MissionStatus):
+            raise ProtocolError("status must be a status message")
+        if not isinstance(self.robots, (list, tuple)) or len(self.robots) > MAX_ROBOTS:
+            raise ProtocolError(f"robots must be a list of at most {MAX_ROBOTS}")
+        _set(self, "robots", tuple(r if isinstance(r, SnapshotRobot) else SnapshotRobot.from_wire(r)
+                                   for r in self.robots))
+        if not isinstance(self.tasks, (list, tuple)) or len(self.tasks) > MAX_SNAPSHOT_TASKS:
+            raise ProtocolError(f"tasks must be a list of at most {MAX_SNAPSHOT_TASKS}")
+        _set(self, "tasks", tuple(task if isinstance(task, SnapshotTask) else SnapshotTask.from_wire(task)
+                                  for task in self.tasks))
+        _set(self, "occupied", _cells(self.occupied, "occupied"))
+        if not isinstance(self.history, (list, tuple)) or len(self.history) > MAX_SNAPSHOT_TASKS:
+            raise ProtocolError("history must be a list of [t, J, omega]")
+        points = []
+        for point in self.history:
+            if not isinstance(point, (list, tuple)) or len(point) != 3:
+                raise ProtocolError("history[] must be [t, J, omega]")
+            points.append((_int(point[0], "history t"),
+                           None if point[1] is None else _float(point[1], "history J", allow_inf=True),
+                           None if point[2] is None else _float(point[2], "history omega", allow_inf=True)))
+        _set(self, "history", tuple(points))
+        _set(self, "cancelled", _int(self.cancelled, "cancelled", 0, MAX_COUNT))
+
+    def _fields(self) -> dict[str, Any]:
+        return {"t": self.t, "status": self.status._fields(), "robots": [r.to_wire() for r in self.robots],
+                "tasks": [task.to_wire() for task in self.tasks], "occupied": [list(c) for c in self.occupied],
+                "history": [list(point) for point in self.history], "cancelled": self.cancelled}
+
+    @classmethod
+    def _from_body(cls, body: _Body) -> MissionSnapshot:
+        status = body.required("status")
+        if not isinstance(status, dict):
+            raise ProtocolError("status must be a map")
+        inner = _Body(status, "status")
+        return cls(body.required("t"),
+                   MissionStatus(inner.required("t"), inner.required("done"), inner.required("pending"),
+                                 inner.required("rejected"), inner.optional("assignment_makespan"),
+                                 inner.optional("omega"), inner.optional("robots_alive"), inner.optional("notice")),
+                   body.optional("robots", ()), body.optional("tasks", ()), body.optional("occupied", ()),
+                   body.optional("history", ()), body.optional("cancelled", 0))
+
+
 @dataclass(frozen=True)
 class Shutdown(Message):
     """Every agent of the mission run ``instance`` exits (on ``control``).
@@ -1007,7 +1148,8 @@ class Shutdown(Message):
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = {cls.TYPE: cls for cls in (
     RobotHello, CostQuery, CostReply, Plan, ClockTick, RobotState, OccupiedCells,
-    TaskSubmit, TaskReply, TaskEvent, TaskCancel, TaskCancelReply, MissionStatus, MissionInfo, Shutdown)}
+    TaskSubmit, TaskReply, TaskEvent, TaskCancel, TaskCancelReply, MissionStatus, MissionInfo, MissionSnapshot,
+    Shutdown)}
 
 
 def decode_message(data: Any, encoding: object = None) -> Message:

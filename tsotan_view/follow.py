@@ -1,10 +1,12 @@
 """Feed a `MissionView` from a mission's Zenoh keys: subscriptions and two gets, nothing written.
 
 Everything arrives on the asyncio loop through `AioBridge`, in arrival order.
-A viewer that connects mid-mission asks once for what is not repeated on the
-bus: the mission's map and parameters (``mission``) and each robot's hello;
-robots' cells come with the next tick, plans with the next window, and a
-task shows once its next event (assigned, completed) is published.
+A viewer that connects mid-mission subscribes first, then asks once for what
+is not repeated on the bus: the mission's map and parameters (``mission``),
+each robot's hello, and the coordinator's `MissionSnapshot` (``snapshot``:
+every robot and task with its state, the occupied cells, the J/Ω history, as
+the coordinator held them after one timestep), which the view applies under
+what the stream already brought newer (tsotan_view/model.py).
 """
 
 from __future__ import annotations
@@ -16,8 +18,8 @@ from typing import Callable
 import zenoh
 
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan, ProtocolError,
-                                  RobotHello, RobotState, Shutdown, TaskEvent)
+from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionSnapshot, MissionStatus, OccupiedCells, Plan,
+                                  ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
 
 from .model import MissionView
@@ -25,6 +27,7 @@ from .model import MissionView
 log = logging.getLogger(__name__)
 
 ASK_TIMEOUT_S = 2.0
+SNAPSHOT_TIMEOUT_S = 5.0   # the coordinator answers between two ticks
 
 
 class BusFollower:
@@ -37,6 +40,7 @@ class BusFollower:
         self.view = view
         self.changed = changed
         self.bridge: AioBridge | None = None
+        self.snapshot: asyncio.Task | None = None   # the snapshot asked for at start, applied when it comes
 
     async def start(self) -> None:
         keys = self.keys
@@ -48,10 +52,13 @@ class BusFollower:
             bridge.subscribe(key, self._handler(kind))
         bridge.subscribe_liveliness(keys.all_alive, self._liveliness, history=True)
         await asyncio.gather(self._ask(keys.mission_info, MissionInfo), self._ask(keys.all_hellos, RobotHello))
+        # After the hellos (it is newer). Not waited for: before the mission's first tick the coordinator
+        # holds the query until it starts, and a view started with the mission sees it all anyway.
+        self.snapshot = asyncio.create_task(self._ask(keys.snapshot, MissionSnapshot, SNAPSHOT_TIMEOUT_S))
 
-    async def _ask(self, selector: str, kind: type[Message]) -> None:
+    async def _ask(self, selector: str, kind: type[Message], timeout: float = ASK_TIMEOUT_S) -> None:
         """What was put before this viewer listened: one get, every answer applied like a sample."""
-        replies = await self.bridge.get(selector, timeout=ASK_TIMEOUT_S, target=zenoh.QueryTarget.ALL,
+        replies = await self.bridge.get(selector, timeout=timeout, target=zenoh.QueryTarget.ALL,
                                         consolidation=zenoh.ConsolidationMode.NONE)
         for reply in replies:
             if reply.ok is not None:
@@ -83,5 +90,7 @@ class BusFollower:
             self.changed()
 
     def close(self) -> None:
+        if self.snapshot is not None:
+            self.snapshot.cancel()
         if self.bridge is not None:
             self.bridge.close()

@@ -6,9 +6,17 @@ plan), every task (pending, assigned to a robot, done, rejected), the
 occupied cells and the latest status. The chart's points (J and Ω over time)
 travel apart from frames, as a history the page appends to.
 
+A view that joins mid-mission applies the coordinator's `MissionSnapshot`
+first (every robot with its state, every task with its state, the occupied
+cells, the J/Ω history, as the coordinator held them after one timestep),
+then the stream; an item the stream already brought newer than the snapshot
+(a task event, a robot report, a plan of a later timestep) is kept.
+
 Robot states, as the page draws them, are read off the bus alone:
 
-* ``failed``: its liveliness token went away;
+* ``failed``: its liveliness token went away (or the snapshot says so); it
+  counts as back, as the coordinator decides, once its token is up again *and*
+  it reported a timestep after its failure;
 * ``deadlocked``: alive, but its cell is among the occupied cells (the
   coordinator parks a deadlocked robot as an obstacle and broadcasts it);
 * ``parked``: alive with no open task assigned to it (it stands still);
@@ -22,11 +30,14 @@ import re
 from dataclasses import dataclass, field
 
 from tsotan_dist.coords import Coord
-from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello,
-                                  RobotState, Shutdown, TaskEvent)
+from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionSnapshot, MissionStatus, OccupiedCells, Plan,
+                                  RobotHello, RobotState, Shutdown, TaskEvent)
 
 ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
-TASK_STATES = ("pending", "assigned", "done", "rejected")
+TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
+EVENT_STATES = {"accepted": "pending", "assigned": "assigned", "completed": "done", "rejected": "rejected",
+                "cancelled": "cancelled"}
+FINAL_STATES = ("done", "cancelled")   # events of one task may overtake each other; these never change
 DEFAULT_RADIUS = 0.3
 
 
@@ -52,8 +63,8 @@ def robot_json(robot_id: str, cell: Coord | None, radius: float, state: str, pla
             "plan": [list(c) for c in plan]}
 
 
-def task_json(task_id: str, cell: Coord, state: str, robot: str | None) -> dict:
-    return {"id": task_id, "cell": list(cell), "state": state, "robot": robot}
+def task_json(task_id: str, cell: Coord | None, state: str, robot: str | None, **more) -> dict:
+    return {"id": task_id, "cell": list(cell) if cell is not None else None, "state": state, "robot": robot, **more}
 
 
 def history_point(t: int, assignment_makespan: float | None, omega: float | None) -> dict:
@@ -66,13 +77,20 @@ class _Robot:
     cell: Coord | None = None
     alive: bool = True
     plan: Plan | None = None
+    reported_t: int = -1              # the timestep of its last report
+    failed_at: int | None = None      # while failed: since when
+    token: bool = True                # its liveliness token is up
 
 
 @dataclass
 class _Task:
-    cell: Coord
+    cell: Coord | None
     state: str = "pending"
     robot: str | None = None
+    event_t: int = -1                 # the timestep of the last event applied
+    released_at: int | None = None
+    ended_at: int | None = None       # done or cancelled at
+    reason: str | None = None
 
 
 @dataclass
@@ -89,6 +107,7 @@ class MissionView:
     tasks: dict[str, _Task] = field(default_factory=dict)
     history: list[dict] = field(default_factory=list)
     version: int = 0   # goes up with every change: a server sends a frame only when it moved
+    joined_at: int | None = None   # the timestep of the snapshot applied, if any
 
     def apply(self, message: Message) -> None:
         handler = self._HANDLERS.get(type(message))
@@ -102,7 +121,12 @@ class MissionView:
         After the shutdown every agent exits: a token that goes then is not a failure."""
         if self.over is not None and not alive:
             return
-        self._robot(robot_id).alive = alive
+        robot = self._robot(robot_id)
+        robot.token = alive
+        if not alive and robot.alive:
+            robot.alive, robot.failed_at = False, self.t
+        elif alive and not robot.alive and (robot.failed_at is None or robot.reported_t > robot.failed_at):
+            robot.alive, robot.failed_at = True, None
         self.version += 1
 
     # -- per message type -----------------------------------------------------------------
@@ -121,7 +145,12 @@ class MissionView:
         robot.cell = hello.cell
 
     def _state(self, state: RobotState) -> None:
-        self._robot(state.robot_id).cell = state.cell
+        robot = self._robot(state.robot_id)
+        if state.t < robot.reported_t:
+            return
+        robot.cell, robot.reported_t = state.cell, state.t
+        if not robot.alive and robot.token and robot.failed_at is not None and state.t > robot.failed_at:
+            robot.alive, robot.failed_at = True, None      # back: token up and a report since its failure
 
     def _plan(self, plan: Plan) -> None:
         robot = self._robot(plan.robot_id)
@@ -137,12 +166,16 @@ class MissionView:
     def _event(self, event: TaskEvent) -> None:
         task = self.tasks.get(event.task_id)
         if task is None:
-            task = self.tasks[event.task_id] = _Task(event.cell)
-        if task.state == "done":
-            return   # events of one task may overtake each other; done is final
-        task.state = {"accepted": "pending", "assigned": "assigned", "completed": "done",
-                      "rejected": "rejected"}[event.event]
+            task = self.tasks[event.task_id] = _Task(event.cell, released_at=event.t)
+        if task.state in FINAL_STATES:
+            return
+        task.state = EVENT_STATES[event.event]
         task.robot = event.robot if event.event in ("assigned", "completed") else None
+        task.event_t = max(task.event_t, event.t)
+        if task.state in FINAL_STATES:
+            task.ended_at = event.t
+        if event.event == "rejected":
+            task.reason = event.reason
 
     def _status(self, status: MissionStatus) -> None:
         self.status = status
@@ -156,8 +189,38 @@ class MissionView:
     def _shutdown(self, shutdown: Shutdown) -> None:
         self.over = shutdown.reason
 
+    def _snapshot(self, snapshot: MissionSnapshot) -> None:
+        """The coordinator's whole mission after timestep T = snapshot.t; what the stream brought
+        newer than T stays."""
+        at = snapshot.t
+        self.t = max(self.t, at)
+        for entry in snapshot.robots:
+            robot = self._robot(entry.robot_id)
+            if robot.reported_t <= at:
+                robot.cell, robot.reported_t = entry.cell, at
+            robot.alive = entry.state != "failed"
+            robot.failed_at = entry.failed_at if not robot.alive else None
+            if entry.plan and (robot.plan is None or robot.plan.start_t < entry.plan_t):
+                robot.plan = Plan(entry.robot_id, 0, entry.plan_t, entry.plan)
+            if not robot.alive:
+                robot.plan = None
+        for entry in snapshot.tasks:
+            task = self.tasks.get(entry.task_id)
+            if task is not None and (task.event_t > at or task.state in FINAL_STATES):
+                continue
+            self.tasks[entry.task_id] = _Task(entry.cell, entry.state, entry.robot, at, entry.released_at,
+                                              entry.ended_at, entry.reason)
+        self.occupied = frozenset(snapshot.occupied)
+        if self.status is None or self.status.t <= at:
+            self.status = snapshot.status
+        known = {point["t"] for point in self.history}
+        earlier = [history_point(t, j, omega) for t, j, omega in snapshot.history if t not in known]
+        self.history = sorted(earlier + self.history, key=lambda point: point["t"])
+        self.joined_at = at
+
     _HANDLERS = {MissionInfo: _info, RobotHello: _hello, RobotState: _state, Plan: _plan, ClockTick: _clock,
-                 OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown}
+                 OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown,
+                 MissionSnapshot: _snapshot}
 
     # -- the page's view --------------------------------------------------------------------
     def robot_state(self, robot_id: str, busy: set[str]) -> str:
@@ -180,7 +243,8 @@ class MissionView:
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
                   for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [task_json(task_id, task.cell, task.state, task.robot) for task_id, task in self.tasks.items()]
+        tasks = [task_json(task_id, task.cell, task.state, task.robot) for task_id, task in self.tasks.items()
+                 if task.cell is not None]
         status = None
         if self.status is not None:
             s = self.status

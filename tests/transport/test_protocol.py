@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from tsotan_dist.cost_delta import CostDelta
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
-                                  ClockTick, CostQuery, CostReply, MissionInfo, MissionStatus, OccupiedCells, Plan,
-                                  ProtocolError, RobotHello, RobotState, Shutdown, TaskCancel, TaskCancelReply, TaskEvent, TaskReply,
-                                  TaskSubmit,
+                                  ClockTick, CostQuery, CostReply, MissionInfo, MissionSnapshot, MissionStatus,
+                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown, SnapshotRobot,
+                                  SnapshotTask, TaskCancel, TaskCancelReply, TaskEvent, TaskReply, TaskSubmit,
                                   decode_message, wire_format)
 
 REQUEST = CostRequest(7, [(1, 2), (3, 4)], {"r0": RouteStart((0, 0)),
@@ -37,6 +37,13 @@ EXAMPLES = [
     TaskEvent("rejected", "t4", (0, 0), 9, reason="unreachable"),
     TaskEvent("cancelled", "t4", (0, 0), 9, robot="r1"),
     TaskCancel("job-1"),
+    MissionSnapshot(40, MissionStatus(40, 3, 2, 1, 12.0, 9.5, 1), (
+        SnapshotRobot("r0", (1, 1), "moving", ("t3",), None, 38, ((1, 1), (1, 2))),
+        SnapshotRobot("r1", (4, 4), "failed", (), 31)),
+        (SnapshotTask("t3", (1, 2), "assigned", 5, "r0"), SnapshotTask("t4", (0, 0), "done", 0, "r1", 20),
+         SnapshotTask("x.rejected0", None, "rejected", 7, reason="malformed"),
+         SnapshotTask("t5", (2, 2), "cancelled", 0, ended_at=33)),
+        ((4, 4),), ((0, 20.0, 18.0), (5, math.inf, None)), 1),
     TaskCancelReply("cancelled", "job-1", "cancelled at t=9", 9),
     TaskCancelReply("unknown", reason="no task job-2 in the mission"),
     MissionStatus(30, 4, 6, 1, 57.0, 41.0),

@@ -82,7 +82,8 @@ async def test_the_view_writes_nothing_on_the_bus(hub, viewer_session, keys):
         expected = [keys.agent_hello("r0"), keys.agent_state("r0"), keys.agent_plan("r0"), keys.tasks_events,
                     keys.occupied, keys.clock, keys.status]
         assert sorted(seen) == sorted(expected)     # only what the test itself put
-        assert sorted(queries) == sorted([keys.mission_info, f"{keys.prefix}/agents/*/hello"])   # the two asks
+        # The three asks: the map, the hellos, the coordinator's snapshot.
+        assert sorted(queries) == sorted([keys.mission_info, f"{keys.prefix}/agents/*/hello", keys.snapshot])
     finally:
         follower.close()
         await runner.cleanup()

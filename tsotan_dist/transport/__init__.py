@@ -14,7 +14,7 @@ _HOMES = {
     "DEFAULT_ENDPOINT": "sessions", "SessionOptions": "sessions", "client_config": "sessions",
     "close_session": "sessions", "hub_config": "sessions", "open_guarded": "sessions", "open_session": "sessions",
     "AcceptedTask": "submissions", "Reachability": "submissions", "SubmissionService": "submissions",
-    "CancelService": "cancels",
+    "CancelService": "cancels", "SnapshotService": "snapshots",
 }
 
 __all__ = sorted(_HOMES)

@@ -19,8 +19,8 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
 * ``submitter`` queries ``tasks/submit`` and ``tasks/cancel`` (and gets the replies) and hears
   ``tasks/events`` and ``status``;
 * ``viewer`` only reads: it subscribes to every key of the mission and its
-  liveliness tokens, and may ask for ``mission`` (the map) and the robots'
-  hellos, as a display that joins late does;
+  liveliness tokens, and may ask for ``mission`` (the map), ``snapshot`` (the
+  whole mission now) and the robots' hellos, as a display that joins late does;
 * the coordinator is the hub itself (its own session is not filtered): it
   alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status`` and
   ``tasks/events``.
@@ -154,8 +154,8 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
               [keys.everything]),
         _rule("viewer-hears", ["put", "delete", "liveliness_token"], [keys.everything], ["egress"]),
         # A display that joins late asks for the map and the robots once (tsotan view): read-only too.
-        _rule("viewer-asks", ["query"], [keys.mission_info, keys.all_hellos], ["ingress"]),
-        _rule("viewer-is-answered", ["reply"], [keys.mission_info, keys.all_hellos], ["egress"]),
+        _rule("viewer-asks", ["query"], [keys.mission_info, keys.all_hellos, keys.snapshot], ["ingress"]),
+        _rule("viewer-is-answered", ["reply"], [keys.mission_info, keys.all_hellos, keys.snapshot], ["egress"]),
     ])
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}
