@@ -47,3 +47,11 @@ def wait_for_line(stream, words: str, timeout_s: float = 60.0) -> list[str]:
         if words in line:
             return seen
     raise AssertionError(f"never saw {words!r}; output was: {''.join(seen)}")
+
+
+def view_url(printed: str, path: str) -> str:
+    """`path` on the view whose URL (with its ``?token=``) `tsotan view` printed."""
+    from urllib.parse import parse_qs, urlsplit
+    parts = urlsplit(printed)
+    token = parse_qs(parts.query)["token"][0]
+    return f"{parts.scheme}://{parts.netloc}/{path.lstrip('/')}{'&' if '?' in path else '?'}token={token}"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import dataclasses
 import json
 import signal
 import sys
@@ -24,12 +25,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"HTTP port of the page (default {DEFAULT_PORT}; 0: any free port)")
     parser.add_argument("--host", default=DEFAULT_HOST,
                         help=f"address the page is served on (default {DEFAULT_HOST}; 0.0.0.0 for other machines)")
+    parser.add_argument("--submitter-config", metavar="ZENOH.json5",
+                        help="the submitter's Zenoh credential (e.g. RESULT.submitter.json5): the page and the API "
+                             "may then submit and cancel tasks (printed URL: the write token)")
+    parser.add_argument("--allow-host", action="append", default=[], metavar="NAME",
+                        help="a host name the page may be reached by besides loopback (repeatable)")
     add_session_arguments(parser, connect_timeout_ms=5000)
 
 
 def run(args: argparse.Namespace) -> int:
     if not 0 <= args.port <= 65535:
         raise UserError(f"--port must be in [0, 65535], got {args.port}")
+    if args.submitter_config is not None and not Path(args.submitter_config).is_file():
+        raise UserError(f"no such file: {args.submitter_config}")
     if args.result is not None:
         if args.mission:
             raise UserError("give either RESULT.json (a replay) or --mission NAME (live), not both")
@@ -63,6 +71,13 @@ def _replay_source(path: Path):
         raise UserError(f"{path}: {error}") from None
 
 
+def _doors(args: argparse.Namespace, mission: str):
+    from .doors import Doors, view_tokens
+
+    read, write = view_tokens(mission, args.config, args.submitter_config)
+    return Doors.for_host(read, write, args.host, tuple(args.allow_host))
+
+
 async def _main(args: argparse.Namespace, source, what: str) -> None:
     from .server import bound_port, serve
 
@@ -71,9 +86,10 @@ async def _main(args: argparse.Namespace, source, what: str) -> None:
     for signum in (signal.SIGINT, signal.SIGTERM):
         loop.add_signal_handler(signum, stop.set)
     if source is not None:
-        runner = await serve(source, args.host, args.port)
+        doors = _doors(args, source.document["info"]["mission"])
+        runner = await serve(source, args.host, args.port, doors)
         try:
-            _announce(args.host, bound_port(runner), what)
+            _announce(args.host, bound_port(runner), what, doors)
             await stop.wait()
         finally:
             await runner.cleanup()
@@ -87,6 +103,7 @@ async def _follow(args: argparse.Namespace, stop: asyncio.Event, what: str) -> N
     from tsotan_dist.keys import KeyNameError, MissionKeys
     from tsotan_dist.transport.sessions import client_config, close_session, open_guarded
 
+    from .console import BusConsole
     from .follow import BusFollower
     from .model import MissionView
     from .server import LiveSource, bound_port, serve
@@ -100,21 +117,37 @@ async def _follow(args: argparse.Namespace, stop: asyncio.Event, what: str) -> N
         session = open_guarded(config)
     except zenoh.ZError as error:
         raise UserError(f"cannot reach the mission's hub: {str(error).splitlines()[0]}") from None
+    writer = None
     try:
+        if args.submitter_config is not None:
+            # The console writes with the submitter's credential only (tsotan_view/console.py).
+            writing = client_config(endpoints(args), dataclasses.replace(session_options(args),
+                                                                         config_file=args.submitter_config))
+            try:
+                writer = open_guarded(writing)
+            except zenoh.ZError as error:
+                raise UserError(f"cannot reach the mission's hub as the submitter: "
+                                f"{str(error).splitlines()[0]}") from None
         source = LiveSource(MissionView(keys.mission))
         follower = BusFollower(session, keys, source.view, source.changed)
         await follower.start()
-        runner = await serve(source, args.host, args.port)
+        doors = _doors(args, keys.mission)
+        runner = await serve(source, args.host, args.port, doors,
+                             BusConsole(writer, keys) if writer is not None else None)
         try:
-            _announce(args.host, bound_port(runner), what)
+            _announce(args.host, bound_port(runner), what, doors)
             await stop.wait()
         finally:
             follower.close()
             await runner.cleanup()
     finally:
+        if writer is not None:
+            close_session(writer)
         close_session(session)
 
 
-def _announce(host: str, port: int, what: str) -> None:
+def _announce(host: str, port: int, what: str, doors) -> None:
     shown = "127.0.0.1" if host in ("0.0.0.0", "") else host
-    print(f"tsotan view: http://{shown}:{port}/ ({what}; Ctrl-C to stop)", flush=True)
+    token = doors.write_token or doors.read_token
+    access = "read and write" if doors.write_token else "read-only"
+    print(f"tsotan view: http://{shown}:{port}/?token={token} ({what}, {access}; Ctrl-C to stop)", flush=True)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from dataclasses import dataclass, field
 
 from tsotan_dist.coords import Coord
@@ -39,6 +40,7 @@ EVENT_STATES = {"accepted": "pending", "assigned": "assigned", "completed": "don
                 "cancelled": "cancelled"}
 FINAL_STATES = ("done", "cancelled")   # events of one task may overtake each other; these never change
 DEFAULT_RADIUS = 0.3
+EVENTS_KEPT = 1000   # the events panel and the API's event stream keep the last ones
 
 
 def natural_key(text: str) -> list:
@@ -108,6 +110,12 @@ class MissionView:
     history: list[dict] = field(default_factory=list)
     version: int = 0   # goes up with every change: a server sends a frame only when it moved
     joined_at: int | None = None   # the timestep of the snapshot applied, if any
+    events: deque = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))   # what the events panel lists
+    event_seq: int = 0
+
+    def _log(self, kind: str, **detail) -> None:
+        self.event_seq += 1
+        self.events.append({"seq": self.event_seq, "t": detail.pop("t", self.t), "type": kind, **detail})
 
     def apply(self, message: Message) -> None:
         handler = self._HANDLERS.get(type(message))
@@ -125,8 +133,10 @@ class MissionView:
         robot.token = alive
         if not alive and robot.alive:
             robot.alive, robot.failed_at = False, self.t
+            self._log("robot_failed", robot=robot_id)
         elif alive and not robot.alive and (robot.failed_at is None or robot.reported_t > robot.failed_at):
             robot.alive, robot.failed_at = True, None
+            self._log("robot_rejoined", robot=robot_id)
         self.version += 1
 
     # -- per message type -----------------------------------------------------------------
@@ -151,6 +161,7 @@ class MissionView:
         robot.cell, robot.reported_t = state.cell, state.t
         if not robot.alive and robot.token and robot.failed_at is not None and state.t > robot.failed_at:
             robot.alive, robot.failed_at = True, None      # back: token up and a report since its failure
+            self._log("robot_rejoined", robot=state.robot_id, t=state.t)
 
     def _plan(self, plan: Plan) -> None:
         robot = self._robot(plan.robot_id)
@@ -176,8 +187,13 @@ class MissionView:
             task.ended_at = event.t
         if event.event == "rejected":
             task.reason = event.reason
+        if event.event != "assigned":
+            self._log(f"task_{event.event}", task=event.task_id, cell=list(event.cell), robot=event.robot,
+                      reason=event.reason, t=event.t)
 
     def _status(self, status: MissionStatus) -> None:
+        if status.notice and (self.status is None or self.status.notice != status.notice):
+            self._log("notice", text=status.notice, t=status.t)
         self.status = status
         self.t = max(self.t, status.t)
         point = history_point(status.t, status.assignment_makespan, status.omega)
@@ -188,6 +204,7 @@ class MissionView:
 
     def _shutdown(self, shutdown: Shutdown) -> None:
         self.over = shutdown.reason
+        self._log("mission_over", reason=shutdown.reason)
 
     def _snapshot(self, snapshot: MissionSnapshot) -> None:
         """The coordinator's whole mission after timestep T = snapshot.t; what the stream brought
@@ -217,6 +234,7 @@ class MissionView:
         earlier = [history_point(t, j, omega) for t, j, omega in snapshot.history if t not in known]
         self.history = sorted(earlier + self.history, key=lambda point: point["t"])
         self.joined_at = at
+        self._log("joined", t=at, robots=len(snapshot.robots), tasks=len(snapshot.tasks))
 
     _HANDLERS = {MissionInfo: _info, RobotHello: _hello, RobotState: _state, Plan: _plan, ClockTick: _clock,
                  OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown,
@@ -237,6 +255,24 @@ class MissionView:
         if plan is None or robot.alive is False:
             return []
         return list(plan.cells[max(0, self.t - plan.start_t):])
+
+    def task_rows(self) -> list[dict]:
+        """Every task, as the task table and ``GET /api/tasks`` list it."""
+        return [task_json(task_id, task.cell, task.state, task.robot, released_at=task.released_at,
+                          ended_at=task.ended_at, reason=task.reason) for task_id, task in self.tasks.items()]
+
+    def robot_rows(self) -> list[dict]:
+        """Every robot, as the robot table and ``GET /api/robots`` list it."""
+        busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
+        tasks: dict[str, list[str]] = {}
+        for task_id, task in self.tasks.items():
+            if task.state == "assigned" and task.robot:
+                tasks.setdefault(task.robot, []).append(task_id)
+        return [{"id": robot_id, "state": self.robot_state(robot_id, busy),
+                 "cell": list(robot.cell) if robot.cell is not None else None,
+                 "tasks": tasks.get(robot_id, []), "plan": [list(c) for c in self.planned_cells(robot)],
+                 "last_report_t": robot.reported_t if robot.reported_t >= 0 else None, "failed_at": robot.failed_at}
+                for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
 
     def frame(self) -> dict:
         busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}

@@ -8,9 +8,14 @@
   mission's map is known, then ``{"frame": ..., "history": [new points]}``
   whenever the mission changed, at most every `PUSH_INTERVAL_S`.
 
-Every route only reads. One frame is built per change and shared by every
-open page, so the cost does not grow with the number of viewers' robots
-times pages.
+* ``/api/mission``, ``/api/tasks`` (``GET``, ``POST``), ``/api/tasks/{id}``
+  (``DELETE``), ``/api/robots``, ``/api/events``, ``/api/openapi.json`` (live
+  only): the console's HTTP API (tsotan_view/api.py).
+
+Every route is behind the doors (tsotan_view/doors.py): a token, the Host and
+the Origin checked, 4xx on bad requests, header and idle timeouts. One frame
+is built per change and shared by every open page, so the cost does not grow
+with the number of viewers' robots times pages.
 """
 
 from __future__ import annotations
@@ -23,6 +28,9 @@ from typing import Protocol
 
 from aiohttp import WSCloseCode, WSMsgType, web
 
+from . import api
+from .console import BusConsole
+from .doors import IDLE_TIMEOUT_S, Doors, GuardedSite, doors_middleware, errors_middleware, quiet_aiohttp_logs
 from .model import MissionView, info_json
 
 log = logging.getLogger(__name__)
@@ -72,8 +80,9 @@ def _static(name: str) -> bytes:
     return resources.files("tsotan_view").joinpath("static", name).read_bytes()
 
 
-def build_app(source: Source) -> web.Application:
-    app = web.Application()
+def build_app(source: Source, doors: Doors, console: BusConsole | None = None) -> web.Application:
+    app = web.Application(middlewares=[doors_middleware(doors), errors_middleware],
+                          client_max_size=api.MAX_BODY_BYTES)
     app[SOCKETS] = set()
     app.on_shutdown.append(_close_sockets)
     page = _static("index.html")
@@ -102,6 +111,7 @@ def build_app(source: Source) -> web.Application:
         async def push(request: web.Request) -> web.WebSocketResponse:
             return await _push(request, source)
         app.router.add_get("/ws", push)
+        api.add_routes(app, source.view, console)
     return app
 
 
@@ -155,11 +165,14 @@ async def _ignore_incoming(socket: web.WebSocketResponse) -> None:
             break
 
 
-async def serve(source: Source, host: str, port: int) -> web.AppRunner:
+async def serve(source: Source, host: str, port: int, doors: Doors,
+                console: BusConsole | None = None) -> web.AppRunner:
     """Start serving on ``host:port`` (port 0: any free one); the caller cleans the runner up."""
-    runner = web.AppRunner(build_app(source), access_log=None)
+    quiet_aiohttp_logs()
+    runner = web.AppRunner(build_app(source, doors, console), access_log=None, keepalive_timeout=IDLE_TIMEOUT_S,
+                           handle_signals=False)
     await runner.setup()
-    site = web.TCPSite(runner, host, port)
+    site = GuardedSite(runner, host, port)
     await site.start()
     return runner
 

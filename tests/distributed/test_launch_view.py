@@ -7,7 +7,7 @@ import urllib.request
 
 import pytest
 
-from launching import wait_for_line
+from launching import view_url, wait_for_line
 
 
 def _get(url: str) -> dict:
@@ -22,10 +22,10 @@ def test_launch_view_serves_the_mission_it_launched(launcher, endpoint, mission,
                        "--out", str(tmp_path / "result.json"), "--view", "0")
     url = re.search(r"live view at (\S+)", "".join(wait_for_line(process.stdout, "live view at", 60))).group(1)
     deadline = time.monotonic() + 120
-    state = _get(f"{url}api/state")
+    state = _get(view_url(url, "api/state"))
     while state["frame"]["over"] is None and time.monotonic() < deadline:
         time.sleep(0.2)
-        state = _get(f"{url}api/state")
+        state = _get(view_url(url, "api/state"))
     frame = state["frame"]
     assert frame["over"] == "mission over" and state["info"]["mission"] == mission
     assert len(frame["robots"]) == 3 and {r["state"] for r in frame["robots"]} <= {"parked", "moving"}

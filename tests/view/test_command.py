@@ -7,7 +7,7 @@ import urllib.request
 
 import pytest
 
-from launching import REPO, TSOTAN, python_env, wait_for_line
+from launching import REPO, TSOTAN, python_env, view_url, wait_for_line
 
 
 def _view(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
@@ -43,7 +43,7 @@ def test_a_replay_serves_every_timestep_of_the_result(tmp_path):
                                stderr=subprocess.PIPE, text=True, cwd=REPO, env=python_env())
     try:
         url = re.search(r"(http://\S+)", wait_for_line(process.stdout, "tsotan view: http", 30)[-1]).group(1)
-        state = _get(f"{url}api/state")
+        state = _get(view_url(url, "api/state"))
         assert state["info"]["mode"] == "replay" and len(state["frames"]) == json.loads(example.read_text())["makespan"] + 1
     finally:
         process.terminate()
@@ -67,7 +67,7 @@ def test_the_viewer_connects_with_a_zenoh_config_file_of_its_own(hub, endpoint, 
                                cwd=REPO, env=python_env())
     try:
         url = re.search(r"(http://\S+)", wait_for_line(process.stdout, "tsotan view: http", 30)[-1]).group(1)
-        assert _get(f"{url}api/state")["info"]["rows"] == ["..", ".."]
+        assert _get(view_url(url, "api/state"))["info"]["rows"] == ["..", ".."]
     finally:
         process.terminate()
         process.communicate(timeout=10)

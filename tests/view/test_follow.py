@@ -9,6 +9,7 @@ import zenoh
 
 from tsotan_dist.protocol import MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello, RobotState, TaskEvent
 from tsotan_dist.transport.mission_bus import CoordinatorBus
+from tsotan_view.doors import Doors
 from tsotan_view.follow import BusFollower
 from tsotan_view.model import MissionView
 from tsotan_view.server import LiveSource, bound_port, serve
@@ -16,6 +17,8 @@ from tsotan_view.server import LiveSource, bound_port, serve
 pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(60)]
 
 INFO_ROWS = ("......", "..@@..", "......")
+DOORS = Doors("read-token")
+AUTH = {"Authorization": "Bearer read-token"}
 
 
 async def _until(condition, timeout_s: float = 5.0) -> bool:
@@ -70,9 +73,9 @@ async def test_the_view_writes_nothing_on_the_bus(hub, viewer_session, keys):
     source = LiveSource(MissionView(keys.mission))
     follower = BusFollower(viewer_session, keys, source.view, source.changed)
     await follower.start()
-    runner = await serve(source, "127.0.0.1", 0)
+    runner = await serve(source, "127.0.0.1", 0, DOORS)
     try:
-        async with aiohttp.ClientSession() as client:
+        async with aiohttp.ClientSession(headers=AUTH) as client:
             socket = await client.ws_connect(f"http://127.0.0.1:{bound_port(runner)}/ws")
             await socket.send_str(json.dumps({"x": 1, "y": 1}))   # a page cannot make the view act
             _publish_a_mission_step(bus, hub, keys)
@@ -95,10 +98,10 @@ async def test_a_page_gets_the_map_then_frames_with_new_chart_points(hub, viewer
     source = LiveSource(MissionView(keys.mission))
     follower = BusFollower(viewer_session, keys, source.view, source.changed)
     await follower.start()
-    runner = await serve(source, "127.0.0.1", 0)
+    runner = await serve(source, "127.0.0.1", 0, DOORS)
     base = f"http://127.0.0.1:{bound_port(runner)}"
     try:
-        async with aiohttp.ClientSession() as client:
+        async with aiohttp.ClientSession(headers=AUTH) as client:
             socket = await client.ws_connect(f"{base}/ws")
             bus.serve_mission_info(MissionInfo(keys.mission, INFO_ROWS, 1.5, "tsotan", 10, 5))
             first = json.loads((await socket.receive(timeout=5)).data)

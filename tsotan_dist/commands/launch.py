@@ -234,6 +234,9 @@ def _start_view(name: str, endpoint: str, port: int, lease_ms: int,
                "--port", str(port), "--lease-ms", str(lease_ms), "--connect-timeout-ms", str(VIEW_CONNECT_TIMEOUT_MS)]
     if config is not None:
         command += ["--config", str(config)]     # the read-only viewer credential of a secure hub
+        submitter = config.with_name(config.name.replace(".viewer.json5", ".submitter.json5"))
+        if submitter.is_file():                  # the console submits and cancels as the submitter, no more
+            command += ["--submitter-config", str(submitter)]
     view = _spawn(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + VIEW_START_TIMEOUT_S
     while time.monotonic() < deadline:
