@@ -14,8 +14,12 @@
   (127.0.0.1, localhost, ::1), the address the view listens on, or a name
   given with ``--allow-host``, is refused (421): a DNS-rebinding page names
   its own host. A request carrying an ``Origin`` (browsers send one on every
-  cross-origin fetch, POST and WebSocket) must come from such a host too
-  (403): a page from another origin reads nothing, not even over ``/ws``.
+  cross-origin fetch, POST and WebSocket) must be of the view's own origin,
+  host *and port* (403; a page on another port of the same machine is another
+  origin, though the same *site*, so the cookie alone would not stop it), and
+  one a browser marks ``Sec-Fetch-Site`` other than ``same-origin`` (a script
+  or image tag of another page) is refused too: a page from another origin
+  reads nothing, not even over ``/ws``.
 * **Bad requests** get a 4xx, never a 500: an exception in a handler is a
   one-line log and a 400 (its type only); aiohttp's own log of malformed HTTP
   is kept to one line, never a traceback on the operator's terminal.
@@ -110,9 +114,12 @@ class Doors:
             return READ
         return None
 
-    def origin_allowed(self, origin: str) -> bool:
+    def origin_allowed(self, origin: str, host: str) -> bool:
+        """Same origin only: the Origin's host and port are the ones the request was sent to (another
+        port of this machine is another origin), and that host is one this view serves."""
         scheme, _, authority = origin.partition("://")
-        return scheme in ("http", "https") and host_name(authority.split("/", 1)[0]) in self.hosts
+        authority = authority.split("/", 1)[0].lower()
+        return scheme in ("http", "https") and authority == host.strip().lower() and host_name(authority) in self.hosts
 
 
 def _token(request: web.Request) -> str | None:
@@ -132,8 +139,11 @@ def doors_middleware(doors: Doors):
         if host_name(request.headers.get("Host", "")) not in doors.hosts:
             return _error(421, "this view does not serve that host name")
         origin = request.headers.get("Origin")
-        if origin is not None and not doors.origin_allowed(origin):
+        if origin is not None and not doors.origin_allowed(origin, request.headers.get("Host", "")):
             return _error(403, "requests from another origin are refused")
+        if request.headers.get("Sec-Fetch-Site", "same-origin") not in ("same-origin", "none"):
+            # A browser loading this view's data into another site's page (a script or image tag).
+            return _error(403, "requests from another site are refused")
         role = doors.role(_token(request))
         if role is None:
             return _error(401, "this view needs its token: open the URL tsotan printed, or send "

@@ -84,8 +84,13 @@ async def test_a_foreign_host_or_origin_is_refused_even_with_the_token():
                 with pytest.raises(aiohttp.WSServerHandshakeError) as refused:
                     await client.ws_connect(f"{base}/ws", origin=origin)
                 assert refused.value.status == 403
-            async with client.get(f"{base}/api/state", headers={"Origin": "http://localhost:1234"}) as response:
-                assert response.status == 200
+            port = base.rsplit(":", 1)[1]
+            async with client.get(f"{base}/api/state", headers={"Origin": f"http://127.0.0.1:{port}"}) as response:
+                assert response.status == 200      # its own origin
+            async with client.get(f"{base}/api/state", headers={"Origin": "http://127.0.0.1:1"}) as response:
+                assert response.status == 403      # another port is another origin
+            async with client.get(f"{base}/api/state", headers={"Sec-Fetch-Site": "same-site"}) as response:
+                assert response.status == 403      # another page of this machine embedding the data
     finally:
         await runner.cleanup()
 
