@@ -12,6 +12,7 @@ only the moving artists are updated and redrawn frame by frame.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,13 +55,18 @@ class RobotTrack:
     radius: float
     path: tuple[Coord, ...]
     failed_at: int | None
+    # (failed, rejoined) timesteps of each failure it came back from (the result's events)
+    outages: tuple[tuple[int, int], ...] = ()
 
     def cell_at(self, t: int) -> Coord:
         """Where the robot is at timestep ``t``: a robot that stopped keeps its last cell."""
         return self.path[min(t, len(self.path) - 1)]
 
     def has_failed(self, t: int) -> bool:
-        return self.failed_at is not None and t >= self.failed_at
+        """Failed at t: for good from ``failed_at``, or during a failure it later came back from."""
+        if self.failed_at is not None and t >= self.failed_at:
+            return True
+        return any(down <= t < back for down, back in self.outages)
 
     @property
     def last_timestep(self) -> int:
@@ -77,13 +83,16 @@ class TaskTrack:
     completed_by: str | None
     # (timestep, robot id or None) in time order: who the task is assigned to from then on.
     assignments: tuple[tuple[int, str | None], ...]
+    cancelled_at: int | None = None
 
     def state_at(self, t: int) -> tuple[str, str | None]:
-        """``("hidden"|"rejected"|"pending"|"assigned"|"done", robot id or None)`` at timestep ``t``."""
+        """``("hidden"|"rejected"|"pending"|"assigned"|"done"|"cancelled", robot id or None)`` at ``t``."""
         if t < self.released_at:
             return "hidden", None
         if self.status == "rejected":
             return "rejected", None
+        if self.cancelled_at is not None and t >= self.cancelled_at:
+            return "cancelled", None
         if self.completed_at is not None and t >= self.completed_at:
             return "done", self.completed_by
         holder = None
@@ -121,6 +130,9 @@ class Mission:
             raise RenderError(f"schema is {schema!r}, expected {SCHEMA!r}")
         grid = _read_grid(result.get("map"))
         robots = tuple(_read_robot(grid, i, robot) for i, robot in enumerate(_list(result, "robots")))
+        outages = _outages(result.get("events"))
+        robots = tuple(dataclasses.replace(robot, outages=outages[robot.id]) if robot.id in outages else robot
+                       for robot in robots)
         ids = [robot.id for robot in robots]
         if len(set(ids)) != len(ids):
             raise RenderError("robot ids must be unique")
@@ -191,6 +203,21 @@ def _read_robot(grid: GridMap, index: int, robot) -> RobotTrack:
     return RobotTrack(robot_id, float(radius), cells, failed_at)
 
 
+def _outages(events) -> dict[str, tuple[tuple[int, int], ...]]:
+    """Per robot, each (failed, rejoined) pair of its ``robot_failed`` / ``robot_rejoined`` events."""
+    down: dict[str, int] = {}
+    found: dict[str, list[tuple[int, int]]] = {}
+    for event in events if isinstance(events, list) else []:
+        if not isinstance(event, dict) or not isinstance(event.get("t"), int):
+            continue
+        robot = str(event.get("robot"))
+        if event.get("type") == "robot_failed":
+            down[robot] = event["t"]
+        elif event.get("type") == "robot_rejoined" and robot in down:
+            found.setdefault(robot, []).append((down.pop(robot), event["t"]))
+    return {robot: tuple(spans) for robot, spans in found.items()}
+
+
 def _assignment_events(events) -> dict[str, list[tuple[int, str | None]]]:
     """Per task id, the ``assigned`` events of an optional top-level ``events`` list."""
     by_task: dict[str, list[tuple[int, str | None]]] = {}
@@ -234,8 +261,11 @@ def _read_task(grid: GridMap, robot_ids: set[str], index: int, task,
     for key, robot in (("completed_by", completed_by), ("assigned_to", task.get("assigned_to"))):
         if robot is not None and robot not in robot_ids:
             raise RenderError(f"{where}.{key} names unknown robot {robot!r}")
+    cancelled_at = task.get("cancelled_at") if status == "cancelled" else None
+    if cancelled_at is not None:
+        cancelled_at = _timestep(cancelled_at, f"{where}.cancelled_at")
     return TaskTrack(task_id, cell, released_at, status, completed_at, completed_by,
-                     _assignments(task, released_at, completed_by, events.get(task_id)))
+                     _assignments(task, released_at, completed_by, events.get(task_id)), cancelled_at)
 
 
 def _assignments(task: dict, released_at: int, completed_by: str | None,

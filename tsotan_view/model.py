@@ -279,8 +279,7 @@ class MissionView:
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
                   for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [task_json(task_id, task.cell, task.state, task.robot) for task_id, task in self.tasks.items()
-                 if task.cell is not None]
+        tasks = [row for row in self.task_rows() if row["cell"] is not None]
         status = None
         if self.status is not None:
             s = self.status

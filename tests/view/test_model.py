@@ -52,11 +52,13 @@ def test_a_plan_is_shown_from_the_current_timestep_and_an_older_round_never_repl
 def test_a_task_goes_pending_assigned_done_and_done_is_final():
     view = _view("r0")
     view.apply(TaskEvent("accepted", "t0", (2, 1), 0))
-    assert view.frame()["tasks"] == [{"id": "t0", "cell": [2, 1], "state": "pending", "robot": None}]
+    assert view.frame()["tasks"] == [{"id": "t0", "cell": [2, 1], "state": "pending", "robot": None,
+                                      "released_at": 0, "ended_at": None, "reason": None}]
     view.apply(TaskEvent("assigned", "t0", (2, 1), 0, robot="r0"))
     view.apply(TaskEvent("completed", "t0", (2, 1), 3, robot="r0"))
     view.apply(TaskEvent("assigned", "t0", (2, 1), 2, robot="r0"))   # arrived late
-    assert view.frame()["tasks"][0] == {"id": "t0", "cell": [2, 1], "state": "done", "robot": "r0"}
+    assert {k: v for k, v in view.frame()["tasks"][0].items() if k in ("id", "cell", "state", "robot")} == {
+        "id": "t0", "cell": [2, 1], "state": "done", "robot": "r0"}
 
 
 def test_the_chart_history_has_one_point_per_status_timestep_and_no_infinity():
@@ -85,3 +87,43 @@ def test_every_change_moves_the_version_so_a_server_knows_to_send():
         view.apply(message)
         versions.append(view.version)
     assert versions == sorted(set(versions))
+
+
+def _snapshot(t, robots, tasks, occupied=(), history=()):
+    from tsotan_dist.protocol import MissionSnapshot
+    counts = [task.state for task in tasks]
+    status = MissionStatus(t, counts.count("done"), counts.count("pending") + counts.count("assigned"),
+                           counts.count("rejected"), 9.0, 7.0, sum(r.state != "failed" for r in robots))
+    return MissionSnapshot(t, status, tuple(robots), tuple(tasks), tuple(occupied), tuple(history),
+                           counts.count("cancelled"))
+
+
+def test_a_late_view_takes_the_snapshot_under_what_the_stream_brought_newer():
+    from tsotan_dist.protocol import SnapshotRobot, SnapshotTask
+    view = _view("r0", "r1")
+    view.apply(TaskEvent("completed", "a", (1, 1), 31, robot="r0"))     # newer than the snapshot: kept
+    view.apply(RobotState("r0", 32, (3, 1)))
+    view.apply(_snapshot(30, [SnapshotRobot("r0", (2, 1), "moving", ("a",)), SnapshotRobot("r1", (1, 0), "failed",
+                                                                                             failed_at=12)],
+                         [SnapshotTask("a", (1, 1), "assigned", 0, "r0"), SnapshotTask("b", (0, 1), "done", 0, "r1", 9),
+                          SnapshotTask("c", (2, 0), "cancelled", 3, ended_at=20),
+                          SnapshotTask("x.rejected0", None, "rejected", 4, reason="outside")],
+                         occupied=[(1, 0)], history=[(0, 20.0, 18.0), (25, 10.0, 8.0)]))
+    robots = _robots(view)
+    assert robots["r1"]["state"] == "failed" and robots["r0"]["cell"] == [3, 1]
+    states = {task["id"]: task["state"] for task in view.task_rows()}
+    assert states == {"a": "done", "b": "done", "c": "cancelled", "x.rejected0": "rejected"}
+    assert [point["t"] for point in view.history] == [0, 25] and view.joined_at == 30
+    view.apply(TaskEvent("assigned", "c", (2, 0), 33, robot="r0"))      # cancelled is final
+    assert {task["id"]: task["state"] for task in view.task_rows()}["c"] == "cancelled"
+
+
+def test_a_failed_robot_is_back_once_its_token_is_up_and_it_reported_since():
+    view = _view("r0")
+    view.apply(ClockTick(10))
+    view.set_alive("r0", False)
+    view.set_alive("r0", True)                    # token back, no report yet: still failed, as for the coordinator
+    assert _robots(view)["r0"]["state"] == "failed"
+    view.apply(RobotState("r0", 11, (0, 0)))
+    assert _robots(view)["r0"]["state"] == "parked"
+    assert [e["type"] for e in view.events] == ["robot_failed", "robot_rejoined"]

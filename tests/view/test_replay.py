@@ -71,3 +71,14 @@ def test_the_example_result_replays_and_a_broken_one_is_refused():
     assert replay_document(example)["info"]["gamma"] == 1.5   # written before results recorded gamma
     with pytest.raises(RenderError):
         replay_document({"schema": "tsotan.result/1", "map": {"rows": []}})
+
+
+def test_a_robot_that_failed_and_came_back_is_failed_only_in_between():
+    from tsotan_view.replay import replay_document
+    result = json.loads((REPO / "examples" / "result-small.json").read_text())
+    robot = result["robots"][0]["id"]
+    result["events"] = list(result.get("events") or []) + [{"t": 2, "type": "robot_failed", "robot": robot},
+                                                 {"t": 5, "type": "robot_rejoined", "robot": robot}]
+    frames = replay_document(result)["frames"]
+    states = [next(r["state"] for r in frame["robots"] if r["id"] == robot) for frame in frames[:7]]
+    assert [s == "failed" for s in states] == [False, False, True, True, True, False, False]

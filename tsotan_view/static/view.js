@@ -191,11 +191,13 @@ function show(frame) {
   const over = $("over");
   over.hidden = !frame.over;
   over.textContent = frame.over ? `finished: ${frame.over}` : "";
+  if (window.tsotanConsole) window.tsotanConsole.frame(frame);
 }
 
 function takeInfo(info) {
   if (info && (!state.info || state.info.mission !== info.mission || state.info.rows !== info.rows)) {
     state.info = info;
+    window.tsotanInfo = info;   // the console reads the map's size
     drawMap(info);
   }
 }
@@ -215,6 +217,11 @@ function follow() {
     if (message.frame) show(message.frame);
   };
   socket.onclose = () => {
+    if (state.frame && state.frame.over) {
+      // The page outlives the mission: it keeps the mission's last state and its tables.
+      $("connection").textContent = "mission over: its last state";
+      return;
+    }
     $("connection").textContent = "disconnected: retrying";
     setTimeout(follow, 1000);
   };
@@ -230,6 +237,9 @@ function replay(document_) {
   slider.max = Math.max(0, document_.frames.length - 1);
   const showAt = (t) => { slider.value = t; show(document_.frames[t]); };
   slider.oninput = () => showAt(Number(slider.value));
+  const step = (by) => showAt(Math.min(Number(slider.max), Math.max(0, Number(slider.value) + by)));
+  $("step-back").onclick = () => step(-1);
+  $("step-on").onclick = () => step(1);
   let timer = null;
   const stop = () => { clearInterval(timer); timer = null; play.textContent = "▶"; };
   play.onclick = () => {
@@ -243,7 +253,8 @@ function replay(document_) {
     }, 1000 / Number($("speed").value));
   };
   $("speed").onchange = () => { if (timer) { stop(); play.onclick(); } };
-  showAt(0);
+  const at = Number(new URLSearchParams(location.search).get("t")) || 0;   // ?t= links
+  showAt(Math.min(Number(slider.max), Math.max(0, at)));
 }
 
 async function start() {

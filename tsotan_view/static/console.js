@@ -1,0 +1,181 @@
+// tsotan view, the console: task and robot tables, events, coordinates on hover, submit and cancel.
+// Writing goes through the view's HTTP API (/api/tasks) and needs the write token (docs/view.md).
+"use strict";
+
+(() => {
+  const $ = (id) => document.getElementById(id);
+  const TABLE_EVERY_MS = 250;   // tables are rebuilt at most 4 times a second
+  const consoleState = { canWrite: false, frame: null, due: false, sort: { task: "id", robot: "id" },
+                         selected: null, lastRender: 0, renderMs: [] };
+
+  function cellOf(event) {
+    const map = $("map");
+    const point = map.createSVGPoint();
+    point.x = event.clientX; point.y = event.clientY;
+    const local = point.matrixTransform(map.getScreenCTM().inverse());
+    return [Math.floor(local.x), Math.floor(local.y)];
+  }
+
+  function inMap(cell) {
+    const frame = consoleState.frame;
+    const rows = window.tsotanInfo ? window.tsotanInfo.rows : null;
+    return cell[0] >= 0 && cell[1] >= 0 && (!rows || (cell[1] < rows.length && cell[0] < rows[0].length));
+  }
+
+  $("map").addEventListener("mousemove", (event) => {
+    const cell = cellOf(event);
+    $("hover-cell").textContent = inMap(cell) ? `${cell[0]}, ${cell[1]}` : "–";
+  });
+  $("map").addEventListener("click", (event) => {
+    const cell = cellOf(event);
+    if (!inMap(cell)) return;
+    $("submit-x").value = cell[0];
+    $("submit-y").value = cell[1];
+  });
+
+  async function call(method, path, body) {
+    const response = await fetch(path, { method, headers: { "Content-Type": "application/json" },
+                                         body: body === undefined ? undefined : JSON.stringify(body) });
+    let answer = {};
+    try { answer = await response.json(); } catch (error) { answer = { error: response.statusText }; }
+    return [response.status, answer];
+  }
+
+  $("submit-form").addEventListener("submit", async (event) => {
+    event.preventDefault();
+    const task = { x: Number($("submit-x").value), y: Number($("submit-y").value) };
+    if ($("submit-id").value) task.id = $("submit-id").value;
+    const [status, reply] = await call("POST", "/api/tasks", task);
+    const result = $("submit-result");
+    result.dataset.status = reply.status || "error";
+    result.textContent = reply.status === "accepted" ? `accepted: ${reply.id} at [${reply.cell}]`
+      : `${reply.status || "error " + status}: ${reply.reason || reply.error}`;
+  });
+
+  async function cancel(taskId) {
+    const [status, reply] = await call("DELETE", `/api/tasks/${encodeURIComponent(taskId)}`);
+    const result = $("submit-result");
+    result.dataset.status = reply.status || "error";
+    result.textContent = `cancel ${taskId}: ${reply.status || "error " + status} (${reply.reason || reply.error})`;
+  }
+
+  function cellText(cell) { return cell ? `${cell[0]}, ${cell[1]}` : ""; }
+
+  function sorted(rows, key) {
+    const value = (row) => (Array.isArray(row[key]) ? row[key].join(",") : row[key] ?? "");
+    return rows.slice().sort((a, b) => String(value(a)).localeCompare(String(value(b)), undefined, { numeric: true }));
+  }
+
+  function select(kind, id) {
+    consoleState.selected = { kind, id };
+    document.querySelectorAll(".selected").forEach((node) => node.classList.remove("selected"));
+    let robot = kind === "robot" ? id : null;
+    if (kind === "task") {
+      const task = (consoleState.frame.tasks || []).find((t) => t.id === id);
+      document.querySelector(`#tasks [data-id="${CSS.escape(id)}"]`)?.classList.add("selected");
+      robot = task ? task.robot : null;
+    }
+    if (robot) {
+      document.querySelector(`#robots g.robot[data-id="${CSS.escape(robot)}"]`)?.classList.add("selected");
+      document.querySelector(`#plans [data-id="${CSS.escape(robot)}"]`)?.classList.add("selected");
+    }
+    render(true);
+  }
+
+  function taskRow(task) {
+    const row = document.createElement("tr");
+    row.dataset.id = task.id;
+    row.dataset.state = task.state;
+    for (const text of [task.id, cellText(task.cell), task.state, task.robot ?? "", task.released_at ?? "",
+      task.ended_at ?? "", task.reason ?? ""]) {
+      row.insertCell().textContent = text;
+    }
+    const last = row.insertCell();
+    if (task.state === "pending" || task.state === "assigned") {
+      const button = document.createElement("button");
+      button.type = "button";
+      button.className = "cancel";
+      button.textContent = "cancel";
+      button.disabled = !consoleState.canWrite;
+      button.onclick = (event) => { event.stopPropagation(); cancel(task.id); };
+      last.appendChild(button);
+    }
+    row.onclick = () => select("task", task.id);
+    if (consoleState.selected && consoleState.selected.id === task.id) row.classList.add("selected");
+    return row;
+  }
+
+  function robotRow(robot, tasksOf) {
+    const row = document.createElement("tr");
+    row.dataset.id = robot.id;
+    row.dataset.state = robot.state;
+    for (const text of [robot.id, robot.state, cellText(robot.cell), (tasksOf.get(robot.id) || []).join(" ")]) {
+      row.insertCell().textContent = text;
+    }
+    row.onclick = () => select("robot", robot.id);
+    const chosen = consoleState.selected;
+    if (chosen && chosen.kind === "robot" && chosen.id === robot.id) row.classList.add("selected");
+    return row;
+  }
+
+  function render(now) {
+    const frame = consoleState.frame;
+    if (!frame) return;
+    const since = performance.now() - consoleState.lastRender;
+    if (!now && since < TABLE_EVERY_MS) {
+      if (!consoleState.due) { consoleState.due = true; setTimeout(() => { consoleState.due = false; render(true); },
+        TABLE_EVERY_MS - since); }
+      return;
+    }
+    const began = performance.now();
+    consoleState.lastRender = began;
+    const filter = $("task-filter").value;
+    const tasks = sorted(frame.tasks.filter((t) => !filter || t.state === filter), consoleState.sort.task);
+    $("task-table").tBodies[0].replaceChildren(...tasks.map(taskRow));
+    $("task-count").textContent = `${tasks.length} shown`;
+    const tasksOf = new Map();
+    for (const task of frame.tasks) {
+      if (task.state === "assigned" && task.robot) tasksOf.set(task.robot, [...(tasksOf.get(task.robot) || []), task.id]);
+    }
+    const robots = sorted(frame.robots, consoleState.sort.robot);
+    $("robot-table").tBodies[0].replaceChildren(...robots.map((r) => robotRow(r, tasksOf)));
+    const spent = performance.now() - began;
+    consoleState.renderMs.push(spent);
+    document.body.dataset.renderMs = spent.toFixed(2);   // read by the browser test (render time per update)
+  }
+
+  for (const [table, kind] of [["task-table", "task"], ["robot-table", "robot"]]) {
+    $(table).tHead.addEventListener("click", (event) => {
+      const key = event.target.dataset.key;
+      if (key) { consoleState.sort[kind] = key; render(true); }
+    });
+  }
+  $("task-filter").onchange = () => render(true);
+
+  function addEvent(event) {
+    const item = document.createElement("li");
+    item.dataset.type = event.type;
+    const what = event.task ? ` ${event.task}` : event.robot ? ` ${event.robot}` : "";
+    const detail = event.reason || event.text || "";
+    item.textContent = `t=${event.t} ${event.type.replace(/_/g, " ")}${what}${detail ? ": " + detail : ""}`;
+    $("events").prepend(item);
+    while ($("events").children.length > 200) $("events").lastChild.remove();
+  }
+
+  async function start() {
+    const [status, mission] = await call("GET", "/api/mission");
+    if (status !== 200) return;   // a replay: no API, nothing to write
+    consoleState.canWrite = Boolean(mission.can_write);
+    $("submit-button").disabled = !consoleState.canWrite;
+    $("access-note").textContent = consoleState.canWrite
+      ? "Console: this page may submit and cancel tasks (the submitter's rights, no more)."
+      : "Read-only: this page changes nothing in the mission.";
+    const events = new EventSource("/api/events");
+    events.onmessage = (message) => addEvent(JSON.parse(message.data));
+    events.onerror = () => { if (consoleState.frame && consoleState.frame.over) events.close(); };
+    render(true);
+  }
+
+  window.tsotanConsole = { frame(frame) { consoleState.frame = frame; render(false); }, state: consoleState };
+  start();
+})();
