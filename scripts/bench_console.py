@@ -1,0 +1,173 @@
+"""The console's HTTP API under load, side by side with the bus it stands on (docs/view.md).
+
+Two launched missions, one after the other, same config (50 robots by default, tick_s 0.2):
+
+* ``http``: 1,000 tasks submitted one by one over HTTP (``POST /api/tasks``, a bounded loop on
+  one keep-alive connection); each round trip is timed;
+* ``bus``: the same 1,000 submitted one by one as Zenoh queries on ``tasks/submit`` with the
+  submitter's credential (what ``tsotan submit`` does, without its process start).
+
+Printed: the round trip (median, p90, max), how many were accepted, how many of those the result
+has completed (none lost means all), and the result's clock (late ticks, worst lateness), with the
+load average. Run it under ``flock /tmp/tsotan-heavy.lock``: it starts 2 x 50 agent processes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import http.client
+import json
+import os
+import re
+import select
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+from urllib.parse import urlsplit
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = """
+seed = 11
+[map]
+generator = "random"
+width = {side}
+height = {side}
+obstacle_density = 0.1
+seed = 4
+[robots]
+count = {robots}
+[tasks]
+initial = {robots}
+queued = 300
+probability = 0.5
+[mission]
+name = "unused"
+tick_s = {tick_s}
+max_timesteps = 5000
+"""
+
+
+def _launch(config: Path, out: Path, mission: str, port: int) -> tuple[subprocess.Popen, str | None]:
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    process = subprocess.Popen([sys.executable, "-m", "tsotan_dist", "launch", str(config), "--listen",
+                                f"tcp/127.0.0.1:{port}", "--mission", mission, "--out", str(out), "--view", "0",
+                                "--agent-wait", "300"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                               text=True, cwd=REPO, env=env)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([process.stdout], [], [], 1.0)
+        if ready:
+            line = process.stdout.readline()
+            match = re.search(r"live view at (\S+)", line)
+            if match:
+                return process, match.group(1)
+            if not line:
+                break
+    process.kill()
+    raise SystemExit("the mission did not start")
+
+
+def _wait_running(url: str, token: str) -> None:
+    parts = urlsplit(url)
+    connection = http.client.HTTPConnection(parts.hostname, parts.port, timeout=30)
+    while True:
+        connection.request("GET", "/api/mission", headers={"Authorization": f"Bearer {token}"})
+        mission = json.loads(connection.getresponse().read())
+        if mission["t"] >= 5:
+            return
+        time.sleep(0.2)
+
+
+def _cells(count: int, side: int, seed: int = 3) -> list[tuple[int, int]]:
+    import random
+    rng = random.Random(seed)
+    return [(rng.randrange(side), rng.randrange(side)) for _ in range(count)]
+
+
+def over_http(url: str, cells) -> tuple[list[float], list[str]]:
+    parts = urlsplit(url)
+    token = parts.query.split("token=")[1]
+    _wait_running(url, token)
+    connection = http.client.HTTPConnection(parts.hostname, parts.port, timeout=30)
+    headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
+    times, accepted = [], []
+    for k, (x, y) in enumerate(cells):
+        body = json.dumps({"x": x, "y": y, "id": f"h{k}"})
+        began = time.perf_counter()
+        connection.request("POST", "/api/tasks", body=body, headers=headers)
+        response = connection.getresponse()
+        reply = json.loads(response.read())
+        times.append(time.perf_counter() - began)
+        if reply["status"] == "accepted":
+            accepted.append(reply["id"])
+    return times, accepted
+
+
+def over_bus(url: str, submitter: Path, port: int, mission: str, cells) -> tuple[list[float], list[str]]:
+    import zenoh
+
+    from tsotan_dist.keys import MissionKeys
+    from tsotan_dist.protocol import MSGPACK, TaskReply, TaskSubmit
+    from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
+
+    parts = urlsplit(url)
+    _wait_running(url, parts.query.split("token=")[1])
+    keys = MissionKeys(mission)
+    times, accepted = [], []
+    config = client_config([f"tcp/127.0.0.1:{port}"], SessionOptions(config_file=str(submitter)))
+    with open_session(config) as session:
+        for k, (x, y) in enumerate(cells):
+            began = time.perf_counter()
+            replies = [r.ok for r in session.get(keys.tasks_submit, payload=TaskSubmit(x, y, f"b{k}").encode(),
+                                                 encoding=zenoh.Encoding(MSGPACK), timeout=10) if r.ok is not None]
+            times.append(time.perf_counter() - began)
+            reply = TaskReply.decode(replies[0].payload.to_bytes(), replies[0].encoding)
+            if reply.accepted:
+                accepted.append(reply.task_id)
+    return times, accepted
+
+
+def run(way: str, args, directory: Path) -> dict:
+    config = directory / "mission.toml"
+    config.write_text(CONFIG.format(side=args.side, robots=args.robots, tick_s=args.tick_s))
+    mission = f"bench-console-{uuid.uuid4().hex[:8]}"
+    out = directory / f"{way}.json"
+    port = 17000 + os.getpid() % 1000 + (0 if way == "http" else 1)
+    process, url = _launch(config, out, mission, port)
+    cells = _cells(args.tasks, args.side)
+    load = os.getloadavg()
+    if way == "http":
+        times, accepted = over_http(url, cells)
+    else:
+        times, accepted = over_bus(url, out.with_name(f"{out.stem}.submitter.json5"), port, mission, cells)
+    process.communicate(timeout=1800)
+    result = json.loads(out.read_text())
+    done = {task["id"] for task in result["tasks"] if task["status"] == "completed"}
+    ms = sorted(1000 * t for t in times)
+    return {"way": way, "submitted": len(times), "accepted": len(accepted),
+            "accepted_done": sum(task_id in done for task_id in accepted),
+            "rtt_ms": {"median": round(statistics.median(ms), 2), "p90": round(ms[int(0.9 * len(ms))], 2),
+                       "max": round(ms[-1], 2)},
+            "clock": result["clock"], "completed": result["completed"], "load_before": [round(v, 2) for v in load],
+            "load_after": [round(v, 2) for v in os.getloadavg()]}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--robots", type=int, default=50)
+    parser.add_argument("--side", type=int, default=48)
+    parser.add_argument("--tasks", type=int, default=1000)
+    parser.add_argument("--tick-s", type=float, default=0.2)
+    parser.add_argument("--ways", default="http,bus")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory(prefix="bench-console-") as directory:
+        for way in args.ways.split(","):
+            print(json.dumps(run(way, args, Path(directory))), flush=True)
+
+
+if __name__ == "__main__":
+    main()
