@@ -52,7 +52,7 @@ from collections import deque
 from tsotan_dist.coords import Coord
 from tsotan_dist.mission import MissionSetup, TaskRelease
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskCancelReply, TaskEvent, TaskReply
+from tsotan_dist.protocol import MAX_TASKS, MissionEvent, MissionStatus, Plan, TaskCancelReply, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
 from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SnapshotService, SubmissionService
 
@@ -67,6 +67,23 @@ NO_ROBOT = "no robot alive"
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
                "task_rejected": "rejected", "task_cancelled": "cancelled"}
+
+
+LATE_TICK_EVENTS_S = 1.0   # at most one late-tick event a second on the bus (each is counted all the same)
+
+
+def mission_event(event) -> MissionEvent | None:
+    """The displays' event for a policy event, or None for those they do not list."""
+    kind, detail = event.kind, event.detail
+    if kind in ("robot_failed", "robot_rejoined"):
+        return MissionEvent(event.t, kind, detail["robot"], detail.get("reason"))
+    if kind == "deadlock":
+        return MissionEvent(event.t, kind, detail["robot"], f"hands back {len(detail.get('tasks', []))} tasks")
+    if kind == "assignment" and detail.get("decision") == "complete":
+        return MissionEvent(event.t, "complete_reassignment", None, detail.get("reason"))
+    if kind == "invariant_violated":
+        return MissionEvent(event.t, kind, None, detail.get("reason"))
+    return None
 
 
 def cancel_outcome(policy: TsotanPolicy, task_id: str, over: bool = False) -> TaskCancelReply:
@@ -112,6 +129,7 @@ class ZenohWorld:
         self._stop_lock = threading.Lock()
         self._next_tick_at: float | None = None
         self._lateness_s = 0.0                      # the most a tick went out behind its schedule
+        self._late_said = -LATE_TICK_EVENTS_S       # when a late tick was last announced
         self._down_since: dict[str, int] = {}       # failed robot -> the timestep it was declared failed
         self._silent: set[str] = set()              # token up but no report within a step timeout
         self._refused: queue.Queue[TaskReply] = queue.Queue()
@@ -189,7 +207,11 @@ class ZenohWorld:
             # A tick that goes out late does not make the next ones hurry to catch up.
             self._next_tick_at = max(due, now)
             time.sleep(max(0.0, self._next_tick_at - now))
-            self._lateness_s = max(self._lateness_s, time.monotonic() - due)
+            late = time.monotonic() - due
+            self._lateness_s = max(self._lateness_s, late)
+            if late > self.tick_s / 2 and time.monotonic() - self._late_said >= LATE_TICK_EVENTS_S:
+                self._late_said = time.monotonic()
+                self.bus.publish_mission_event(MissionEvent(t, "late_tick", None, f"{1000 * late:.0f} ms late"))
         self.bus.tick(t)
         reported = self._wait_reports(t, set(planned))
         alive = self.presence.alive
@@ -272,6 +294,9 @@ class ZenohWorld:
                 self._published[robot.id] = plan
         events = policy.events
         for event in events[self._events_sent:]:
+            shown = mission_event(event)
+            if shown is not None:
+                self.bus.publish_mission_event(shown)
             name = TASK_EVENTS.get(event.kind)
             # The submission service already announced the tasks it accepted and the ones it refused;
             # a task handed back to the pool (its robot failed) is announced when it is assigned again.

@@ -59,6 +59,10 @@ class MissionKeys:
         return f"{self.prefix}/tasks/submit"
 
     @property
+    def mission_events(self) -> str:
+        return f"{self.prefix}/events"
+
+    @property
     def snapshot(self) -> str:
         return f"{self.prefix}/snapshot"
 

@@ -980,6 +980,44 @@ class MissionInfo(Message):
                    body.optional("tick_s", 0.0))
 
 
+MISSION_EVENT_KINDS = ("robot_failed", "robot_rejoined", "deadlock", "complete_reassignment", "late_tick",
+                       "invariant_violated")
+
+
+@dataclass(frozen=True)
+class MissionEvent(Message):
+    """Something a display's events panel lists that no task event says (on ``events``)."""
+
+    TYPE: ClassVar[str] = "mission_event"
+
+    t: int
+    kind: str                          # MISSION_EVENT_KINDS
+    robot: str | None = None
+    text: str | None = None            # the reason, or what happened, in words
+
+    def __post_init__(self) -> None:
+        _set(self, "t", _int(self.t, "t"))
+        _choice(self.kind, "kind", MISSION_EVENT_KINDS)
+        if self.robot is not None:
+            _set(self, "robot", _chunk(self.robot, "robot"))
+        if self.text is not None:
+            _set(self, "text", _text(self.text[:MAX_TEXT], "text"))
+        if self.kind in ("robot_failed", "robot_rejoined", "deadlock") and self.robot is None:
+            raise ProtocolError(f"a {self.kind} event needs a robot")
+
+    def _fields(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"t": self.t, "kind": self.kind}
+        if self.robot is not None:
+            out["robot"] = self.robot
+        if self.text is not None:
+            out["text"] = self.text
+        return out
+
+    @classmethod
+    def _from_body(cls, body: _Body) -> MissionEvent:
+        return cls(body.required("t"), body.required("kind"), body.optional("robot"), body.optional("text"))
+
+
 SNAPSHOT_ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
 SNAPSHOT_TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
 MAX_SNAPSHOT_TASKS = 1_000_000
@@ -1148,8 +1186,8 @@ class Shutdown(Message):
 
 MESSAGE_TYPES: Mapping[str, type[Message]] = {cls.TYPE: cls for cls in (
     RobotHello, CostQuery, CostReply, Plan, ClockTick, RobotState, OccupiedCells,
-    TaskSubmit, TaskReply, TaskEvent, TaskCancel, TaskCancelReply, MissionStatus, MissionInfo, MissionSnapshot,
-    Shutdown)}
+    TaskSubmit, TaskReply, TaskEvent, TaskCancel, TaskCancelReply, MissionStatus, MissionInfo, MissionEvent,
+    MissionSnapshot, Shutdown)}
 
 
 def decode_message(data: Any, encoding: object = None) -> Message:

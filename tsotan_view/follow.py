@@ -18,8 +18,8 @@ from typing import Callable
 import zenoh
 
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionSnapshot, MissionStatus, OccupiedCells, Plan,
-                                  ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
+from tsotan_dist.protocol import (ClockTick, Message, MissionEvent, MissionInfo, MissionSnapshot, MissionStatus,
+                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
 
 from .model import MissionView
@@ -48,7 +48,8 @@ class BusFollower:
         for key, kind in ((keys.mission_info, MissionInfo), (keys.all_hellos, RobotHello),
                           (keys.all_states, RobotState), (keys.all_plans, Plan),
                           (keys.clock, ClockTick), (keys.occupied, OccupiedCells), (keys.tasks_events, TaskEvent),
-                          (keys.status, MissionStatus), (keys.control, Shutdown)):
+                          (keys.status, MissionStatus), (keys.control, Shutdown),
+                          (keys.mission_events, MissionEvent)):
             bridge.subscribe(key, self._handler(kind))
         bridge.subscribe_liveliness(keys.all_alive, self._liveliness, history=True)
         await asyncio.gather(self._ask(keys.mission_info, MissionInfo), self._ask(keys.all_hellos, RobotHello))

@@ -31,8 +31,8 @@ from collections import deque
 from dataclasses import dataclass, field
 
 from tsotan_dist.coords import Coord
-from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionSnapshot, MissionStatus, OccupiedCells, Plan,
-                                  RobotHello, RobotState, Shutdown, TaskEvent)
+from tsotan_dist.protocol import (ClockTick, Message, MissionEvent, MissionInfo, MissionSnapshot, MissionStatus,
+                                  OccupiedCells, Plan, RobotHello, RobotState, Shutdown, TaskEvent)
 
 ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
 TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
@@ -206,6 +206,17 @@ class MissionView:
         self.over = shutdown.reason
         self._log("mission_over", reason=shutdown.reason)
 
+    def _mission_event(self, event: MissionEvent) -> None:
+        """The coordinator's word on a robot (failed, back) is final; every kind goes to the panel."""
+        if event.kind in ("robot_failed", "robot_rejoined"):
+            robot = self._robot(event.robot)
+            failing = event.kind == "robot_failed"
+            if robot.alive == failing:      # a change the view had not seen
+                robot.alive, robot.failed_at = (False, event.t) if failing else (True, None)
+            elif any(e["type"] == event.kind and e.get("robot") == event.robot for e in list(self.events)[-20:]):
+                return   # the view saw it already (its token went, or came back with a report)
+        self._log(event.kind, robot=event.robot, text=event.text, t=event.t)
+
     def _snapshot(self, snapshot: MissionSnapshot) -> None:
         """The coordinator's whole mission after timestep T = snapshot.t; what the stream brought
         newer than T stays."""
@@ -238,7 +249,7 @@ class MissionView:
 
     _HANDLERS = {MissionInfo: _info, RobotHello: _hello, RobotState: _state, Plan: _plan, ClockTick: _clock,
                  OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown,
-                 MissionSnapshot: _snapshot}
+                 MissionSnapshot: _snapshot, MissionEvent: _mission_event}
 
     # -- the page's view --------------------------------------------------------------------
     def robot_state(self, robot_id: str, busy: set[str]) -> str:

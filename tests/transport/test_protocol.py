@@ -10,8 +10,8 @@ from hypothesis import strategies as st
 from tsotan_dist.cost_delta import CostDelta
 from tsotan_dist.cost_source import CostRequest, RouteStart
 from tsotan_dist.protocol import (JSON, MAX_MATRIX_SIDE, MAX_PAYLOAD_BYTES, MAX_TASKS, MESSAGE_TYPES, MSGPACK,
-                                  ClockTick, CostQuery, CostReply, MissionInfo, MissionSnapshot, MissionStatus,
-                                  OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown, SnapshotRobot,
+                                  ClockTick, CostQuery, CostReply, MissionEvent, MissionInfo, MissionSnapshot,
+                                  MissionStatus, OccupiedCells, Plan, ProtocolError, RobotHello, RobotState, Shutdown, SnapshotRobot,
                                   SnapshotTask, TaskCancel, TaskCancelReply, TaskEvent, TaskReply, TaskSubmit,
                                   decode_message, wire_format)
 
@@ -37,6 +37,7 @@ EXAMPLES = [
     TaskEvent("rejected", "t4", (0, 0), 9, reason="unreachable"),
     TaskEvent("cancelled", "t4", (0, 0), 9, robot="r1"),
     TaskCancel("job-1"),
+    MissionEvent(12, "robot_failed", "r1", "lost"), MissionEvent(30, "complete_reassignment", text="O = 9 > 8"),
     MissionSnapshot(40, MissionStatus(40, 3, 2, 1, 12.0, 9.5, 1), (
         SnapshotRobot("r0", (1, 1), "moving", ("t3",), None, 38, ((1, 1), (1, 2))),
         SnapshotRobot("r1", (4, 4), "failed", (), 31)),

@@ -42,7 +42,7 @@ def test_the_documented_task_generator_submits_against_a_real_hub(hub, keys, end
 def test_every_key_and_message_type_is_documented():
     keys = MissionKeys("m")
     prefix = keys.prefix + "/"
-    for key in (keys.tasks_submit, keys.tasks_cancel, keys.snapshot, keys.tasks_events, keys.occupied, keys.clock, keys.status, keys.control,
+    for key in (keys.tasks_submit, keys.tasks_cancel, keys.snapshot, keys.mission_events, keys.tasks_events, keys.occupied, keys.clock, keys.status, keys.control,
                 keys.mission_info):
         assert f"`{key.removeprefix(prefix)}`" in DOC
     for leaf in ("hello", "cost", "plan", "state"):

@@ -127,3 +127,17 @@ def test_a_failed_robot_is_back_once_its_token_is_up_and_it_reported_since():
     view.apply(RobotState("r0", 11, (0, 0)))
     assert _robots(view)["r0"]["state"] == "parked"
     assert [e["type"] for e in view.events] == ["robot_failed", "robot_rejoined"]
+
+
+def test_the_coordinators_word_on_a_robot_is_final_and_every_event_is_listed():
+    from tsotan_dist.protocol import MissionEvent
+    view = _view("r0", "r1")
+    view.apply(MissionEvent(7, "robot_failed", "r1", "stopped reporting"))     # hung: its token is still up
+    assert _robots(view)["r1"]["state"] == "failed"
+    view.apply(MissionEvent(9, "complete_reassignment", text="O = 12 > gamma*Omega = 9"))
+    view.apply(MissionEvent(11, "robot_rejoined", "r1"))
+    assert _robots(view)["r1"]["state"] == "parked"
+    view.set_alive("r0", False)
+    view.apply(MissionEvent(12, "robot_failed", "r0", "lost"))                # seen already: listed once
+    assert [(e["type"], e.get("robot")) for e in view.events] == [
+        ("robot_failed", "r1"), ("complete_reassignment", None), ("robot_rejoined", "r1"), ("robot_failed", "r0")]

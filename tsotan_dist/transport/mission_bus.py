@@ -87,6 +87,10 @@ class CoordinatorBus:
     def publish_status(self, status: MissionStatus) -> None:
         self._put(self.keys.status, status)
 
+    def publish_mission_event(self, event: Message) -> None:
+        """A `MissionEvent` for displays' events panels (robot failed or back, deadlock, ...)."""
+        self._put(self.keys.mission_events, event)
+
     def serve_mission_info(self, info: MissionInfo) -> None:
         """Put the mission's map and parameters once, and answer every later get on the same key
         (a display that connects mid-mission asks)."""
