@@ -52,7 +52,8 @@ async def test_the_follower_sees_every_key_and_a_late_one_still_gets_the_map(hub
         assert frame["t"] == 1 and frame["occupied"] == [[5, 2]]
         assert frame["robots"] == [{"id": "r0", "cell": [1, 0], "radius": 0.45, "state": "moving",
                                     "plan": [[1, 0], [2, 0], [3, 0]]}]
-        assert frame["tasks"] == [{"id": "t0", "cell": [3, 0], "state": "assigned", "robot": "r0"}]
+        assert frame["tasks"] == [{"id": "t0", "cell": [3, 0], "state": "assigned", "robot": "r0", "released_at": 1,
+                                   "ended_at": None, "reason": None}]
         assert view.history == [{"t": 1, "J": 3.0, "omega": 2.0}]
         hub.put(keys.agent_state("r0"), b"\xc1garbage")        # dropped, not a crash
         hub.put(keys.agent_state("r0"), RobotState("r9", 2, (0, 0)).encode())   # another robot's key: dropped
