@@ -22,8 +22,9 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
   liveliness tokens, and may ask for ``mission`` (the map), ``snapshot`` (the
   whole mission now) and the robots' hellos, as a display that joins late does;
 * the coordinator is the hub itself (its own session is not filtered): it
-  alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status`` and
-  ``tasks/events``.
+  alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status``,
+  ``events`` and ``tasks/events``, and answers ``tasks/submit``,
+  ``tasks/cancel``, ``snapshot`` and ``mission``.
 
 Anything else from an admitted client is dropped by the hub without an error
 on the sender's side.
