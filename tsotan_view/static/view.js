@@ -179,7 +179,23 @@ function drawChart(tNow) {
   $("chart-gamma-omega").setAttribute("d",
     stepPath(points, (p) => (p.omega === null ? null : p.omega * gamma), scaleX, scaleY, tNow));
   $("chart").setAttribute("data-points", points.length);
+  state.chartScale = { left, right, W, tMax, points };
 }
+
+// Values on hover: the last point at or before the timestep under the mouse.
+$("chart").addEventListener("mousemove", (event) => {
+  const scale = state.chartScale;
+  if (!scale) return;
+  const box = $("chart").getBoundingClientRect();
+  const x = ((event.clientX - box.left) / box.width) * scale.W;
+  const t = Math.round(((x - scale.left) / (scale.W - scale.left - scale.right)) * scale.tMax);
+  const point = scale.points.filter((p) => p.t <= t).pop();
+  const gamma = state.info ? state.info.gamma : 1;
+  const shown = (v) => (v === null || v === undefined ? "–" : Number(v).toFixed(1));
+  $("chart-value").textContent = point
+    ? `t = ${point.t}: J = ${shown(point.J)}, Ω = ${shown(point.omega)}, γ·Ω = ${shown(point.omega === null ? null : point.omega * gamma)}`
+    : "";
+});
 
 function show(frame) {
   state.frame = frame;
