@@ -212,3 +212,32 @@ def test_a_page_opened_late_with_a_failed_robot_shows_the_coordinators_counts(la
     assert seen["done"] > 0
     assert final["failed"] == ["r1"]
     assert final["done"] == int(final["shown"]) == sum(task["status"] == "completed" for task in result["tasks"])
+
+
+@pytest.mark.timeout(120)
+def test_a_replay_opens_at_its_t_link_and_steps_one_timestep_each_way(tmp_path):
+    import subprocess
+
+    from launching import REPO, TSOTAN, python_env
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extras)")
+    process = subprocess.Popen([*TSOTAN, "view", str(REPO / "examples" / "result-small.json"), "--port", "0"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO, env=python_env())
+    try:
+        url = re.search(r"(http://\S+)", wait_for_line(process.stdout, "tsotan view: http", 30)[-1]).group(1)
+        with playwright.sync_playwright() as driver:
+            browser = driver.chromium.launch(executable_path=str(CHROMIUM), args=["--no-sandbox"])
+            try:
+                page = browser.new_page()
+                page.goto(f"{url}&t=3")
+                page.wait_for_function("() => document.getElementById('timestep').textContent === '3'")
+                page.click("#step-on")
+                assert page.text_content("#timestep") == "4"
+                page.click("#step-back")
+                page.click("#step-back")
+                assert page.text_content("#timestep") == "2"
+                assert page.is_disabled("#submit-button")            # a replay writes nothing
+            finally:
+                browser.close()
+    finally:
+        process.terminate()
+        process.communicate(timeout=10)
