@@ -12,13 +12,13 @@ only the moving artists are updated and redrawn frame by frame.
 
 from __future__ import annotations
 
+import colorsys
 import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
@@ -293,15 +293,16 @@ def image_size(width: int, height: int, cell_px: int) -> tuple[int, int]:
     return width * cell_px, height * cell_px + TITLE_PX
 
 
+GOLDEN_ANGLE_DEG = 137.508
+ROBOT_SATURATION, ROBOT_LIGHTNESS = 0.70, 0.42
+
+
 def robot_colours(count: int) -> list[tuple[float, float, float, float]]:
-    """Distinct colours, none of them grey or black (those mean pending tasks and failure)."""
-    tab10 = [c for i, c in enumerate(colormaps["tab10"].colors) if i != 7]
-    if count <= len(tab10):
-        return [to_rgba(c) for c in tab10[:count]]
-    tab20 = [c for i, c in enumerate(colormaps["tab20"].colors) if i not in (14, 15)]
-    if count <= len(tab20):
-        return [to_rgba(c) for c in tab20[:count]]
-    return [to_rgba(colormaps["hsv"](i / count)) for i in range(count)]
+    """Distinct colours, none of them grey or black (those mean pending tasks and failure): the robot
+    at index i (robots in the result's order) gets hue i x the golden angle, as on `tsotan view`'s
+    page (``hsl(h, 70%, 42%)``), so a robot has one colour in both and keeps it as robots are added."""
+    return [(*colorsys.hls_to_rgb((i * GOLDEN_ANGLE_DEG % 360) / 360, ROBOT_LIGHTNESS, ROBOT_SATURATION), 1.0)
+            for i in range(count)]
 
 
 @dataclass(frozen=True)

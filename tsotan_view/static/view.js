@@ -23,10 +23,11 @@ function svg(tag, attrs, parent) {
   return node;
 }
 
-// Distinct colours by the robot's place in the (naturally sorted) list: golden-angle hues.
+// Distinct colours by the robot's place in the (naturally sorted) list: golden-angle hues, the very
+// colours of `tsotan render` (tsotan_dist/render.py, robot_colours).
 function colourOf(id, index) {
   if (!state.colours.has(id)) {
-    const hue = Math.round((index * 137.508) % 360);
+    const hue = ((index * 137.508) % 360).toFixed(3);
     state.colours.set(id, `hsl(${hue}, 70%, 42%)`);
   }
   return state.colours.get(id);
