@@ -127,6 +127,8 @@ def add_routes(app: web.Application, view: MissionView, console: BusConsole | No
             replies = await asyncio.gather(*(one(task) for task in requests))
         except ConsoleError as error:
             return _problem(504, str(error))
+        except ProtocolError as error:
+            return _problem(502, f"unreadable reply from the coordinator: {error.reason}")
         if single:
             return _json(replies[0], 201 if replies[0]["status"] == "accepted" else 422)
         return _json({"replies": replies})

@@ -15,7 +15,7 @@ import asyncio
 import zenoh
 
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import MSGPACK, Message, ProtocolError, TaskCancel, TaskCancelReply, TaskReply, TaskSubmit
+from tsotan_dist.protocol import MSGPACK, Message, TaskCancel, TaskCancelReply, TaskReply, TaskSubmit
 
 REPLY_TIMEOUT_S = 5.0
 
@@ -58,6 +58,3 @@ class BusConsole:
             raise ConsoleError(f"no coordinator of mission {self.keys.mission} answered within {self.timeout_s:g} s")
         payload, encoding = answers[0]
         return payload, encoding
-
-
-__all__ = ["BusConsole", "ConsoleError", "ProtocolError"]

@@ -7,8 +7,6 @@ import json
 import re
 import socket
 import subprocess
-import time
-import urllib.error
 import urllib.request
 
 import aiohttp

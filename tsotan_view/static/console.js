@@ -17,7 +17,6 @@
   }
 
   function inMap(cell) {
-    const frame = consoleState.frame;
     const rows = window.tsotanInfo ? window.tsotanInfo.rows : null;
     return cell[0] >= 0 && cell[1] >= 0 && (!rows || (cell[1] < rows.length && cell[0] < rows[0].length));
   }
