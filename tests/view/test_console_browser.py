@@ -236,6 +236,17 @@ def test_a_replay_opens_at_its_t_link_and_steps_one_timestep_each_way(tmp_path):
                 page.click("#step-back")
                 assert page.text_content("#timestep") == "2"
                 assert page.is_disabled("#submit-button")            # a replay writes nothing
+                whole = page.get_attribute("#map", "viewBox")
+                box = page.locator("#map").bounding_box()
+                page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 3)
+                page.mouse.wheel(0, -200)                             # zoom in around the mouse
+                page.wait_for_function("(whole) => document.getElementById('map').getAttribute('viewBox') !== whole",
+                                       arg=whole)
+                zoomed = [float(v) for v in page.get_attribute("#map", "viewBox").split()]
+                assert zoomed[2] < float(whole.split()[2])
+                page.dblclick("#map")                                 # the whole map again
+                assert [float(v) for v in page.get_attribute("#map", "viewBox").split()] == [
+                    float(v) for v in whole.split()]
             finally:
                 browser.close()
     finally:

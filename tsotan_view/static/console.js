@@ -25,7 +25,39 @@
     const cell = cellOf(event);
     $("hover-cell").textContent = inMap(cell) ? `${cell[0]}, ${cell[1]}` : "–";
   });
+  // Zoom (wheel, around the mouse) and pan (drag) for large maps; a double click shows the whole map.
+  const view = { box: null, drag: null, dragged: false };
+  const whole = () => [0, 0, window.tsotanInfo.width, window.tsotanInfo.height];
+  const setBox = (box) => { view.box = box; $("map").setAttribute("viewBox", box.join(" ")); };
+  $("map").addEventListener("wheel", (event) => {
+    if (!window.tsotanInfo) return;
+    event.preventDefault();
+    const box = view.box || whole();
+    const map = $("map"), point = map.createSVGPoint();
+    point.x = event.clientX; point.y = event.clientY;
+    const at = point.matrixTransform(map.getScreenCTM().inverse());
+    const factor = event.deltaY > 0 ? 1.25 : 0.8;
+    const width = Math.min(whole()[2], Math.max(4, box[2] * factor));
+    const height = width * (box[3] / box[2]);
+    setBox([at.x - (at.x - box[0]) * (width / box[2]), at.y - (at.y - box[1]) * (height / box[3]), width, height]);
+  }, { passive: false });
+  $("map").addEventListener("mousedown", (event) => {
+    view.drag = [event.clientX, event.clientY, view.box || (window.tsotanInfo ? whole() : null)];
+    view.dragged = false;
+  });
+  window.addEventListener("mouseup", () => { view.drag = null; });
+  $("map").addEventListener("mousemove", (event) => {
+    if (!view.drag || !view.drag[2] || !(event.buttons & 1)) return;
+    const [x0, y0, box] = view.drag;
+    if (Math.abs(event.clientX - x0) + Math.abs(event.clientY - y0) < 5 && !view.dragged) return;
+    view.dragged = true;
+    const scale = box[2] / $("map").getBoundingClientRect().width;
+    setBox([box[0] - (event.clientX - x0) * scale, box[1] - (event.clientY - y0) * scale, box[2], box[3]]);
+  });
+  $("map").addEventListener("dblclick", () => { if (window.tsotanInfo) setBox(whole()); });
+
   $("map").addEventListener("click", (event) => {
+    if (view.dragged) { view.dragged = false; return; }   // the end of a pan, not a pick
     const cell = cellOf(event);
     if (!inMap(cell)) return;
     $("submit-x").value = cell[0];
