@@ -42,13 +42,14 @@ from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
 from tsotan_dist.runner import MissionOutcome, ResumePoint, mission_result, progress_line, run_mission
-from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
-                                   SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
+from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorBus, GatherBudget, Presence,
+                                   SessionOptions, SnapshotService, SubmissionService, ZenohCostSource, close_session,
+                                   hub_config, open_guarded)
 from tsotan_dist.transport.sessions import local_endpoint, zenoh_reason
 
 from .journal import Journal, JournalError, Restored
 from .reports import ReportCheck
-from .world import ZenohWorld
+from .world import ZenohWorld, cancel_outcome
 
 log = logging.getLogger("coordinator")
 PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
@@ -251,8 +252,10 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             submissions.reserve(task.task_id, task.cell)
             submissions.accepted.put(task)
         submissions.serve(session, keys)
+        cancels = CancelService().serve(session, keys)
+        snapshots = SnapshotService().serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s)
+                           step_timeout_s=options.step_timeout_s, cancels=cancels, snapshots=snapshots)
         if restored is not None:
             # Plans published after the last journaled step may have taken up to one round per robot,
             # and the resume step publishes one more per robot.
@@ -292,7 +295,9 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             outcome = run_mission(setup, policy, world, on_progress, journal=journal, resume=resume,
                                   ahead=decisions_ahead(setup))
             world.sync(policy, outcome.end_t)
+            cancels.finish(lambda task_id: cancel_outcome(policy, task_id, over=True))
             world.publish_status(policy, outcome.end_t)
+            snapshots.finish(lambda: world.snapshot(policy, outcome.end_t))
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
             if journal is not None:
@@ -303,6 +308,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                     result["recovery"] = {"journal": str(journal.path), "resumed_at": journal.resumed_at(),
                                           "journal_costs_since_resume": journal.costs.to_json()}
         finally:
+            cancels.close()
+            snapshots.close()
             submissions.close()
             bus.close()
             presence.close()

@@ -30,6 +30,11 @@ submission only while the open tasks, the accepted ones not yet taken in and
 the scheduled ones still to come stay below that; beyond, submissions are
 refused ("the mission is full") rather than letting the next gather fail.
 
+Cancellations asked on ``tasks/cancel`` (`CancelService`) are taken in at the
+next timestep, after that timestep's releases; one for a submission accepted
+but not taken in yet waits one step more. Each is answered after the policy
+decided it (`cancel_outcome`), at the next `sync`.
+
 Every submission the `SubmissionService` rejects becomes a rejected task of
 the mission (under an id of its own, ``<id>.rejected<n>`` or
 ``rejected.<n>``, which no submission can take), so the result lists it.
@@ -47,9 +52,11 @@ from collections import deque
 from tsotan_dist.coords import Coord
 from tsotan_dist.mission import MissionSetup, TaskRelease
 from tsotan_dist.policy import TsotanPolicy
-from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskEvent, TaskReply
+from tsotan_dist.protocol import MAX_TASKS, MissionEvent, MissionStatus, Plan, TaskCancelReply, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
-from tsotan_dist.transport import CoordinatorBus, Presence, SubmissionService
+from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SnapshotService, SubmissionService
+
+from .snapshot import mission_snapshot
 
 log = logging.getLogger("coordinator")
 
@@ -59,13 +66,52 @@ NO_ROBOT = "no robot alive"
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
-               "task_rejected": "rejected"}
+               "task_rejected": "rejected", "task_cancelled": "cancelled"}
+
+
+LATE_TICK_EVENTS_S = 1.0   # at most one late-tick event a second on the bus (each is counted all the same)
+
+
+def mission_event(event) -> MissionEvent | None:
+    """The displays' event for a policy event, or None for those they do not list."""
+    kind, detail = event.kind, event.detail
+    if kind in ("robot_failed", "robot_rejoined"):
+        return MissionEvent(event.t, kind, detail["robot"], detail.get("reason"))
+    if kind == "deadlock":
+        return MissionEvent(event.t, kind, detail["robot"], f"hands back {len(detail.get('tasks', []))} tasks")
+    if kind == "assignment" and detail.get("decision") == "complete":
+        return MissionEvent(event.t, "complete_reassignment", None, detail.get("reason"))
+    if kind == "invariant_violated":
+        return MissionEvent(event.t, kind, None, detail.get("reason"))
+    return None
+
+
+def cancel_outcome(policy: TsotanPolicy, task_id: str, over: bool = False) -> TaskCancelReply:
+    """What the mission says to a cancellation of `task_id` once the policy has taken it in (or, with
+    `over`, once the mission ended)."""
+    task = policy.tasks.get(task_id)
+    if task is None:
+        return TaskCancelReply("unknown", task_id, f"no task {task_id} in the mission")
+    if task.status == "cancelled":
+        return TaskCancelReply("cancelled", task_id, f"cancelled at t={task.cancelled_at}", task.cancelled_at)
+    if task.status == "completed":
+        return TaskCancelReply("done", task_id, f"completed at t={task.completed_at} by {task.completed_by}",
+                               task.completed_at)
+    if task.status == "rejected":
+        return TaskCancelReply("unknown", task_id, f"task {task_id} was rejected: {task.reason}")
+    reason = "the mission is over" if over else "not cancelled"
+    return TaskCancelReply("unknown", task_id, reason)
 
 
 class ZenohWorld:
     def __init__(self, setup: MissionSetup, bus: CoordinatorBus, presence: Presence,
-                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0) -> None:
+                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0,
+                 cancels: CancelService | None = None, snapshots: SnapshotService | None = None) -> None:
         self.setup = setup
+        self.cancels = cancels
+        self.snapshots = snapshots
+        self.history: list[tuple[int, float, float]] = []   # (t, J, Ω) of every status published
+        self._policy: TsotanPolicy | None = None
         self.bus = bus
         self.presence = presence
         self.submissions = submissions
@@ -83,6 +129,7 @@ class ZenohWorld:
         self._stop_lock = threading.Lock()
         self._next_tick_at: float | None = None
         self._lateness_s = 0.0                      # the most a tick went out behind its schedule
+        self._late_said = -LATE_TICK_EVENTS_S       # when a late tick was last announced
         self._down_since: dict[str, int] = {}       # failed robot -> the timestep it was declared failed
         self._silent: set[str] = set()              # token up but no report within a step timeout
         self._refused: queue.Queue[TaskReply] = queue.Queue()
@@ -138,7 +185,16 @@ class ZenohWorld:
             self._nobody_since = None
         return cells
 
+    def cancellations(self, t: int) -> list[str]:
+        if self.cancels is None:
+            return []
+        policy = self._policy
+        # A task the submission service accepted is taken in with the next releases: wait for it.
+        return self.cancels.take(lambda task_id: policy is not None and task_id not in policy.tasks
+                                 and self.submissions.knows(task_id))
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
+        self._policy = policy
         self.sync(policy, t - 1)
         self._record_refused(policy, t)
         with self._admit_lock:
@@ -151,7 +207,11 @@ class ZenohWorld:
             # A tick that goes out late does not make the next ones hurry to catch up.
             self._next_tick_at = max(due, now)
             time.sleep(max(0.0, self._next_tick_at - now))
-            self._lateness_s = max(self._lateness_s, time.monotonic() - due)
+            late = time.monotonic() - due
+            self._lateness_s = max(self._lateness_s, late)
+            if late > self.tick_s / 2 and time.monotonic() - self._late_said >= LATE_TICK_EVENTS_S:
+                self._late_said = time.monotonic()
+                self.bus.publish_mission_event(MissionEvent(t, "late_tick", None, f"{1000 * late:.0f} ms late"))
         self.bus.tick(t)
         reported = self._wait_reports(t, set(planned))
         alive = self.presence.alive
@@ -234,6 +294,9 @@ class ZenohWorld:
                 self._published[robot.id] = plan
         events = policy.events
         for event in events[self._events_sent:]:
+            shown = mission_event(event)
+            if shown is not None:
+                self.bus.publish_mission_event(shown)
             name = TASK_EVENTS.get(event.kind)
             # The submission service already announced the tasks it accepted and the ones it refused;
             # a task handed back to the pool (its robot failed) is announced when it is assigned again.
@@ -245,15 +308,31 @@ class ZenohWorld:
             self.bus.publish_event(TaskEvent(name, task.id, task.cell, event.t, robot=event.detail.get("robot"),
                                              reason=event.detail.get("reason")))
         self._events_sent = len(events)
+        if self.cancels is not None:
+            self.cancels.answer(lambda task_id: cancel_outcome(policy, task_id))
+        if self.snapshots is not None:
+            self.snapshots.answer(lambda: self.snapshot(policy, t))
+
+    def snapshot(self, policy: TsotanPolicy, t: int):
+        """The mission after timestep t, for a display joining now (coordinator/snapshot.py)."""
+        return mission_snapshot(policy, max(t, 0), self.history, self._notice(policy))
+
+    def _notice(self, policy: TsotanPolicy) -> str | None:
+        if not policy.live_robots():
+            return f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
+        return None
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:
         snapshot = progress_snapshot(policy, t)
         alive = len(policy.live_robots())
-        notice = None
-        if alive == 0:
-            notice = f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
-        self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
-                                              snapshot["J"], snapshot["omega"], alive, notice))
+        status = MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
+                               snapshot["J"], snapshot["omega"], alive, self._notice(policy))
+        self.bus.publish_status(status)
+        point = (status.t, status.assignment_makespan, status.omega)
+        if self.history and self.history[-1][0] == point[0]:
+            self.history[-1] = point     # a display keeps one point per timestep too
+        else:
+            self.history.append(point)
         return snapshot
 
     def _admission(self) -> str | None:

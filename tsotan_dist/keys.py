@@ -59,6 +59,18 @@ class MissionKeys:
         return f"{self.prefix}/tasks/submit"
 
     @property
+    def mission_events(self) -> str:
+        return f"{self.prefix}/events"
+
+    @property
+    def snapshot(self) -> str:
+        return f"{self.prefix}/snapshot"
+
+    @property
+    def tasks_cancel(self) -> str:
+        return f"{self.prefix}/tasks/cancel"
+
+    @property
     def tasks_events(self) -> str:
         return f"{self.prefix}/tasks/events"
 

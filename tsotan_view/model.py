@@ -6,9 +6,17 @@ plan), every task (pending, assigned to a robot, done, rejected), the
 occupied cells and the latest status. The chart's points (J and Ω over time)
 travel apart from frames, as a history the page appends to.
 
+A view that joins mid-mission applies the coordinator's `MissionSnapshot`
+first (every robot with its state, every task with its state, the occupied
+cells, the J/Ω history, as the coordinator held them after one timestep),
+then the stream; an item the stream already brought newer than the snapshot
+(a task event, a robot report, a plan of a later timestep) is kept.
+
 Robot states, as the page draws them, are read off the bus alone:
 
-* ``failed``: its liveliness token went away;
+* ``failed``: its liveliness token went away (or the snapshot says so); it
+  counts as back, as the coordinator decides, once its token is up again *and*
+  it reported a timestep after its failure;
 * ``deadlocked``: alive, but its cell is among the occupied cells (the
   coordinator parks a deadlocked robot as an obstacle and broadcasts it);
 * ``parked``: alive with no open task assigned to it (it stands still);
@@ -19,15 +27,20 @@ from __future__ import annotations
 
 import math
 import re
+from collections import deque
 from dataclasses import dataclass, field
 
 from tsotan_dist.coords import Coord
-from tsotan_dist.protocol import (ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello,
-                                  RobotState, Shutdown, TaskEvent)
+from tsotan_dist.protocol import (ClockTick, Message, MissionEvent, MissionInfo, MissionSnapshot, MissionStatus,
+                                  OccupiedCells, Plan, RobotHello, RobotState, Shutdown, TaskEvent)
 
 ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
-TASK_STATES = ("pending", "assigned", "done", "rejected")
+TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
+EVENT_STATES = {"accepted": "pending", "assigned": "assigned", "completed": "done", "rejected": "rejected",
+                "cancelled": "cancelled"}
+FINAL_STATES = ("done", "cancelled")   # events of one task may overtake each other; these never change
 DEFAULT_RADIUS = 0.3
+EVENTS_KEPT = 1000   # the events panel and the API's event stream keep the last ones
 
 
 def natural_key(text: str) -> list:
@@ -52,8 +65,8 @@ def robot_json(robot_id: str, cell: Coord | None, radius: float, state: str, pla
             "plan": [list(c) for c in plan]}
 
 
-def task_json(task_id: str, cell: Coord, state: str, robot: str | None) -> dict:
-    return {"id": task_id, "cell": list(cell), "state": state, "robot": robot}
+def task_json(task_id: str, cell: Coord | None, state: str, robot: str | None, **more) -> dict:
+    return {"id": task_id, "cell": list(cell) if cell is not None else None, "state": state, "robot": robot, **more}
 
 
 def history_point(t: int, assignment_makespan: float | None, omega: float | None) -> dict:
@@ -66,13 +79,20 @@ class _Robot:
     cell: Coord | None = None
     alive: bool = True
     plan: Plan | None = None
+    reported_t: int = -1              # the timestep of its last report
+    failed_at: int | None = None      # while failed: since when
+    token: bool = True                # its liveliness token is up
 
 
 @dataclass
 class _Task:
-    cell: Coord
+    cell: Coord | None
     state: str = "pending"
     robot: str | None = None
+    event_t: int = -1                 # the timestep of the last event applied
+    released_at: int | None = None
+    ended_at: int | None = None       # done or cancelled at
+    reason: str | None = None
 
 
 @dataclass
@@ -89,6 +109,13 @@ class MissionView:
     tasks: dict[str, _Task] = field(default_factory=dict)
     history: list[dict] = field(default_factory=list)
     version: int = 0   # goes up with every change: a server sends a frame only when it moved
+    joined_at: int | None = None   # the timestep of the snapshot applied, if any
+    events: deque = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))   # what the events panel lists
+    event_seq: int = 0
+
+    def _log(self, kind: str, **detail) -> None:
+        self.event_seq += 1
+        self.events.append({"seq": self.event_seq, "t": detail.pop("t", self.t), "type": kind, **detail})
 
     def apply(self, message: Message) -> None:
         handler = self._HANDLERS.get(type(message))
@@ -102,7 +129,14 @@ class MissionView:
         After the shutdown every agent exits: a token that goes then is not a failure."""
         if self.over is not None and not alive:
             return
-        self._robot(robot_id).alive = alive
+        robot = self._robot(robot_id)
+        robot.token = alive
+        if not alive and robot.alive:
+            robot.alive, robot.failed_at = False, self.t
+            self._log("robot_failed", robot=robot_id)
+        elif alive and not robot.alive and (robot.failed_at is None or robot.reported_t > robot.failed_at):
+            robot.alive, robot.failed_at = True, None
+            self._log("robot_rejoined", robot=robot_id)
         self.version += 1
 
     # -- per message type -----------------------------------------------------------------
@@ -121,7 +155,13 @@ class MissionView:
         robot.cell = hello.cell
 
     def _state(self, state: RobotState) -> None:
-        self._robot(state.robot_id).cell = state.cell
+        robot = self._robot(state.robot_id)
+        if state.t < robot.reported_t:
+            return
+        robot.cell, robot.reported_t = state.cell, state.t
+        if not robot.alive and robot.token and robot.failed_at is not None and state.t > robot.failed_at:
+            robot.alive, robot.failed_at = True, None      # back: token up and a report since its failure
+            self._log("robot_rejoined", robot=state.robot_id, t=state.t)
 
     def _plan(self, plan: Plan) -> None:
         robot = self._robot(plan.robot_id)
@@ -137,14 +177,23 @@ class MissionView:
     def _event(self, event: TaskEvent) -> None:
         task = self.tasks.get(event.task_id)
         if task is None:
-            task = self.tasks[event.task_id] = _Task(event.cell)
-        if task.state == "done":
-            return   # events of one task may overtake each other; done is final
-        task.state = {"accepted": "pending", "assigned": "assigned", "completed": "done",
-                      "rejected": "rejected"}[event.event]
+            task = self.tasks[event.task_id] = _Task(event.cell, released_at=event.t)
+        if task.state in FINAL_STATES:
+            return
+        task.state = EVENT_STATES[event.event]
         task.robot = event.robot if event.event in ("assigned", "completed") else None
+        task.event_t = max(task.event_t, event.t)
+        if task.state in FINAL_STATES:
+            task.ended_at = event.t
+        if event.event == "rejected":
+            task.reason = event.reason
+        if event.event != "assigned":
+            self._log(f"task_{event.event}", task=event.task_id, cell=list(event.cell), robot=event.robot,
+                      reason=event.reason, t=event.t)
 
     def _status(self, status: MissionStatus) -> None:
+        if status.notice and (self.status is None or self.status.notice != status.notice):
+            self._log("notice", text=status.notice, t=status.t)
         self.status = status
         self.t = max(self.t, status.t)
         point = history_point(status.t, status.assignment_makespan, status.omega)
@@ -155,9 +204,52 @@ class MissionView:
 
     def _shutdown(self, shutdown: Shutdown) -> None:
         self.over = shutdown.reason
+        self._log("mission_over", reason=shutdown.reason)
+
+    def _mission_event(self, event: MissionEvent) -> None:
+        """The coordinator's word on a robot (failed, back) is final; every kind goes to the panel."""
+        if event.kind in ("robot_failed", "robot_rejoined"):
+            robot = self._robot(event.robot)
+            failing = event.kind == "robot_failed"
+            if robot.alive == failing:      # a change the view had not seen
+                robot.alive, robot.failed_at = (False, event.t) if failing else (True, None)
+            elif any(e["type"] == event.kind and e.get("robot") == event.robot for e in list(self.events)[-20:]):
+                return   # the view saw it already (its token went, or came back with a report)
+        self._log(event.kind, robot=event.robot, text=event.text, t=event.t)
+
+    def _snapshot(self, snapshot: MissionSnapshot) -> None:
+        """The coordinator's whole mission after timestep T = snapshot.t; what the stream brought
+        newer than T stays."""
+        at = snapshot.t
+        self.t = max(self.t, at)
+        for entry in snapshot.robots:
+            robot = self._robot(entry.robot_id)
+            if robot.reported_t <= at:
+                robot.cell, robot.reported_t = entry.cell, at
+            robot.alive = entry.state != "failed"
+            robot.failed_at = entry.failed_at if not robot.alive else None
+            if entry.plan and (robot.plan is None or robot.plan.start_t < entry.plan_t):
+                robot.plan = Plan(entry.robot_id, 0, entry.plan_t, entry.plan)
+            if not robot.alive:
+                robot.plan = None
+        for entry in snapshot.tasks:
+            task = self.tasks.get(entry.task_id)
+            if task is not None and (task.event_t > at or task.state in FINAL_STATES):
+                continue
+            self.tasks[entry.task_id] = _Task(entry.cell, entry.state, entry.robot, at, entry.released_at,
+                                              entry.ended_at, entry.reason)
+        self.occupied = frozenset(snapshot.occupied)
+        if self.status is None or self.status.t <= at:
+            self.status = snapshot.status
+        known = {point["t"] for point in self.history}
+        earlier = [history_point(t, j, omega) for t, j, omega in snapshot.history if t not in known]
+        self.history = sorted(earlier + self.history, key=lambda point: point["t"])
+        self.joined_at = at
+        self._log("joined", t=at, robots=len(snapshot.robots), tasks=len(snapshot.tasks))
 
     _HANDLERS = {MissionInfo: _info, RobotHello: _hello, RobotState: _state, Plan: _plan, ClockTick: _clock,
-                 OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown}
+                 OccupiedCells: _occupied, TaskEvent: _event, MissionStatus: _status, Shutdown: _shutdown,
+                 MissionSnapshot: _snapshot, MissionEvent: _mission_event}
 
     # -- the page's view --------------------------------------------------------------------
     def robot_state(self, robot_id: str, busy: set[str]) -> str:
@@ -175,12 +267,30 @@ class MissionView:
             return []
         return list(plan.cells[max(0, self.t - plan.start_t):])
 
+    def task_rows(self) -> list[dict]:
+        """Every task, as the task table and ``GET /api/tasks`` list it."""
+        return [task_json(task_id, task.cell, task.state, task.robot, released_at=task.released_at,
+                          ended_at=task.ended_at, reason=task.reason) for task_id, task in self.tasks.items()]
+
+    def robot_rows(self) -> list[dict]:
+        """Every robot, as the robot table and ``GET /api/robots`` list it."""
+        busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
+        tasks: dict[str, list[str]] = {}
+        for task_id, task in self.tasks.items():
+            if task.state == "assigned" and task.robot:
+                tasks.setdefault(task.robot, []).append(task_id)
+        return [{"id": robot_id, "state": self.robot_state(robot_id, busy),
+                 "cell": list(robot.cell) if robot.cell is not None else None,
+                 "tasks": tasks.get(robot_id, []), "plan": [list(c) for c in self.planned_cells(robot)],
+                 "last_report_t": robot.reported_t if robot.reported_t >= 0 else None, "failed_at": robot.failed_at}
+                for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
+
     def frame(self) -> dict:
         busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
                   for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [task_json(task_id, task.cell, task.state, task.robot) for task_id, task in self.tasks.items()]
+        tasks = [row for row in self.task_rows() if row["cell"] is not None]
         status = None
         if self.status is not None:
             s = self.status

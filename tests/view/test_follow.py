@@ -9,6 +9,7 @@ import zenoh
 
 from tsotan_dist.protocol import MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello, RobotState, TaskEvent
 from tsotan_dist.transport.mission_bus import CoordinatorBus
+from tsotan_view.doors import Doors
 from tsotan_view.follow import BusFollower
 from tsotan_view.model import MissionView
 from tsotan_view.server import LiveSource, bound_port, serve
@@ -16,6 +17,8 @@ from tsotan_view.server import LiveSource, bound_port, serve
 pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(60)]
 
 INFO_ROWS = ("......", "..@@..", "......")
+DOORS = Doors("read-token")
+AUTH = {"Authorization": "Bearer read-token"}
 
 
 async def _until(condition, timeout_s: float = 5.0) -> bool:
@@ -49,7 +52,8 @@ async def test_the_follower_sees_every_key_and_a_late_one_still_gets_the_map(hub
         assert frame["t"] == 1 and frame["occupied"] == [[5, 2]]
         assert frame["robots"] == [{"id": "r0", "cell": [1, 0], "radius": 0.45, "state": "moving",
                                     "plan": [[1, 0], [2, 0], [3, 0]]}]
-        assert frame["tasks"] == [{"id": "t0", "cell": [3, 0], "state": "assigned", "robot": "r0"}]
+        assert frame["tasks"] == [{"id": "t0", "cell": [3, 0], "state": "assigned", "robot": "r0", "released_at": 1,
+                                   "ended_at": None, "reason": None}]
         assert view.history == [{"t": 1, "J": 3.0, "omega": 2.0}]
         hub.put(keys.agent_state("r0"), b"\xc1garbage")        # dropped, not a crash
         hub.put(keys.agent_state("r0"), RobotState("r9", 2, (0, 0)).encode())   # another robot's key: dropped
@@ -70,9 +74,9 @@ async def test_the_view_writes_nothing_on_the_bus(hub, viewer_session, keys):
     source = LiveSource(MissionView(keys.mission))
     follower = BusFollower(viewer_session, keys, source.view, source.changed)
     await follower.start()
-    runner = await serve(source, "127.0.0.1", 0)
+    runner = await serve(source, "127.0.0.1", 0, DOORS)
     try:
-        async with aiohttp.ClientSession() as client:
+        async with aiohttp.ClientSession(headers=AUTH) as client:
             socket = await client.ws_connect(f"http://127.0.0.1:{bound_port(runner)}/ws")
             await socket.send_str(json.dumps({"x": 1, "y": 1}))   # a page cannot make the view act
             _publish_a_mission_step(bus, hub, keys)
@@ -82,7 +86,8 @@ async def test_the_view_writes_nothing_on_the_bus(hub, viewer_session, keys):
         expected = [keys.agent_hello("r0"), keys.agent_state("r0"), keys.agent_plan("r0"), keys.tasks_events,
                     keys.occupied, keys.clock, keys.status]
         assert sorted(seen) == sorted(expected)     # only what the test itself put
-        assert sorted(queries) == sorted([keys.mission_info, f"{keys.prefix}/agents/*/hello"])   # the two asks
+        # The three asks: the map, the hellos, the coordinator's snapshot.
+        assert sorted(queries) == sorted([keys.mission_info, f"{keys.prefix}/agents/*/hello", keys.snapshot])
     finally:
         follower.close()
         await runner.cleanup()
@@ -94,10 +99,10 @@ async def test_a_page_gets_the_map_then_frames_with_new_chart_points(hub, viewer
     source = LiveSource(MissionView(keys.mission))
     follower = BusFollower(viewer_session, keys, source.view, source.changed)
     await follower.start()
-    runner = await serve(source, "127.0.0.1", 0)
+    runner = await serve(source, "127.0.0.1", 0, DOORS)
     base = f"http://127.0.0.1:{bound_port(runner)}"
     try:
-        async with aiohttp.ClientSession() as client:
+        async with aiohttp.ClientSession(headers=AUTH) as client:
             socket = await client.ws_connect(f"{base}/ws")
             bus.serve_mission_info(MissionInfo(keys.mission, INFO_ROWS, 1.5, "tsotan", 10, 5))
             first = json.loads((await socket.receive(timeout=5)).data)

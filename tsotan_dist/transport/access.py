@@ -16,14 +16,15 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
   holds only the token ``alive/rX``, hears ``clock``, ``control``,
   ``occupied`` and its own ``agents/rX/plan``, and is asked the cost and hello
   queries;
-* ``submitter`` queries ``tasks/submit`` (and gets the reply) and hears
+* ``submitter`` queries ``tasks/submit`` and ``tasks/cancel`` (and gets the replies) and hears
   ``tasks/events`` and ``status``;
 * ``viewer`` only reads: it subscribes to every key of the mission and its
-  liveliness tokens, and may ask for ``mission`` (the map) and the robots'
-  hellos, as a display that joins late does;
+  liveliness tokens, and may ask for ``mission`` (the map), ``snapshot`` (the
+  whole mission now) and the robots' hellos, as a display that joins late does;
 * the coordinator is the hub itself (its own session is not filtered): it
-  alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status`` and
-  ``tasks/events``.
+  alone writes ``clock``, ``control``, ``plan``, ``occupied``, ``status``,
+  ``events`` and ``tasks/events``, and answers ``tasks/submit``,
+  ``tasks/cancel``, ``snapshot`` and ``mission``.
 
 Anything else from an admitted client is dropped by the hub without an error
 on the sender's side.
@@ -144,8 +145,8 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
         ])
     listened = [keys.tasks_events, keys.status]
     role(SUBMITTER, [SUBMITTER], [
-        _rule("submitter-asks", ["query"], [keys.tasks_submit], ["ingress"]),
-        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit], ["egress"]),
+        _rule("submitter-asks", ["query"], [keys.tasks_submit, keys.tasks_cancel], ["ingress"]),
+        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit, keys.tasks_cancel], ["egress"]),
         _rule("submitter-subscribes", ["declare_subscriber"], listened),
         _rule("submitter-hears", ["put"], listened, ["egress"]),
     ])
@@ -154,8 +155,8 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
               [keys.everything]),
         _rule("viewer-hears", ["put", "delete", "liveliness_token"], [keys.everything], ["egress"]),
         # A display that joins late asks for the map and the robots once (tsotan view): read-only too.
-        _rule("viewer-asks", ["query"], [keys.mission_info, keys.all_hellos], ["ingress"]),
-        _rule("viewer-is-answered", ["reply"], [keys.mission_info, keys.all_hellos], ["egress"]),
+        _rule("viewer-asks", ["query"], [keys.mission_info, keys.all_hellos, keys.snapshot], ["ingress"]),
+        _rule("viewer-is-answered", ["reply"], [keys.mission_info, keys.all_hellos, keys.snapshot], ["egress"]),
     ])
     return {"enabled": True, "default_permission": "deny", "rules": rules, "subjects": subjects,
             "policies": policies}

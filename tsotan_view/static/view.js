@@ -23,10 +23,11 @@ function svg(tag, attrs, parent) {
   return node;
 }
 
-// Distinct colours by the robot's place in the (naturally sorted) list: golden-angle hues.
+// Distinct colours by the robot's place in the (naturally sorted) list: golden-angle hues, the very
+// colours of `tsotan render` (tsotan_dist/render.py, robot_colours).
 function colourOf(id, index) {
   if (!state.colours.has(id)) {
-    const hue = Math.round((index * 137.508) % 360);
+    const hue = ((index * 137.508) % 360).toFixed(3);
     state.colours.set(id, `hsl(${hue}, 70%, 42%)`);
   }
   return state.colours.get(id);
@@ -179,7 +180,23 @@ function drawChart(tNow) {
   $("chart-gamma-omega").setAttribute("d",
     stepPath(points, (p) => (p.omega === null ? null : p.omega * gamma), scaleX, scaleY, tNow));
   $("chart").setAttribute("data-points", points.length);
+  state.chartScale = { left, right, W, tMax, points };
 }
+
+// Values on hover: the last point at or before the timestep under the mouse.
+$("chart").addEventListener("mousemove", (event) => {
+  const scale = state.chartScale;
+  if (!scale) return;
+  const box = $("chart").getBoundingClientRect();
+  const x = ((event.clientX - box.left) / box.width) * scale.W;
+  const t = Math.round(((x - scale.left) / (scale.W - scale.left - scale.right)) * scale.tMax);
+  const point = scale.points.filter((p) => p.t <= t).pop();
+  const gamma = state.info ? state.info.gamma : 1;
+  const shown = (v) => (v === null || v === undefined ? "–" : Number(v).toFixed(1));
+  $("chart-value").textContent = point
+    ? `t = ${point.t}: J = ${shown(point.J)}, Ω = ${shown(point.omega)}, γ·Ω = ${shown(point.omega === null ? null : point.omega * gamma)}`
+    : "";
+});
 
 function show(frame) {
   state.frame = frame;
@@ -191,11 +208,13 @@ function show(frame) {
   const over = $("over");
   over.hidden = !frame.over;
   over.textContent = frame.over ? `finished: ${frame.over}` : "";
+  if (window.tsotanConsole) window.tsotanConsole.frame(frame);
 }
 
 function takeInfo(info) {
   if (info && (!state.info || state.info.mission !== info.mission || state.info.rows !== info.rows)) {
     state.info = info;
+    window.tsotanInfo = info;   // the console reads the map's size
     drawMap(info);
   }
 }
@@ -215,6 +234,11 @@ function follow() {
     if (message.frame) show(message.frame);
   };
   socket.onclose = () => {
+    if (state.frame && state.frame.over) {
+      // The page outlives the mission: it keeps the mission's last state and its tables.
+      $("connection").textContent = "mission over: its last state";
+      return;
+    }
     $("connection").textContent = "disconnected: retrying";
     setTimeout(follow, 1000);
   };
@@ -230,6 +254,9 @@ function replay(document_) {
   slider.max = Math.max(0, document_.frames.length - 1);
   const showAt = (t) => { slider.value = t; show(document_.frames[t]); };
   slider.oninput = () => showAt(Number(slider.value));
+  const step = (by) => showAt(Math.min(Number(slider.max), Math.max(0, Number(slider.value) + by)));
+  $("step-back").onclick = () => step(-1);
+  $("step-on").onclick = () => step(1);
   let timer = null;
   const stop = () => { clearInterval(timer); timer = null; play.textContent = "▶"; };
   play.onclick = () => {
@@ -243,7 +270,8 @@ function replay(document_) {
     }, 1000 / Number($("speed").value));
   };
   $("speed").onchange = () => { if (timer) { stop(); play.onclick(); } };
-  showAt(0);
+  const at = Number(new URLSearchParams(location.search).get("t")) || 0;   // ?t= links
+  showAt(Math.min(Number(slider.max), Math.max(0, at)));
 }
 
 async function start() {
