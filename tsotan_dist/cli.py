@@ -18,6 +18,7 @@ COMMANDS = {
     "paths": "run windowed path finding on one instance and print the paths JSON",
     "agent": "run one robot agent process",
     "coordinator": "run the coordinator process",
+    "credentials": "make a mission's credentials for a deployment (hub, one file per robot, clients, TLS)",
     "submit": "submit one task to a running mission",
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",

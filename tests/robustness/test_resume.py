@@ -202,7 +202,7 @@ def hand_started(tmp_path, endpoint: str, mission: str, config_text: str):
     out, journal = tmp_path / "result.json", tmp_path / "mission.journal.sqlite"
     return build_mission(load_config(config)), out, [
         "coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
-        "--journal", str(journal), "--agent-wait", "30"]
+        "--journal", str(journal), "--agent-wait", "30", "--insecure"]
 
 
 def start_agents(launcher, setup, endpoint: str, mission: str) -> None:
@@ -281,9 +281,10 @@ def test_the_command_line_refuses_a_journal_it_cannot_resume(tmp_path, capsys):
     setup = build_mission(spec_from_dict(SMALL))
     Journal.create(tmp_path / "j.sqlite", setup).close()
     # The built-in mission is not the journal's: refused before any hub is opened.
-    assert cli_main(["coordinator", "--journal", str(tmp_path / "j.sqlite"), "--resume", "--quiet"]) == 2
+    assert cli_main(["coordinator", "--journal", str(tmp_path / "j.sqlite"), "--resume", "--quiet", "--insecure"]) == 2
     error = capsys.readouterr().err
-    assert "not for this config and seed" in error and len(error.strip().splitlines()) == 1
+    errors = [line for line in error.strip().splitlines() if "warning: --insecure" not in line]
+    assert "not for this config and seed" in error and len(errors) == 1
 
 
 @pytest.mark.zenoh

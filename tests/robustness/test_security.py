@@ -267,7 +267,7 @@ def test_a_mission_over_tls_with_passwords_admits_only_authorised_clients(launch
     setup = build_mission(load_config(config))
     endpoint = secured["endpoint"]
     out = tmp_path / "result.json"
-    coordinator = launcher("coordinator", str(config), "--listen", endpoint, "--zenoh-config", str(secured["hub"]),
+    coordinator = launcher("coordinator", str(config), "--listen", endpoint, "--zenoh-config", str(secured["hub"]), "--insecure",
                            "--mission", mission, "--out", str(out), "--no-journal", "--agent-wait", "30")
     wait_for_line(coordinator.stdout, "waiting for")
     for robot in setup.robots:

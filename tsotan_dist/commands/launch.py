@@ -8,9 +8,10 @@ launcher dies, so nothing is left behind. A coordinator killed by a signal is
 started again with ``--resume``: it continues the mission from its journal.
 
 The hub is secure by default: the launcher makes the mission's credentials
-(one secret per role) and writes them owner-only beside the result:
-``<result>.secrets.json`` and ``<result>.users.txt`` for the coordinator and
-its agents (handed over by path, never on a command line),
+(one secret per role) as `tsotan credentials` does and writes them owner-only
+beside the result: ``<result>.secrets.json`` and ``<result>.users.txt`` for
+the coordinator, ``<result>.robot-<id>.json`` (that robot's secret alone) for
+each agent (handed over by path, never on a command line),
 ``<result>.submitter.json5`` and ``<result>.viewer.json5`` (Zenoh client
 configs) for outside programs; the hub authenticates every session and
 applies the mission's access rules (`tsotan_dist.transport.access`).
@@ -57,7 +58,7 @@ from ..config import ConfigError
 from ..fault_injection import FaultInjector, FaultSpecError, Injection, check_injections, parse_injection
 from ..keys import KeyNameError, MissionKeys, check_chunk
 from ..mission import build_mission
-from .coordinator import add_mission_arguments, agent_map_source, load_spec
+from .coordinator import add_mission_arguments, agent_map_source, load_spec, robot_credential_file
 
 DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
 SHUTDOWN_GRACE_S = 10.0
@@ -254,16 +255,13 @@ def _start_view(name: str, endpoint: str, port: int, lease_ms: int,
 
 def write_mission_credentials(out: Path, mission: str, robot_ids: list[str], endpoint: str,
                               lease_ms: int) -> tuple[Path, Path]:
-    """The mission's secrets beside the result, and the submitter's and viewer's client configs (all 0600)."""
-    from ..transport.access import SUBMITTER, VIEWER, MissionCredentials, write_client_config
+    """The mission's credentials beside the result, as `tsotan credentials` makes them (all 0600): the
+    hub's secrets, one file per robot with its secret alone, the submitter's and viewer's client configs."""
+    from ..transport.deployment import CredentialFiles, write_credentials
 
-    stem = out.with_name(out.stem)
-    secrets_path = Path(f"{stem}.secrets.json")
-    credentials = MissionCredentials.generate(mission, robot_ids).write(secrets_path)
-    submitter = write_client_config(Path(f"{stem}.submitter.json5"), endpoint, SUBMITTER,
-                                    credentials.password(SUBMITTER), lease_ms)
-    write_client_config(viewer_config(out), endpoint, VIEWER, credentials.password(VIEWER), lease_ms)
-    return secrets_path, submitter
+    files = CredentialFiles.beside(out)
+    write_credentials(files, mission, robot_ids, endpoint, lease_ms=lease_ms, force=True, check_scheme=False)
+    return files.secrets, files.submitter
 
 
 def viewer_config(out: Path) -> Path:
@@ -307,7 +305,8 @@ def run(args: argparse.Namespace) -> int:
     instance = new_instance()   # this run's id: its agents act on nothing else (a restarted coordinator keeps it)
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
-                   "--agent-wait", str(args.agent_wait), "--instance", instance]
+                   "--agent-wait", str(args.agent_wait), "--instance", instance,
+                   *(["--insecure"] if args.insecure else [])]
     for endpoint in listen:
         coordinator += ["--listen", endpoint]
     if args.zenoh_config:
@@ -326,7 +325,6 @@ def run(args: argparse.Namespace) -> int:
         secrets_path, submitter = write_mission_credentials(out, name, [r.id for r in setup.robots], connect[0],
                                                             args.lease_ms)
         coordinator += ["--credentials", str(secrets_path)]
-        agent_extra += ["--credentials", str(secrets_path)]
         how = f"tsotan submit --mission {name} --config {submitter} X Y"
     print(f"tsotan launch: mission {name}, {len(setup.robots)} robots, hub {listen[0]} "
           f"(outside task generators connect there: {how})", flush=True)
@@ -336,8 +334,13 @@ def run(args: argparse.Namespace) -> int:
         stopping["signal"] = signum
 
     def start_agents(held: bool = False) -> dict[str, subprocess.Popen]:
-        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
-                                                  **map_source), stdout=subprocess.DEVNULL,
+        def own(robot_id: str) -> list[str]:   # each agent gets its robot's secret alone
+            return [] if secrets_path is None else ["--credentials", str(robot_credential_file(str(secrets_path),
+                                                                                                robot_id))]
+
+        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance,
+                                                  extra=agent_extra + own(robot.id), **map_source),
+                                    stdout=subprocess.DEVNULL,
                                     **({"stderr": subprocess.PIPE, "text": True} if held else {}))
                    for robot in setup.robots}
         for process in started.values() if held else ():

@@ -31,6 +31,8 @@ on the sender's side.
 
 from __future__ import annotations
 
+import base64
+import dataclasses
 import json
 import os
 import secrets
@@ -45,6 +47,8 @@ VIEWER = "viewer"
 ROBOT_PREFIX = "robot-"
 SECRET_BYTES = 24
 BOTH = ("ingress", "egress")
+SCHEMA = "tsotan.credentials/1"
+HUB_FILE = "secrets.json"   # the hub's file in a folder made by `tsotan credentials`
 
 
 def robot_user(robot_id: str) -> str:
@@ -68,11 +72,18 @@ def _private_write(path: Path, text: str) -> Path:
 
 @dataclass(frozen=True)
 class MissionCredentials:
-    """One secret per role of one mission (robots by id, the submitter, the viewer)."""
+    """Secrets of one mission: every role's (the hub's file) or a single role's (a robot's own file).
+
+    A file may also name the hub's public endpoint (``hub``) and carry TLS material: the hub's file names
+    its certificate and key files, every file carries the CA certificate its holder trusts (``tls``)."""
 
     mission: str
     passwords: Mapping[str, str] = field(default_factory=dict)   # user -> secret
     dictionary: Path | None = None                               # the hub's user:password file, once written
+    hub: str | None = None                                       # the hub's public endpoint, e.g. tls/host:7447
+    ca_pem: str | None = None                                    # the CA certificate (PEM) a client trusts
+    certificate: Path | None = None                              # the hub's TLS certificate (PEM file)
+    private_key: Path | None = None                              # ... and its key (PEM file)
 
     @classmethod
     def generate(cls, mission: str, robot_ids: Iterable[str]) -> MissionCredentials:
@@ -84,29 +95,78 @@ class MissionCredentials:
     def robot_ids(self) -> list[str]:
         return sorted(user[len(ROBOT_PREFIX):] for user in self.passwords if user.startswith(ROBOT_PREFIX))
 
+    @property
+    def tls(self) -> bool:
+        return self.ca_pem is not None or self.certificate is not None
+
     def password(self, user: str) -> str:
         if user not in self.passwords:
             raise CredentialsError(f"the credentials of mission {self.mission} have no user {user!r}")
         return self.passwords[user]
 
+    def only(self, user: str) -> MissionCredentials:
+        """The same mission with `user`'s secret alone (and no hub-side files): what one holder gets."""
+        return MissionCredentials(self.mission, {user: self.password(user)}, hub=self.hub, ca_pem=self.ca_pem)
+
+    def to_json(self, folder: Path) -> dict:
+        data: dict = {"schema": SCHEMA, "mission": self.mission}
+        if self.dictionary is not None:
+            data["dictionary"] = _relative(self.dictionary, folder)
+        data["users"] = dict(self.passwords)
+        if self.hub is not None:
+            data["hub"] = self.hub
+        tls = {}
+        if self.ca_pem is not None:
+            tls["ca_pem"] = self.ca_pem
+        if self.certificate is not None:
+            tls["certificate"] = _relative(self.certificate, folder)
+            tls["private_key"] = _relative(self.private_key, folder)
+        if tls:
+            data["tls"] = tls
+        return data
+
     def write(self, path: Path) -> MissionCredentials:
         """The secrets (JSON) at `path` and the hub's dictionary beside it (``.users.txt``), both 0600."""
         path = Path(path)
-        dictionary = path.with_name(path.name.removesuffix(".secrets.json") + ".users.txt")
+        dictionary = path.with_name(path.name.removesuffix("secrets.json") + "users.txt")
         _private_write(dictionary, "".join(f"{user}:{secret}\n" for user, secret in self.passwords.items()))
-        _private_write(path, json.dumps({"schema": "tsotan.credentials/1", "mission": self.mission,
-                                         "dictionary": dictionary.name, "users": dict(self.passwords)}, indent=1))
-        return MissionCredentials(self.mission, self.passwords, dictionary.resolve())
+        written = dataclasses.replace(self, dictionary=dictionary.resolve())
+        _private_write(path, json.dumps(written.to_json(path.parent), indent=1))
+        return written
+
+    def write_alone(self, path: Path) -> Path:
+        """This file as it is (e.g. one robot's secret alone), 0600."""
+        return _private_write(Path(path), json.dumps(self.to_json(Path(path).parent), indent=1))
 
     @classmethod
     def read(cls, path: str | Path) -> MissionCredentials:
+        """A credentials file, or the folder `tsotan credentials` wrote (its ``secrets.json``)."""
         path = Path(path)
+        if path.is_dir():
+            path = path / HUB_FILE
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
             users = {str(user): str(secret) for user, secret in data["users"].items()}
-            return cls(str(data["mission"]), users, (path.parent / data["dictionary"]).resolve())
+            tls = data.get("tls") or {}
+            folder = path.parent
+
+            def local(name):
+                return None if name is None else (folder / str(name)).resolve()
+
+            return cls(str(data["mission"]), users, local(data.get("dictionary")),
+                       None if data.get("hub") is None else str(data["hub"]),
+                       None if tls.get("ca_pem") is None else str(tls["ca_pem"]),
+                       local(tls.get("certificate")), local(tls.get("private_key")))
         except (OSError, ValueError, KeyError, TypeError, AttributeError) as error:
             raise CredentialsError(f"cannot read the credentials file {path}: {error}") from None
+
+
+def _relative(path: Path, folder: Path) -> str:
+    path = Path(path).resolve()
+    try:
+        return str(path.relative_to(Path(folder).resolve()))
+    except ValueError:
+        return str(path)
 
 
 def _rule(rule_id: str, messages: list[str], key_exprs: list[str], flows=BOTH) -> dict:
@@ -161,15 +221,24 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
             "policies": policies}
 
 
-def write_client_config(path: Path, endpoint: str, user: str, password: str, lease_ms: int = 1000) -> Path:
-    """A Zenoh JSON5 client config (endpoint and credential) any Zenoh client can load; 0600."""
+def write_client_config(path: Path, endpoint: str, user: str, password: str, lease_ms: int = 1000,
+                        ca_pem: str | None = None) -> Path:
+    """A Zenoh JSON5 client config (endpoint, credential and, for a TLS hub, the CA to trust) that any
+    Zenoh client can load as it is; 0600."""
+    link: dict = {"tx": {"lease": lease_ms, "keep_alive": 4}}
+    if ca_pem is not None:
+        link["tls"] = {"root_ca_certificate_base64": pem_base64(ca_pem)}
     config = {
         "mode": "client",
         "connect": {"endpoints": [endpoint], "timeout_ms": 3000,
                     "retry": {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}},
         "listen": {"endpoints": []},
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
-        "transport": {"link": {"tx": {"lease": lease_ms, "keep_alive": 4}},
-                      "auth": {"usrpwd": {"user": user, "password": password}}},
+        "transport": {"link": link, "auth": {"usrpwd": {"user": user, "password": password}}},
     }
     return _private_write(Path(path), json.dumps(config, indent=2) + "\n")
+
+
+def pem_base64(pem: str) -> str:
+    """A PEM text as Zenoh's ``*_base64`` TLS settings take it (so that a config file carries it whole)."""
+    return base64.b64encode(pem.encode("ascii")).decode("ascii")

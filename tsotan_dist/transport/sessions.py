@@ -61,7 +61,7 @@ class SessionOptions:
             raise ValueError("retry delays must satisfy 0 < retry_initial_ms <= retry_max_ms")
         if self.config_file is not None and not Path(self.config_file).is_file():
             raise ValueError(f"Zenoh config file not found: {self.config_file}")
-        if self.credentials is not None and not Path(self.credentials).is_file():
+        if self.credentials is not None and not Path(self.credentials).exists():
             raise ValueError(f"credentials file not found: {self.credentials}")
 
 
@@ -105,18 +105,26 @@ def _base(options: SessionOptions) -> zenoh.Config:
 
 def _secure_hub(config: zenoh.Config, credentials_file: str) -> None:
     from ..keys import MissionKeys
-    from .access import MissionCredentials, access_rules
+    from .access import CredentialsError, MissionCredentials, access_rules
     credentials = MissionCredentials.read(credentials_file)
+    if credentials.dictionary is None:
+        raise CredentialsError(f"{credentials_file} holds one role's credential, not the hub's (secrets.json)")
     config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials.dictionary)))
     config.insert_json5("access_control", json.dumps(access_rules(MissionKeys(credentials.mission),
                                                                    credentials.robot_ids)))
+    if credentials.certificate is not None:
+        config.insert_json5("transport/link/tls/listen_certificate", json.dumps(str(credentials.certificate)))
+        config.insert_json5("transport/link/tls/listen_private_key", json.dumps(str(credentials.private_key)))
 
 
 def _log_in(config: zenoh.Config, credentials_file: str, user: str) -> None:
-    from .access import MissionCredentials
-    password = MissionCredentials.read(credentials_file).password(user)
+    from .access import MissionCredentials, pem_base64
+    credentials = MissionCredentials.read(credentials_file)
+    password = credentials.password(user)
     config.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
     config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    if credentials.ca_pem is not None:
+        config.insert_json5("transport/link/tls/root_ca_certificate_base64", json.dumps(pem_base64(credentials.ca_pem)))
 
 
 def hub_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOptions = SessionOptions()) -> zenoh.Config:
