@@ -149,6 +149,10 @@ def run(args: argparse.Namespace) -> int:
         if args.no_journal and (args.resume or args.journal):
             raise ValueError("--no-journal cannot go with --resume or --journal")
         if credentials is None and not args.insecure:
+            if args.zenoh_config:
+                raise ValueError("refusing to start a hub without the mission's access rules (--zenoh-config alone "
+                                 "sets none: any admitted client could stop the mission). Pass --credentials DIR "
+                                 "(tsotan credentials CONFIG --hub ENDPOINT --out DIR [--tls]) as well, or --insecure")
             raise ValueError("refusing to start an open hub: anyone who reaches it could read and steer the mission. "
                              "Make credentials (tsotan credentials CONFIG --hub ENDPOINT --out DIR) and pass "
                              "--credentials DIR, or pass --insecure on a trusted machine")
@@ -165,7 +169,8 @@ def run(args: argparse.Namespace) -> int:
     except (ConfigError, KeyNameError, CredentialsError, ValueError) as error:
         raise UserError(str(error)) from None
     if credentials is None:
-        print(f"tsotan coordinator: warning: --insecure: the hub on {listen[0]} is open, anyone who reaches it can "
+        who = "any client it admits" if args.zenoh_config else "anyone who reaches it"
+        print(f"tsotan coordinator: warning: --insecure: the hub on {listen[0]} has no access rules, {who} can "
               f"read and write mission {setup.name}", file=sys.stderr, flush=True)
     try:
         result = run_coordinator(setup, options, args.out)
