@@ -60,7 +60,8 @@ from tsotan_dist.protocol import (COST_REPLY_VERSION, MAX_ROBOTS, MSGPACK, Clock
                                   TaskEvent)
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.liveliness import declare_presence
-from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session, open_guarded
+from tsotan_dist.transport.diagnosis import HubUnreachable, open_client
+from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session
 
 log = logging.getLogger("agents.robot")
 
@@ -221,13 +222,14 @@ class AgentConfig:
 
 
 async def _open(config: AgentConfig, stop: asyncio.Event) -> zenoh.Session | None:
+    """The agent's session; an unreachable hub is tried again (it may be starting), a refused login is
+    fatal (`LoginRefused`: a hub that turned this credential away once will do so again)."""
     zenoh_config = client_config(config.connect, config.options)
     while not stop.is_set():
         try:
-            return await asyncio.to_thread(open_guarded, zenoh_config)
-        except zenoh.ZError as error:
-            log.warning("robot %s: cannot reach the hub at %s (%s); retrying", config.spec.id,
-                        ", ".join(config.connect), str(error).splitlines()[0] if str(error) else "")
+            return await asyncio.to_thread(open_client, zenoh_config)
+        except HubUnreachable as error:
+            log.warning("robot %s: %s; retrying", config.spec.id, error)
         try:
             await asyncio.wait_for(stop.wait(), OPEN_RETRY_S)
         except asyncio.TimeoutError:

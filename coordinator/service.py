@@ -47,6 +47,7 @@ from .world import ZenohWorld
 
 log = logging.getLogger("coordinator")
 PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
+STOP_POLL_S = 0.1  # how often a wait for robots looks whether it was told to stop
 
 HUB_READY = "waiting for"   # in the line announcing that the hub listens (a launcher starts its agents then)
 
@@ -105,18 +106,25 @@ def mission_info(setup: MissionSetup) -> MissionInfo:
 
 
 def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
-                     announce: Callable[[str], None]) -> bool:
-    """Wait for every robot, with a progress line each second while a large fleet comes up."""
+                     announce: Callable[[str], None] | None,
+                     interrupted: Callable[[], str | None] = lambda: None) -> bool:
+    """Wait for every robot, with a progress line each second while a large fleet comes up; a stop
+    (Ctrl-C, SIGTERM) ends the wait at once with a `CoordinatorError`."""
     deadline = time.monotonic() + timeout_s
     wanted = set(robot_ids)
-    shown = -1
-    while not presence.wait_for(robot_ids, min(PROGRESS_S, max(0.0, deadline - time.monotonic()))):
+    shown, last_line = -1, float("-inf")
+    while not presence.wait_for(robot_ids, min(STOP_POLL_S, max(0.0, deadline - time.monotonic()))):
+        reason = interrupted()
+        if reason is not None:
+            missing = sorted(wanted - presence.alive)
+            raise CoordinatorError(f"{reason} while waiting for robots ({', '.join(missing)} not up): "
+                                   f"the mission did not start")
         if time.monotonic() >= deadline:
             return False
         up = len(wanted & presence.alive)
-        if up != shown:
+        if announce is not None and up != shown and time.monotonic() - last_line >= PROGRESS_S:
             announce(f"robots up: {up}/{len(wanted)}")
-            shown = up
+            shown, last_line = up, time.monotonic()
     return True
 
 
@@ -215,14 +223,15 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             resume = None
             if restored is None:
                 robot_ids = [robot.id for robot in setup.robots]
-                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce):
+                if not _wait_for_robots(presence, robot_ids, options.agent_wait_s, announce, world.interrupted):
                     missing = sorted(set(robot_ids) - presence.alive)
                     raise CoordinatorError(f"robots {', '.join(missing)} did not connect within "
                                            f"{options.agent_wait_s:g} s")
                 announce(f"all {len(robot_ids)} robots are up; mission {setup.name} starts")
             else:
                 resume = _resume_point(policy, restored, presence, bus, options,
-                                       first_round=restored.plan_round + len(setup.robots) + 1)
+                                       first_round=restored.plan_round + len(setup.robots) + 1,
+                                       interrupted=world.interrupted)
                 clock["t"] = resume.t
                 journal.record_resume(resume.t)
                 announce(f"mission {setup.name} resumes at t={resume.t} (journaled up to t={restored.last_t}; "
@@ -269,7 +278,8 @@ def _hub(options: CoordinatorOptions):
 
 
 def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, bus: CoordinatorBus,
-                  options: CoordinatorOptions, first_round: int) -> ResumePoint:
+                  options: CoordinatorOptions, first_round: int,
+                  interrupted: Callable[[], str | None] = lambda: None) -> ResumePoint:
     """Wait for the robots that were alive, ask every agent where it stands now, and bring every
     agent's clock to the resume timestep.
 
@@ -279,7 +289,7 @@ def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, 
     sees a gap in the ticks (an agent drops its plan after a gap, as after a hang).
     """
     expected = [robot.id for robot in policy.live_robots()]
-    if not presence.wait_for(expected, options.agent_wait_s):
+    if not _wait_for_robots(presence, expected, options.agent_wait_s, None, interrupted):
         log.warning("robots %s did not come back within %g s: they count as failed",
                     ", ".join(sorted(set(expected) - presence.alive)), options.agent_wait_s)
     hellos = bus.fetch_hellos(options.hello_timeout_s)

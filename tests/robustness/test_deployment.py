@@ -61,3 +61,17 @@ def test_a_tls_deployment_from_the_documented_commands(launcher, mission, tmp_pa
     assert result["completed"]
     if reply["status"] == "accepted":
         assert next(t for t in result["tasks"] if t["id"] == "outside")["status"] == "completed"
+
+
+@pytest.mark.zenoh
+def test_ctrl_c_stops_a_coordinator_waiting_for_robots(launcher, mission, endpoint, tmp_path):
+    import signal
+
+    coordinator = launcher("coordinator", "--mission", mission, "--listen", endpoint, "--insecure", "--no-journal",
+                           "--agent-wait", "3600")
+    wait_for_line(coordinator.stdout, "waiting for")
+    coordinator.send_signal(signal.SIGINT)
+    _, stderr = coordinator.communicate(timeout=30)    # a guard against a hang: it used to wait out --agent-wait
+    lines = [line for line in stderr.strip().splitlines() if "warning: --insecure" not in line]
+    assert coordinator.returncode == 2 and len(lines) == 1
+    assert "interrupted by SIGINT while waiting for robots" in lines[0]

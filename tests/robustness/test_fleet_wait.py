@@ -33,3 +33,10 @@ def test_a_robot_that_never_comes_gives_up_at_the_deadline():
     lines: list[str] = []
     assert not service._wait_for_robots(ArrivingPresence(["a"]), ["a", "b"], 0.05, lines.append)
     assert lines[-1] == "robots up: 1/2"
+
+
+def test_a_stop_ends_the_wait_at_once():
+    import pytest
+    stops = iter([None, None, "interrupted by SIGINT"])
+    with pytest.raises(service.CoordinatorError, match="interrupted by SIGINT while waiting for robots \\(b not up\\)"):
+        service._wait_for_robots(ArrivingPresence(["a"]), ["a", "b"], 3600.0, None, lambda: next(stops))

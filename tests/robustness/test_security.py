@@ -298,7 +298,7 @@ def test_a_mission_over_tls_with_passwords_admits_only_authorised_clients(launch
     refused = launcher("submit", "--mission", mission, "--connect", endpoint, "--config",
                        str(secured["no_credentials"]), *map(str, free))
     _, stderr = refused.communicate(timeout=30)
-    assert refused.returncode != 0 and "cannot reach the mission's hub" in stderr
+    assert refused.returncode != 0 and "refused the login" in stderr and len(stderr.strip().splitlines()) == 1
     assert coordinator.poll() is None, "the mission ended before the outsiders were tried"
     stdout, stderr = coordinator.communicate(timeout=60)
     assert coordinator.returncode == 0, stderr

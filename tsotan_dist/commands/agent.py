@@ -95,6 +95,7 @@ def load_grid(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from agents.robot import AgentConfig, run_agent
     from ..graphs import RobotSpec
+    from ..transport.diagnosis import HubError
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
@@ -113,5 +114,5 @@ def run(args: argparse.Namespace) -> int:
         config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
                              prefetch_fields=not args.no_prefetch)
         return asyncio.run(run_agent(config))
-    except ValueError as error:
+    except (ValueError, HubError) as error:
         raise UserError(str(error)) from None

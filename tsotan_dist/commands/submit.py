@@ -1,7 +1,9 @@
 """``tsotan submit``: submit one task to a running mission and print the coordinator's reply.
 
 Exit code 0 when the task was accepted, 1 when it was rejected (the reason on
-stderr), 2 when no coordinator answered.
+stderr), 2 when it did not get through, with one line saying why: the hub is
+unreachable, it refused the login, it does not let this credential submit, or
+no coordinator of the mission answered (`tsotan_dist.transport.diagnosis`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import zenoh
-    from ..transport.sessions import client_config, open_session
+    from ..transport.diagnosis import HubError, mission_answers, open_client
+    from ..transport.sessions import client_config, close_session, zenoh_reason
 
     try:
         keys = MissionKeys(args.mission)
@@ -38,14 +41,24 @@ def run(args: argparse.Namespace) -> int:
         raise UserError("--timeout must be positive")
     config = client_config(endpoints(args), session_options(args))
     try:
-        with open_session(config) as session:
-            replies = list(session.get(keys.tasks_submit, payload=request.encode(), encoding=zenoh.Encoding(MSGPACK),
-                                       timeout=args.timeout))
+        session = open_client(config)
+    except HubError as error:
+        raise UserError(str(error)) from None
+    try:
+        replies = list(session.get(keys.tasks_submit, payload=request.encode(), encoding=zenoh.Encoding(MSGPACK),
+                                   timeout=args.timeout))
+        answers = [r.ok for r in replies if r.ok is not None]
+        denied = not answers and mission_answers(session, keys.mission_info)
     except zenoh.ZError as error:
-        raise UserError(f"cannot reach the mission's hub: {str(error).splitlines()[0]}") from None
-    answers = [r.ok for r in replies if r.ok is not None]
+        raise UserError(f"the submission failed: {zenoh_reason(error)}") from None
+    finally:
+        close_session(session)
+    if denied:
+        raise UserError(f"the hub does not let this credential submit tasks to mission {args.mission!r} "
+                        f"(its access rules dropped the query: use the mission's submitter.json5)")
     if not answers:
-        raise UserError(f"no coordinator of mission {args.mission!r} answered within {args.timeout:g} s")
+        raise UserError(f"no coordinator of mission {args.mission!r} answered within {args.timeout:g} s "
+                        f"(is the mission name right, its coordinator still running?)")
     try:
         reply = TaskReply.decode(answers[0].payload.to_bytes(), answers[0].encoding)
     except ProtocolError as error:

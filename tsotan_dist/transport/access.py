@@ -201,11 +201,14 @@ def access_rules(keys: MissionKeys, robot_ids: Iterable[str]) -> dict:
             _rule(f"{name}-subscribes", ["declare_subscriber"], heard),
             _rule(f"{name}-hears", ["put"], heard, ["egress"]),
             _rule(f"{name}-is-alive", ["liveliness_token"], [keys.alive(robot_id)], ["ingress"]),
+            # The mission's description, read-only: lets a client tell a denied key from a missing hub.
+            _rule(f"{name}-asks-the-mission", ["query"], [keys.mission_info], ["ingress"]),
+            _rule(f"{name}-is-told-the-mission", ["reply"], [keys.mission_info], ["egress"]),
         ])
     listened = [keys.tasks_events, keys.status]
     role(SUBMITTER, [SUBMITTER], [
-        _rule("submitter-asks", ["query"], [keys.tasks_submit], ["ingress"]),
-        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit], ["egress"]),
+        _rule("submitter-asks", ["query"], [keys.tasks_submit, keys.mission_info], ["ingress"]),
+        _rule("submitter-is-answered", ["reply"], [keys.tasks_submit, keys.mission_info], ["egress"]),
         _rule("submitter-subscribes", ["declare_subscriber"], listened),
         _rule("submitter-hears", ["put"], listened, ["egress"]),
     ])

@@ -163,7 +163,9 @@ def client_config(connect: Sequence[str] = (DEFAULT_ENDPOINT,), options: Session
 def _init_logging() -> None:
     global _log_ready
     if not _log_ready:
-        zenoh.init_log_from_env_or("error")   # RUST_LOG overrides
+        # Zenoh's own log lines (coloured, with Rust paths) only when asked with RUST_LOG: what goes
+        # wrong reaches the user as this project's one-line errors (transport.diagnosis).
+        zenoh.init_log_from_env_or("off")
         _log_ready = True
 
 
