@@ -16,7 +16,7 @@ The hub authenticates every session (``transport/auth/usrpwd``) and applies
   holds only the token ``alive/rX``, hears ``clock``, ``control``,
   ``occupied`` and its own ``agents/rX/plan``, and is asked the cost and hello
   queries;
-* ``submitter`` queries ``tasks/submit`` (and gets the reply) and hears
+* ``submitter`` queries ``tasks/submit`` and ``mission`` (and gets the replies) and hears
   ``tasks/events`` and ``status``;
 * ``viewer`` only reads: it subscribes to every key of the mission and its
   liveliness tokens, and may ask for ``mission`` (the map) and the robots'
