@@ -249,6 +249,10 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             world.publish_status(policy, outcome.end_t)
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
+            if world.alerts:
+                result["alerts"] = list(world.alerts)
+                result["events"] = sorted(result["events"] + [{"type": "alert", **alert} for alert in world.alerts],
+                                          key=lambda event: event["t"])
             if journal is not None:
                 if outcome.stopped is None:
                     journal.record_finished(f"completed at t={outcome.end_t}")

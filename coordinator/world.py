@@ -17,7 +17,18 @@ Robot failure, as the world sees it:
   token is up, so a hung robot stalls the mission for at most one lease;
 * a failed robot rejoins once its token is up again *and* it reported a
   timestep after its failure: then it is connected and listening again, and
-  the cell it reports is where it really stands.
+  the cell it reports is where it really stands -- if that cell is within one
+  timestep's moves (its speed) of the cell it failed at: a failed robot gets
+  no plan and no tick moves it (its executed path stands there until the
+  rejoin), so a rejoin elsewhere is a report that cannot be true and the robot
+  stays out, with the reason logged and in the result's ``alerts``;
+* a robot two streams report for (two reports of one timestep with different
+  cells, coordinator/reports.py: its credential is in other hands too) is
+  taken out for the rest of the mission: it fails at its last believed cell
+  (an obstacle for the others, its tasks back in the pool), its agent is told
+  to hold that cell, the wait for reports no longer waits for it, and an alert
+  goes to the status notice, the log and the result (``alerts``, and an
+  ``alert`` event).
 
 When every robot has failed, the world says so at once (the mission status
 names no robot alive), refuses every new submission with the reason
@@ -49,6 +60,8 @@ from tsotan_dist.mission import MissionSetup, TaskRelease
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
+
+from .reports import moves_needed
 from tsotan_dist.transport import CoordinatorBus, Presence, SubmissionService
 
 log = logging.getLogger("coordinator")
@@ -94,6 +107,13 @@ class ZenohWorld:
         submissions.admission = self._admission
         self.grace_s = setup.mission.no_robot_grace_s
         self._nobody_since: float | None = None    # wall time at which the last robot was counted failed
+        self._specs = {robot.id: robot for robot in setup.robots}
+        self._cells: dict[str, Coord] = {robot.id: robot.start for robot in setup.robots}   # as last stepped
+        self._failed_at_cell: dict[str, Coord] = {}  # failed robot -> the cell its executed path stands at
+        self._out: dict[str, str] = {}              # robots out for good (two streams report for them) -> why
+        self._held: set[str] = set()                # robots out whose agent was told to hold its cell
+        self._refused_rejoins: dict[str, str] = {}  # failed robots whose rejoin is not believed -> why
+        self.alerts: list[dict] = []                # what the operator must know: {t, robot, alert, reason}
 
     # -- World ------------------------------------------------------------------------------
     def releases(self, t: int) -> list[TaskRelease]:
@@ -108,13 +128,28 @@ class ZenohWorld:
                 self._open_tasks += 1
         return due
 
+    def _conflicted(self) -> set[str]:
+        check = getattr(self.bus, "check", None)
+        conflicts = getattr(check, "conflicts", None)
+        return set(conflicts) if conflicts else set()
+
+    def _alert(self, t: int, robot_id: str, alert: str, reason: str) -> None:
+        self.alerts.append({"t": t, "robot": robot_id, "alert": alert, "reason": reason})
+        log.error("t=%d: robot %s %s: %s", t, robot_id, alert, reason)
+
     def failures(self, t: int) -> list[str]:
         alive = self.presence.alive
-        lost = sorted((self._known_alive - alive) | (self._known_alive & self._silent))
+        conflicts = getattr(getattr(self.bus, "check", None), "conflicts", None) or {}
+        for robot_id in sorted(set(conflicts) - set(self._out)):
+            self._out[robot_id] = conflicts[robot_id][1]
+            self._alert(t, robot_id, "taken out", conflicts[robot_id][1])
+        lost = sorted((self._known_alive - alive) | (self._known_alive & self._silent) |
+                      (self._known_alive & set(self._out)))
         for robot_id in lost:
             self._known_alive.discard(robot_id)
             self._down_since[robot_id] = t
-            log.warning("robot %s %s at t=%d", robot_id,
+            self._failed_at_cell[robot_id] = self._cells[robot_id]
+            log.warning("robot %s %s at t=%d", robot_id, "is taken out" if robot_id in self._out else
                         "stopped reporting" if robot_id in alive else "lost its liveliness", t)
         self._silent -= set(lost)
         if lost and not self._known_alive:
@@ -123,16 +158,27 @@ class ZenohWorld:
         return lost
 
     def rejoins(self, t: int) -> dict[str, Coord]:
-        candidates = sorted((self.presence.alive & {r.id for r in self.setup.robots}) - self._known_alive)
+        candidates = sorted((self.presence.alive & {r.id for r in self.setup.robots}) - self._known_alive -
+                            set(self._out))
         states = self.bus.states
         cells = {}
         for robot_id in candidates:
             state = states.get(robot_id)
             if state is None or state.t <= self._down_since.get(robot_id, -1):
                 continue   # its token is back, but it has not answered a tick since it failed
+            spec, failed_cell = self._specs[robot_id], self._failed_at_cell.get(robot_id, self._cells[robot_id])
+            if moves_needed(failed_cell, state.cell, spec.connectivity) > spec.speed:
+                reason = (f"reports {list(state.cell)} at t={state.t}, but it failed at {list(failed_cell)} and "
+                          f"no tick moved it since: not believed, it stays out")
+                if robot_id not in self._refused_rejoins:
+                    self._refused_rejoins[robot_id] = reason
+                    self._alert(t, robot_id, "rejoin refused", reason)
+                continue
+            self._refused_rejoins.pop(robot_id, None)
             self._known_alive.add(robot_id)
             del self._down_since[robot_id]
             cells[robot_id] = state.cell
+            self._cells[robot_id] = state.cell
             log.warning("robot %s is back at %s (t=%d)", robot_id, list(state.cell), t)
         if cells:
             self._nobody_since = None
@@ -153,11 +199,16 @@ class ZenohWorld:
             time.sleep(max(0.0, self._next_tick_at - now))
             self._lateness_s = max(self._lateness_s, time.monotonic() - due)
         self.bus.tick(t)
-        reported = self._wait_reports(t, set(planned))
+        out = self._conflicted()
+        reported = self._wait_reports(t, set(planned) - out)
         alive = self.presence.alive
         cells = {}
         for robot_id, target in planned.items():
             state = reported.get(robot_id)
+            if robot_id in out:
+                # Two streams speak for it: neither is believed from now on; it is taken out where it was.
+                cells[robot_id] = policy.robots[robot_id].cell
+                continue
             if state is None:
                 # No report: it did not move (a dead or hung robot stops where it last was).
                 cells[robot_id] = policy.robots[robot_id].cell
@@ -167,6 +218,7 @@ class ZenohWorld:
             if state.cell != target:
                 log.warning("robot %s reports %s at t=%d, planned %s", robot_id, list(state.cell), t, list(target))
             cells[robot_id] = state.cell
+        self._cells.update(cells)
         return cells
 
     def _nobody_waits(self) -> bool:
@@ -209,9 +261,11 @@ class ZenohWorld:
         self._refused_numbers = itertools.count(len(policy.tasks))   # past every refused-task id in use
         # Robots failed before the crash rejoin like any failed robot: token up and a report since.
         for robot in policy.robots.values():
+            self._cells[robot.id] = robot.cell
             if not robot.alive:
                 self._known_alive.discard(robot.id)
                 self._down_since[robot.id] = robot.failed_at
+                self._failed_at_cell[robot.id] = robot.cell
 
     def request_stop(self, reason: str) -> None:
         with self._stop_lock:
@@ -226,6 +280,13 @@ class ZenohWorld:
         if policy.occupied != self._occupied:
             self._occupied = policy.occupied
             self.bus.publish_occupied(t, self._occupied)
+        for robot_id in sorted(set(self._out) - self._held):
+            robot = policy.robots[robot_id]
+            if not robot.alive:
+                # Its agent (whoever else holds its credential) is told to hold the cell it was taken out at.
+                self._plan_round += 1
+                self.bus.publish_plan(Plan(robot_id, self._plan_round, t + 1, (robot.cell,)))
+                self._held.add(robot_id)
         for robot in policy.live_robots():
             plan = (robot.plan_t, tuple(robot.plan))
             if robot.plan and self._published.get(robot.id) != plan:
@@ -250,6 +311,9 @@ class ZenohWorld:
         snapshot = progress_snapshot(policy, t)
         alive = len(policy.live_robots())
         notice = None
+        if self.alerts:
+            latest = self.alerts[-1]
+            notice = f"robot {latest['robot']} {latest['alert']} at t={latest['t']}: {latest['reason']}"[:256]
         if alive == 0:
             notice = f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
         self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],

@@ -26,10 +26,24 @@ def test_a_report_within_reach_is_believed_and_becomes_the_reference():
 
 def test_a_teleport_is_a_report_to_investigate_never_a_position():
     check = _check()
-    assert "out of reach" in check.problem(RobotState("r0", 1, (5, 2)), clock_t=1)
-    assert check.problem(RobotState("r0", 1, (1, 0)), clock_t=1) is None      # the real report still counts
-    assert "out of reach" in check.problem(RobotState("r0", 1, (0, 0)), clock_t=1)   # same t, another cell
-    assert check.dropped == 2
+    assert check.problem(RobotState("r0", 1, (1, 0)), clock_t=1) is None
+    assert "out of reach" in check.problem(RobotState("r0", 2, (5, 2)), clock_t=2)   # alone: dropped
+    assert check.problem(RobotState("r0", 3, (1, 0)), clock_t=3) is None
+    assert check.dropped == 1 and check.conflicts == {}
+
+
+def test_two_reports_for_one_timestep_put_the_robot_in_conflict_whichever_came_first():
+    for first, second in (((5, 2), (1, 0)), ((1, 0), (2, 0))):
+        check = _check()
+        check.problem(RobotState("r0", 1, first), clock_t=1)
+        assert "two reports for t=1" in check.problem(RobotState("r0", 1, second), clock_t=1)
+        assert set(check.conflicts) == {"r0"} and check.conflicts["r0"][0] == 1
+        # From then on nothing it reports is believed.
+        assert check.problem(RobotState("r0", 2, first), clock_t=2).startswith("taken out")
+    check = _check()
+    assert check.problem(RobotState("r0", 1, (1, 0)), clock_t=1) is None
+    assert check.problem(RobotState("r0", 1, (1, 0)), clock_t=1) is None   # the same report again: no conflict
+    assert check.conflicts == {}
 
 
 def test_reports_from_the_future_the_past_or_an_obstacle_are_dropped():

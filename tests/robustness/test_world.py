@@ -85,14 +85,49 @@ def test_a_robot_that_does_not_report_stays_where_it_was_and_a_silent_one_fails(
 
 
 def test_a_failed_robot_rejoins_only_once_it_reported_a_tick_after_its_failure(world):
-    world.presence.alive = frozenset({"r0", "r1"})
     world.bus.reports = {"r2": RobotState("r2", 4, (3, 3))}
+    world.step(4, {"r2": (3, 3)}, FakePolicy({"r2": FakeRobot((3, 3))}))
+    world.presence.alive = frozenset({"r0", "r1"})
     assert world.failures(5) == ["r2"]
     world.presence.alive = frozenset({"r0", "r1", "r2"})  # token back, but its last report is from before
     assert world.rejoins(6) == {}
     world.bus.reports = {"r2": RobotState("r2", 9, (3, 4))}
     assert world.rejoins(9) == {"r2": (3, 4)}
     assert world.rejoins(10) == {}
+
+
+def test_a_rejoin_is_believed_only_within_one_timesteps_reach_of_where_the_robot_failed(world):
+    world.bus.reports = {"r2": RobotState("r2", 4, (3, 3))}
+    world.step(4, {"r2": (3, 3)}, FakePolicy({"r2": FakeRobot((3, 3))}))
+    world.presence.alive = frozenset({"r0", "r1"})
+    assert world.failures(5) == ["r2"]
+    world.presence.alive = frozenset({"r0", "r1", "r2"})
+    world.bus.reports = {"r2": RobotState("r2", 40, (3, 13))}   # 10 cells away: a teleport, however long it took
+    assert world.rejoins(40) == {} and world.rejoins(41) == {}
+    [alert] = world.alerts
+    assert alert["robot"] == "r2" and alert["alert"] == "rejoin refused" and "failed at [3, 3]" in alert["reason"]
+    world.bus.reports = {"r2": RobotState("r2", 42, (3, 3))}    # where it really stands
+    assert world.rejoins(42) == {"r2": (3, 3)}
+
+
+def test_a_robot_two_streams_report_for_is_taken_out_for_good_and_not_waited_for(world):
+    from coordinator.reports import ReportCheck
+    check = ReportCheck(world.setup.grid, world.setup.robots)
+    world.bus.check = check
+    start = world.setup.robots[1].start
+    near = next(c for c in world.setup.grid.free_cells() if abs(c[0] - start[0]) + abs(c[1] - start[1]) == 1)
+    assert check.problem(RobotState("r1", 1, start), clock_t=1) is None
+    assert "two reports for t=1" in check.problem(RobotState("r1", 1, near), clock_t=1)
+    assert check.problem(RobotState("r1", 2, start), clock_t=2).startswith("taken out")   # nothing believed now
+    policy = FakePolicy({"r0": FakeRobot((0, 0)), "r1": FakeRobot(start), "r2": FakeRobot((0, 0))})
+    world.bus.reports = {"r0": RobotState("r0", 2, (0, 0)), "r2": RobotState("r2", 2, (0, 0)),
+                         "r1": RobotState("r1", 2, near)}
+    world.step_timeout_s = 3600.0                                # waiting for r1 would hang the test
+    cells = world.step(2, {"r0": (0, 0), "r1": near, "r2": (0, 0)}, policy)
+    assert cells["r1"] == start                                  # its last believed cell
+    assert world.failures(2) == ["r1"]
+    assert [(a["robot"], a["alert"]) for a in world.alerts] == [("r1", "taken out")]
+    assert world.rejoins(3) == {} and world.rejoins(9) == {}     # token up, reports coming: still out
 
 
 def test_refused_submissions_become_rejected_tasks_with_ids_no_submission_can_take(world):
