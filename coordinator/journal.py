@@ -12,6 +12,8 @@ pickle:
   transaction per timestep, written *before* the policy takes it in;
 * ``submissions``: every task ``tasks/submit`` accepted, written before the
   submitter gets its "accepted" reply, so no accepted task can be lost;
+* ``refused``: the last refused submissions (a ring of ``keep`` rows, written
+  once per timestep, coordinator/rejected.py), their total in ``meta``;
 * after each window-end routine (and the initial assignment) one transaction:
   ``checkpoint`` (Ω, counters, deadlock records, ...), ``tasks`` (id, cell,
   release, status, robot, completion), ``robots`` (cell, route, plan, failure),
@@ -67,6 +69,7 @@ CREATE TABLE IF NOT EXISTS bounds (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, 
                                    assignment_makespan REAL NOT NULL, decision TEXT NOT NULL, reason TEXT NOT NULL,
                                    detail TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS resumes (seq INTEGER PRIMARY KEY, t INTEGER NOT NULL, wall_time REAL NOT NULL);
+CREATE TABLE IF NOT EXISTS refused (slot INTEGER PRIMARY KEY, number INTEGER NOT NULL, entry TEXT NOT NULL);
 """
 
 
@@ -253,6 +256,20 @@ class Journal:
     def record_resume(self, t: int) -> None:
         with self._writing() as db:
             db.execute("INSERT INTO resumes (t, wall_time) VALUES (?, ?)", (t, time.time()))
+
+    def record_refused(self, keep: int, count: int, entries: list[tuple[int, dict]]) -> None:
+        """The refused submissions kept since the last call, into a ring of `keep` rows; their total."""
+        with self._writing() as db:
+            db.executemany("INSERT OR REPLACE INTO refused VALUES (?, ?, ?)",
+                           [(number % keep, number, json.dumps(entry)) for number, entry in entries])
+            db.execute("INSERT OR REPLACE INTO meta VALUES ('refused_count', ?)", (str(count),))
+
+    def refused(self) -> tuple[int, list[tuple[int, dict]]]:
+        """How many submissions were refused, and the entries of the last ones kept."""
+        with self._lock:
+            rows = self._db.execute("SELECT number, entry FROM refused ORDER BY number").fetchall()
+            count = self._db.execute("SELECT value FROM meta WHERE key = 'refused_count'").fetchone()
+        return (int(count[0]) if count else 0), [(number, json.loads(entry)) for number, entry in rows]
 
     def record_finished(self, how: str) -> None:
         """The mission ended (done or stopped): it is not to be resumed."""

@@ -40,8 +40,10 @@ from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_m
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CoordinatorBus, GatherBudget, Presence, SessionOptions,
                                    SubmissionService, ZenohCostSource, close_session, hub_config, open_guarded)
 from tsotan_dist.transport.sessions import zenoh_reason
+from tsotan_dist.transport.submissions import DEFAULT_RATE, RateLimit
 
 from .journal import Journal, JournalError, Restored
+from .rejected import DEFAULT_KEEP, RejectedLog
 from .reports import ReportCheck
 from .world import ZenohWorld
 
@@ -68,12 +70,17 @@ class CoordinatorOptions:
     resume: bool = False                # continue the interrupted mission journaled at `journal`
     hello_timeout_s: float = 2.0        # asking the agents where they stand, on resume
     instance: str | None = None         # this mission run's id (default: a new random one; a resume keeps its own)
+    keep_rejected: int = DEFAULT_KEEP   # refused submissions kept (all are counted): memory, journal, result
+    submit_rate: float | None = DEFAULT_RATE   # submissions answered per second before "too many" (None: no limit)
 
     def __post_init__(self) -> None:
         if self.resume and self.journal is None:
             raise ValueError("resuming a mission needs its journal")
         if self.instance is not None:
             MissionKeys(self.instance)   # a key chunk, as on the wire
+        RejectedLog(self.keep_rejected)  # validates it
+        if self.submit_rate is not None:
+            RateLimit(self.submit_rate)
 
 
 def new_instance() -> str:
@@ -198,7 +205,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             for robot in policy.robots.values():
                 reports.anchor(robot.id, restored.last_t, robot.cell)
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
-                                        on_accept=journal.record_submission if journal is not None else None)
+                                        on_accept=journal.record_submission if journal is not None else None,
+                                        rate=None if options.submit_rate is None else RateLimit(options.submit_rate))
         for release in setup.releases:
             submissions.reserve(release.id, release.cell)
         if restored is not None:
@@ -208,8 +216,13 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             submissions.reserve(task.task_id, task.cell)
             submissions.accepted.put(task)
         submissions.serve(session, keys)
+        rejected = RejectedLog(options.keep_rejected)
+        if journal is not None and options.resume:
+            rejected.restore(*journal.refused())
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s)
+                           step_timeout_s=options.step_timeout_s, rejected=rejected)
+        if journal is not None and rejected.keep:
+            world.save_rejected = lambda count, entries: journal.record_refused(rejected.keep, count, entries)
         if restored is not None:
             # Plans published after the last journaled step may have taken up to one round per robot,
             # and the resume step publishes one more per robot.
@@ -249,6 +262,13 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             world.publish_status(policy, outcome.end_t)
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
+            # Refused submissions: all counted, the last ones listed as rejected tasks.
+            kept = rejected.entries
+            result["tasks"] += kept
+            result["events"] = sorted(result["events"] + [
+                {"t": entry["released_at"], "type": "task_rejected", "task": entry["id"], "reason": entry["reason"]}
+                for entry in kept], key=lambda event: event["t"])
+            result["rejected_submissions"] = rejected.to_json()
             if world.alerts:
                 result["alerts"] = list(world.alerts)
                 result["events"] = sorted(result["events"] + [{"type": "alert", **alert} for alert in world.alerts],

@@ -41,16 +41,21 @@ submission only while the open tasks, the accepted ones not yet taken in and
 the scheduled ones still to come stay below that; beyond, submissions are
 refused ("the mission is full") rather than letting the next gather fail.
 
-Every submission the `SubmissionService` rejects becomes a rejected task of
-the mission (under an id of its own, ``<id>.rejected<n>`` or
-``rejected.<n>``, which no submission can take), so the result lists it.
+Every submission the `SubmissionService` rejects is counted, and the last
+`RejectedLog.keep` of them are kept (coordinator/rejected.py) as rejected
+tasks of the result (under an id of their own, ``<id>.rejected<n>`` or
+``rejected.<n>``, which no submission can take) and in the journal; a flood of
+refused submissions costs bounded memory, journal and result.
+
+A tick is *late* when it goes out more than `LATE_TICK_TOLERANCE` of
+``tick_s`` (at least `LATE_TICK_MIN_S`) behind its schedule, whatever the
+cause (a slow decision, a flood of queries, a starved machine): `late_ticks`
+counts them.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
-import queue
 import threading
 import time
 from collections import deque
@@ -61,6 +66,7 @@ from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MAX_TASKS, MissionStatus, Plan, TaskEvent, TaskReply
 from tsotan_dist.runner import progress_snapshot
 
+from .rejected import RejectedLog
 from .reports import moves_needed
 from tsotan_dist.transport import CoordinatorBus, Presence, SubmissionService
 
@@ -69,6 +75,8 @@ log = logging.getLogger("coordinator")
 PRESENCE_POLL_S = 0.01   # how often the wait for reports looks at who is still alive
 NO_ROBOT_TICKS_PER_S = 20   # the clock of a mission without a live robot (not racing to max_timesteps)
 NO_ROBOT = "no robot alive"
+LATE_TICK_TOLERANCE = 0.1   # of tick_s: a tick later than this behind its schedule is a late tick
+LATE_TICK_MIN_S = 0.005
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
@@ -77,7 +85,8 @@ TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_comple
 
 class ZenohWorld:
     def __init__(self, setup: MissionSetup, bus: CoordinatorBus, presence: Presence,
-                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0) -> None:
+                 submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0,
+                 rejected: RejectedLog | None = None) -> None:
         self.setup = setup
         self.bus = bus
         self.presence = presence
@@ -98,10 +107,10 @@ class ZenohWorld:
         self._lateness_s = 0.0                      # the most a tick went out behind its schedule
         self._down_since: dict[str, int] = {}       # failed robot -> the timestep it was declared failed
         self._silent: set[str] = set()              # token up but no report within a step timeout
-        self._refused: queue.Queue[TaskReply] = queue.Queue()
-        self._refused_ids: set[str] = set()
-        self._refused_numbers = itertools.count()
-        submissions.on_reject = self._refused.put
+        self.rejected = rejected if rejected is not None else RejectedLog()
+        self.save_rejected = None                   # journal hook: save_rejected(count, [(n, entry), ...])
+        self._late_ticks = 0
+        submissions.on_reject = self._on_refused
         self._open_tasks = 0                        # as of the last step, plus those taken in since
         self._admit_lock = threading.Lock()
         submissions.admission = self._admission
@@ -197,7 +206,10 @@ class ZenohWorld:
             # A tick that goes out late does not make the next ones hurry to catch up.
             self._next_tick_at = max(due, now)
             time.sleep(max(0.0, self._next_tick_at - now))
-            self._lateness_s = max(self._lateness_s, time.monotonic() - due)
+            lateness = time.monotonic() - due
+            self._lateness_s = max(self._lateness_s, lateness)
+            if lateness > max(LATE_TICK_MIN_S, LATE_TICK_TOLERANCE * self.tick_s):
+                self._late_ticks += 1
         self.bus.tick(t)
         out = self._conflicted()
         reported = self._wait_reports(t, set(planned) - out)
@@ -245,6 +257,9 @@ class ZenohWorld:
     def tick_lateness_s(self) -> float:
         return self._lateness_s
 
+    def late_ticks(self) -> int:
+        return self._late_ticks
+
     # -- the coordinator's side ---------------------------------------------------------------
     @property
     def plan_round(self) -> int:
@@ -258,7 +273,6 @@ class ZenohWorld:
         self._schedule = deque(r for r in self._schedule if r.id not in policy.tasks)
         self._events_sent = len(policy.events)
         self._plan_round = plan_round
-        self._refused_numbers = itertools.count(len(policy.tasks))   # past every refused-task id in use
         # Robots failed before the crash rejoin like any failed robot: token up and a report since.
         for robot in policy.robots.values():
             self._cells[robot.id] = robot.cell
@@ -299,7 +313,6 @@ class ZenohWorld:
             # The submission service already announced the tasks it accepted and the ones it refused;
             # a task handed back to the pool (its robot failed) is announced when it is assigned again.
             if name is None or (name == "accepted" and event.detail["task"] not in self._scheduled_ids) or \
-                    (name == "rejected" and event.detail["task"] in self._refused_ids) or \
                     (name == "assigned" and event.detail.get("robot") is None):
                 continue
             task = policy.tasks[event.detail["task"]]
@@ -316,7 +329,8 @@ class ZenohWorld:
             notice = f"robot {latest['robot']} {latest['alert']} at t={latest['t']}: {latest['reason']}"[:256]
         if alive == 0:
             notice = f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
-        self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
+        self.bus.publish_status(MissionStatus(t, snapshot["done"], snapshot["pending"],
+                                              snapshot["rejected"] + self.rejected.count,
                                               snapshot["J"], snapshot["omega"], alive, notice))
         return snapshot
 
@@ -330,16 +344,20 @@ class ZenohWorld:
             return f"the mission is full: {load} tasks open or due, at most {MAX_TASKS} at once"
         return None
 
-    def _record_refused(self, policy: TsotanPolicy, t: int) -> None:
-        while True:
-            try:
-                reply = self._refused.get_nowait()
-            except queue.Empty:
-                return
-            number = next(self._refused_numbers)
+    def _on_refused(self, reply: TaskReply) -> None:
+        """A refused submission (on a Zenoh thread): counted; the last ones kept."""
+        t = max(self.submissions.clock(), 0)
+
+        def entry(number: int) -> dict:
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
-            policy.record_rejected(task_id, reply.cell, max(t, 0), reply.reason or "rejected")
-            self._refused_ids.add(task_id)
+            return {"id": task_id, "cell": list(reply.cell) if reply.cell is not None else None,
+                    "released_at": t, "status": "rejected", "reason": reply.reason or "rejected"}
+
+        self.rejected.add(entry)
+
+    def _record_refused(self, policy: TsotanPolicy, t: int) -> None:
+        """Journal the refused submissions kept since the last step (one batch per step, not one each)."""
+        self.rejected.flush(self.save_rejected)
 
     def _wait_reports(self, t: int, robot_ids: set[str]):
         """Every live robot's report for timestep t; a robot whose token went away is not waited for."""

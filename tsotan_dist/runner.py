@@ -50,6 +50,10 @@ class World(Protocol):
         """The largest delay of a tick behind its wall-clock schedule so far (0 without a wall clock)."""
         ...
 
+    def late_ticks(self) -> int:
+        """Ticks that went out later than their wall-clock schedule by more than the world's tolerance."""
+        ...
+
 
 class MissionJournal(Protocol):
     """Where a mission is written down as it runs, so that it can be resumed after a crash."""
@@ -176,7 +180,9 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
         advance(t, world.step(t, planned, policy), {}, replan=False)
     if decider is not None:
         decider.finish()
-    clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
+    # Late ticks, whatever the cause: held for a late decision, or sent late (a slow loop, a flood, ...).
+    held = decider.late_ticks if decider is not None else 0
+    clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": held + world.late_ticks(),
              "max_tick_lateness_s": round(world.tick_lateness_s(), 6),
              # Complete reassignments solved beside the mission (deciding ahead): started, adopted,
              # discarded, and the makespan the adopted ones gained over the plan in force.

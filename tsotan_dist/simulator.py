@@ -55,6 +55,9 @@ class SimulatedWorld:
     def tick_lateness_s(self) -> float:
         return 0.0
 
+    def late_ticks(self) -> int:
+        return 0
+
 
 def simulate(spec: MissionSpec, seed: int | None = None, on_progress: ProgressHook | None = None) -> MissionOutcome:
     setup = build_mission(spec, seed)

@@ -132,12 +132,32 @@ def test_a_robot_two_streams_report_for_is_taken_out_for_good_and_not_waited_for
 
 def test_refused_submissions_become_rejected_tasks_with_ids_no_submission_can_take(world):
     policy = FakePolicy({})
+    saved = []
+    world.save_rejected = lambda count, entries: saved.append((count, entries))
     for request in (TaskSubmit(999, 0, "a"), TaskSubmit(999, 0)):
         assert not world.submissions.submit(request).accepted
     world.submissions.handle(b"\xc1", None)
     world.sync(policy, 3)
-    assert sorted(policy.tasks) == ["a.rejected0", "rejected.1", "rejected.2"]
-    assert policy.tasks["rejected.2"][0] is None and "malformed" in policy.tasks["rejected.2"][1]
+    entries = {entry["id"]: entry for entry in world.rejected.entries}
+    assert sorted(entries) == ["a.rejected0", "rejected.1", "rejected.2"] and policy.tasks == {}
+    assert entries["rejected.2"]["cell"] is None and "malformed" in entries["rejected.2"]["reason"]
+    assert entries["a.rejected0"]["status"] == "rejected" and entries["a.rejected0"]["cell"] == [999, 0]
+    [(count, batch)] = saved                                   # one journal batch per step
+    assert count == 3 and [number for number, _ in batch] == [0, 1, 2]
+
+
+def test_a_flood_of_refused_submissions_is_counted_and_only_the_last_ones_kept(world):
+    from coordinator.rejected import RejectedLog
+    world.rejected = RejectedLog(keep=5)
+    saved = []
+    world.save_rejected = lambda count, entries: saved.append((count, [n for n, _ in entries]))
+    for k in range(1000):
+        world.submissions.handle(b"\xc1", None)
+        if k % 100 == 99:
+            world.sync(FakePolicy({}), k)
+    assert world.rejected.to_json() == {"count": 1000, "kept": 5, "limit": 5}
+    assert [e["id"] for e in world.rejected.entries] == [f"rejected.{n}" for n in range(995, 1000)]
+    assert len(saved) == 10 and saved[-1] == (1000, [995, 996, 997, 998, 999])   # at most `keep` per batch
 
 
 def test_submissions_beyond_a_cost_requests_capacity_are_refused(world):
@@ -152,3 +172,36 @@ def test_after_the_end_new_submissions_are_refused(world):
     assert not world.more_tasks_expected(1)
     reply = world.submissions.submit(TaskSubmit(1, 1, "late"))
     assert not reply.accepted and reply.reason == "the mission is over"
+
+
+class FakeTime:
+    """`time` for the world: `monotonic` moves only by `sleep` and `jump` (no wall clock in the test)."""
+
+    def __init__(self) -> None:
+        self.now = 1000.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += max(0.0, seconds)
+
+    def jump(self, seconds: float) -> None:
+        self.now += seconds
+
+
+def test_every_tick_later_than_its_schedule_beyond_the_tolerance_is_a_late_tick(world, monkeypatch):
+    from coordinator import world as world_module
+    fake = FakeTime()
+    monkeypatch.setattr(world_module, "time", fake)
+    world.tick_s = 0.1
+    world.bus.reports = {r: RobotState(r, 100, (0, 0)) for r in ("r0", "r1", "r2")}
+    policy = FakePolicy({r: FakeRobot((0, 0)) for r in ("r0", "r1", "r2")})
+    for t in range(1, 4):
+        world.step(t, {}, policy)                       # on schedule
+    assert world.late_ticks() == 0
+    fake.jump(0.93)                                     # e.g. a burst of queries held the loop: 0.83 s late
+    world.step(4, {}, policy)
+    fake.jump(0.005)                                    # within the tolerance (10 % of tick_s)
+    world.step(5, {}, policy)
+    assert world.late_ticks() == 1 and abs(world.tick_lateness_s() - 0.83) < 1e-6

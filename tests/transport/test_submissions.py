@@ -198,3 +198,18 @@ def test_tsotan_submit_without_a_hub_fails_with_one_line(endpoint, keys):
     result = subprocess.run([*TSOTAN, "submit", "--mission", keys.mission, "1", "1", "--connect", endpoint,
                              "--connect-timeout-ms", "300"], capture_output=True, text=True, timeout=30)
     assert result.returncode == 2 and result.stderr.count("\n") == 1 and "cannot reach" in result.stderr
+
+
+def test_a_flood_beyond_the_rate_limit_is_refused_cheaply_with_a_clear_reply():
+    from tsotan_dist.transport.submissions import RateLimit
+
+    now = [0.0]
+    rate = RateLimit(10, burst=20, clock=lambda: now[0])
+    refused = []
+    service = SubmissionService(TINY, lambda cell: True, rate=rate, on_reject=refused.append)
+    replies = [service.handle(TaskSubmit(0, 0).encode(), None) for _ in range(25)]
+    assert [r.accepted for r in replies] == [True] * 20 + [False] * 5
+    assert "too many submissions: at most 10 per second" in replies[-1].reason and len(refused) == 5
+    now[0] += 0.5                                                   # 5 more tokens
+    assert sum(service.handle(TaskSubmit(0, 0).encode(), None).accepted for _ in range(8)) == 5
+    assert rate.limited == 8

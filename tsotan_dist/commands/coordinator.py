@@ -23,6 +23,11 @@ def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--zenoh-config", metavar="ZENOH.json5",
                         help="a Zenoh JSON5 config for the hub (TLS, authentication, ...); --listen still applies")
     parser.add_argument("--lease-ms", type=int, default=1000, help="Zenoh lease: a hung robot is seen after about this long")
+    parser.add_argument("--keep-rejected", type=int, default=1000, metavar="N",
+                        help="refused submissions kept in memory, journal and result (all are counted; default 1000)")
+    parser.add_argument("--submit-rate", type=float, default=200.0, metavar="PER_S",
+                        help="submissions answered per second (bursts of 5 s worth); beyond, a submission is "
+                             "refused with a reply saying so (default 200; 0: no limit)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -165,7 +170,9 @@ def run(args: argparse.Namespace) -> int:
         options = CoordinatorOptions(listen=listen, agent_wait_s=args.agent_wait, progress=not args.quiet,
                                      session=SessionOptions(lease_ms=args.lease_ms, config_file=args.zenoh_config,
                                                             credentials=args.credentials),
-                                     journal=journal, resume=args.resume, instance=args.instance)
+                                     journal=journal, resume=args.resume, instance=args.instance,
+                                     keep_rejected=args.keep_rejected,
+                                     submit_rate=args.submit_rate if args.submit_rate else None)
     except (ConfigError, KeyNameError, CredentialsError, ValueError) as error:
         raise UserError(str(error)) from None
     if credentials is None:

@@ -306,6 +306,7 @@ def run(args: argparse.Namespace) -> int:
     coordinator = [sys.executable, "-m", "tsotan_dist", "coordinator", *([args.config] if args.config else []),
                    "--seed", str(setup.seed), "--mission", name, "--out", str(out), "--lease-ms", str(args.lease_ms),
                    "--agent-wait", str(args.agent_wait), "--instance", instance,
+                   "--keep-rejected", str(args.keep_rejected), "--submit-rate", str(args.submit_rate),
                    *(["--insecure"] if args.insecure else [])]
     for endpoint in listen:
         coordinator += ["--listen", endpoint]

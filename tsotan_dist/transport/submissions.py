@@ -21,6 +21,15 @@ callback, so that the mission can keep them in its result. Once
 rejected with that reason. The reachability check and the callback run on a
 thread of their own, not on Zenoh's network thread: they may take the
 mission's locks while the mission waits for a gather without deadlocking it.
+
+A flood is refused cheaply: with a `RateLimit` (a token bucket, by default
+`DEFAULT_RATE` submissions per second with bursts of `DEFAULT_BURST_S` seconds'
+worth), a submission beyond it is rejected before it is even decoded, with a
+reply that says so. The limit is the service's, shared by every submitting
+session: Zenoh 1.10 does not tell a queryable which session asked (a query's
+``source_info`` is empty unless the querier sets it, and then it is the
+querier's word), so one flooding session slows every submitter down, but it
+cannot make the coordinator's memory or work grow.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import itertools
 import logging
 import queue
 import threading
+import time
 from dataclasses import dataclass
 from typing import Callable, Protocol
 
@@ -40,6 +50,39 @@ from ..maps import TERRAIN, GridMap
 from ..protocol import MSGPACK, ProtocolError, TaskEvent, TaskReply, TaskSubmit, wire_format
 
 log = logging.getLogger(__name__)
+DEFAULT_RATE = 200.0     # submissions per second
+DEFAULT_BURST_S = 5.0    # a burst may take this many seconds' worth at once
+
+
+class RateLimit:
+    """A token bucket: `rate` per second, at most `burst` at once (thread-safe)."""
+
+    def __init__(self, rate: float, burst: float | None = None, clock: Callable[[], float] = time.monotonic) -> None:
+        if not (isinstance(rate, (int, float)) and rate > 0):
+            raise ValueError(f"a submission rate must be a positive number per second, got {rate!r}")
+        self.rate = float(rate)
+        self.burst = float(burst) if burst is not None else max(1.0, self.rate * DEFAULT_BURST_S)
+        self._clock = clock
+        self._tokens = self.burst
+        self._at = clock()
+        self._lock = threading.Lock()
+        self.limited = 0
+
+    def allow(self) -> bool:
+        with self._lock:
+            now = self._clock()
+            self._tokens = min(self.burst, self._tokens + (now - self._at) * self.rate)
+            self._at = now
+            if self._tokens >= 1.0:
+                self._tokens -= 1.0
+                return True
+            self.limited += 1
+            return False
+
+    @property
+    def reason(self) -> str:
+        return (f"too many submissions: at most {self.rate:g} per second (bursts of {self.burst:g}) for the "
+                f"mission; slow down and submit again")
 
 
 class Reachability(Protocol):
@@ -67,7 +110,8 @@ class SubmissionService:
                  on_accept: Callable[[AcceptedTask], None] | None = None,
                  on_reject: Callable[[TaskReply], None] | None = None,
                  admission: Callable[[], str | None] | None = None,
-                 clock: Callable[[], int] = lambda: 0, id_prefix: str = "sub") -> None:
+                 clock: Callable[[], int] = lambda: 0, id_prefix: str = "sub",
+                 rate: RateLimit | None = None) -> None:
         self.grid = grid
         self.reachable = reachable
         self.on_accept = on_accept
@@ -76,6 +120,7 @@ class SubmissionService:
         self._refusal: str | None = None
         self.clock = clock
         self.id_prefix = id_prefix
+        self.rate = rate
         self.accepted: queue.Queue[AcceptedTask] = queue.Queue()
         self._cells: dict[str, Coord] = {}
         self._numbers = itertools.count()
@@ -147,7 +192,12 @@ class SubmissionService:
                 return candidate
 
     def handle(self, payload: bytes, encoding: object) -> TaskReply:
-        """Decode and decide one submission; a malformed one is rejected with the decoding reason."""
+        """Decode and decide one submission; a malformed one is rejected with the decoding reason, one
+        beyond the rate limit before it is decoded."""
+        if self.rate is not None and not self.rate.allow():
+            reply = TaskReply.reject(self.rate.reason)
+            self._rejected(reply)
+            return reply
         try:
             request = TaskSubmit.decode(payload, encoding)
         except ProtocolError as error:
