@@ -22,6 +22,15 @@ time, and the coordinator's resident memory (VmRSS) before the load, right
 after it and at the end, with its peak (VmHWM).
 
     python scripts/bench_robustness.py --part load [--submissions 1000] [--within 10] [--submitters 4]
+
+``--part flood``: one submitter sends N submissions the mission refuses (a cell
+outside the map), as fast as a window of queries in flight allows, into a
+running mission; then one valid task. It prints how the N were answered (the
+reasons seen), the coordinator's VmRSS before and after the flood and its peak
+(VmHWM), the result file's size, ``rejected_submissions``, ``late_ticks``, and
+whether every accepted task was done.
+
+    python scripts/bench_robustness.py --part flood [--submissions 1000000] [--window 256]
 """
 
 from __future__ import annotations
@@ -297,9 +306,104 @@ def run_load(args: argparse.Namespace, workdir: Path) -> None:
           f"peak {max(peak['VmHWM'], after['VmHWM']) / 1024:.1f} MiB")
 
 
+# -- flood -------------------------------------------------------------------------------------------
+def run_flood(args: argparse.Namespace, workdir: Path) -> None:
+    from tsotan_dist.protocol import MSGPACK, TaskReply, TaskSubmit
+
+    args.tick_s = 0.1 if args.tick_s is None else args.tick_s
+    config = workdir / "flood.toml"
+    # The one queued task comes late (its timestep is printed): the mission runs through the flood.
+    config.write_text(LOAD_MISSION.format(size=args.size, robots=args.robots, tick_s=args.tick_s,
+                                          probability=1e-4, method=args.method))
+    setup = build_mission(load_config(config))
+    print(f"flood: the queued task is released at t={max(r.release for r in setup.releases)} "
+          f"({max(r.release for r in setup.releases) * args.tick_s:.0f} s)", flush=True)
+    mission = f"bench-flood-{os.getpid()}"
+    endpoint = f"unixsock-stream/{workdir}/f.sock"
+    out = workdir / "flood.json"
+    code = Path(args.code).resolve() if args.code else REPO
+    open_hub = args.insecure or args.code is not None
+    flags = ["--insecure"] if args.insecure and args.code is None else []
+    process = subprocess.Popen([*TSOTAN, "launch", str(config), "--listen", endpoint, "--mission", mission,
+                                "--out", str(out), *flags], cwd=workdir, env=dict(os.environ, PYTHONPATH=str(code)),
+                               stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    keys = MissionKeys(mission)
+    try:
+        wait_for(process.stdout, "robots are up")
+        pid = coordinator_pid(mission)
+        session = open_observer(endpoint, client_options(out, "submitter", open_hub))
+        before = rss_kb(pid)
+        window = threading.BoundedSemaphore(args.window)
+        counts = {"answered": 0, "unanswered": 0}
+        reasons: dict[str, int] = {}
+        lock = threading.Lock()
+        payload = TaskSubmit(60000, 60000).encode()   # outside the map
+        began = time.monotonic()
+        for k in range(args.submissions):
+            window.acquire()
+            got = []
+
+            def done(got=got, k=k) -> None:
+                with lock:
+                    counts["answered" if got else "unanswered"] += 1
+                    if got and (k % 1000 == 0 or k == args.submissions - 1):
+                        try:
+                            reason = TaskReply.decode(got[0].ok.payload.to_bytes()).reason or "accepted"
+                        except Exception:   # noqa: BLE001 - a benchmark counts what it cannot read
+                            reason = "unreadable"
+                        key = reason.split(":")[0]
+                        reasons[key] = reasons.get(key, 0) + 1
+                window.release()
+
+            session.get(keys.tasks_submit, zenoh.handlers.Callback(lambda r, got=got: got.append(r), done,
+                                                                   indirect=False),
+                        payload=payload, encoding=zenoh.Encoding(MSGPACK), timeout=10.0)
+            if k % 100000 == 99999:
+                print(f"  ... {k + 1} sent, {time.monotonic() - began:.0f} s", flush=True)
+        for _ in range(args.window):
+            window.acquire()
+        flood_s = time.monotonic() - began
+        after = rss_kb(pid)
+        time.sleep(args.burst_pause)   # the rate limit's bucket fills again
+        free = setup.grid.free_cells()[-1]
+        accepted = None
+        for _ in range(20):
+            replies = [TaskReply.decode(r.ok.payload.to_bytes()) for r in session.get(
+                keys.tasks_submit, payload=TaskSubmit(int(free[0]), int(free[1]), "after-flood").encode(),
+                encoding=zenoh.Encoding(MSGPACK), timeout=10.0) if r.ok is not None]
+            if replies and replies[0].accepted:
+                accepted = replies[0]
+                break
+            time.sleep(1.0)
+        close_session(session)
+        process.communicate(timeout=args.timeout)
+        final = rss_kb(pid) if Path(f"/proc/{pid}").exists() else after
+    finally:
+        if process.poll() is None:
+            process.send_signal(signal.SIGINT)
+            process.communicate(timeout=30)
+    result = json.loads(out.read_text())
+    tasks = {task["id"]: task for task in result["tasks"]}
+    done_ok = all(t["status"] == "completed" for t in tasks.values()
+                  if not (".rejected" in t["id"] or t["id"].startswith("rejected.")))
+    print(f"flood: {args.submissions} refused submissions from one submitter in {flood_s:.1f} s "
+          f"({args.submissions / flood_s:.0f}/s, window {args.window}); code {code}")
+    print(f"  replies: {counts['answered']} answered, {counts['unanswered']} unanswered; sampled reasons {reasons}")
+    print(f"  coordinator VmRSS: before {before['VmRSS'] / 1024:.1f} MiB, after the flood {after['VmRSS'] / 1024:.1f} "
+          f"MiB (growth {(after['VmRSS'] - before['VmRSS']) / 1024:.1f} MiB), peak VmHWM "
+          f"{max(after['VmHWM'], final.get('VmHWM', 0)) / 1024:.1f} MiB")
+    print(f"  result: {out.stat().st_size / 1e6:.2f} MB; rejected_submissions {result.get('rejected_submissions')}; "
+          f"{len(tasks)} tasks listed; clock {result['clock']}")
+    print(f"  the task after the flood: {'accepted' if accepted else 'NOT accepted'}, "
+          f"{tasks.get('after-flood', {}).get('status')}; every accepted task done: {done_ok}; "
+          f"completed={result['completed']}")
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--part", choices=["detect", "load"], required=True)
+    parser.add_argument("--part", choices=["detect", "load", "flood"], required=True)
+    parser.add_argument("--window", type=int, default=256, help="flood: queries in flight at once")
+    parser.add_argument("--burst-pause", type=float, default=6.0, help="flood: seconds before the valid task")
     parser.add_argument("--trials", type=int, default=5)
     parser.add_argument("--lease-ms", type=int, default=1000)
     parser.add_argument("--submissions", type=int, default=1000)
@@ -316,7 +420,7 @@ def main() -> int:
     args = parser.parse_args()
     workdir = Path(tempfile.mkdtemp(prefix="br", dir="/tmp"))
     try:
-        (run_detect if args.part == "detect" else run_load)(args, workdir)
+        {"detect": run_detect, "load": run_load, "flood": run_flood}[args.part](args, workdir)
     finally:
         shutil.rmtree(workdir, ignore_errors=True)
     return 0
