@@ -163,6 +163,26 @@ def test_journal_tables_hold_the_mission(tmp_path):
     db.close()
 
 
+def test_the_journal_keeps_the_last_refused_submissions_in_a_ring_and_their_count(tmp_path):
+    from coordinator.rejected import RejectedLog
+    setup = build_mission(spec_from_dict(SMALL))
+    journal = Journal.create(tmp_path / "j.sqlite", setup)
+    log = RejectedLog(keep=4)
+    for batch in range(5):
+        for _ in range(3):
+            log.add(lambda n: {"id": f"rejected.{n}", "reason": "flood"})
+        log.flush(lambda count, entries: journal.record_refused(log.keep, count, entries))
+    count, entries = journal.refused()
+    journal.close()
+    assert count == 15 and [n for n, _ in entries] == [11, 12, 13, 14]    # 4 rows, whatever the flood
+    assert entries[-1][1] == {"id": "rejected.14", "reason": "flood"}
+    restored = RejectedLog(keep=4)
+    restored.restore(count, entries)
+    assert restored.to_json() == {"count": 15, "kept": 4, "limit": 4}
+    restored.add(lambda n: {"id": f"rejected.{n}"})
+    assert restored.entries[-1] == {"id": "rejected.15"}                   # numbering goes on after a resume
+
+
 def test_a_journal_resumes_only_its_own_mission(tmp_path):
     setup = build_mission(spec_from_dict(SMALL))
     Journal.create(tmp_path / "j.sqlite", setup).close()

@@ -69,9 +69,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--speed", type=int, default=1, help="moves per timestep (default 1)")
     parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8))
     parser.add_argument("--terrain", default="", help="extra terrain letters the robot may enter, e.g. SW")
-    parser.add_argument("--credentials", metavar="SECRETS.json",
-                        help="the mission's credentials file (tsotan launch writes it beside the result): "
-                             "log in to the hub as robot-<id>")
+    parser.add_argument("--credentials", metavar="ROBOT.json",
+                        help="this robot's credential file (robot-<id>.json, written by tsotan credentials or "
+                             "tsotan launch; it holds this robot's secret alone): log in to the hub as robot-<id>")
     parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
                         "default: the first run that sends this robot a plan or a tick")
     parser.add_argument("--no-prefetch", action="store_true",
