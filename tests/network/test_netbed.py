@@ -1,0 +1,153 @@
+"""Missions across a network that misbehaves: the hub and each robot in a network namespace of its own
+(scripts/netbed.py), started with the documented commands and credentials. Skipped, with the reason, where
+namespaces cannot be made; everything the bed creates is removed, also when a test fails."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from launching import REPO, python_env, wait_for_line
+from tsotan_dist.result_validation import executed_path_violations
+
+sys.path.insert(0, str(REPO / "scripts"))
+from netbed import NetBed  # noqa: E402
+
+WHY = NetBed.available()
+pytestmark = [pytest.mark.zenoh, pytest.mark.slow,
+              pytest.mark.skipif(WHY is not None, reason=f"no network test bed here: {WHY}")]
+
+MISSION = """seed = 3
+[map]
+generator = "random"
+width = 14
+height = 14
+obstacle_density = 0.15
+seed = 2
+[robots]
+count = 2
+[tasks]
+initial = 4
+queued = 4
+probability = {probability}
+[mission]
+name = "unused"
+tick_s = 0.1
+[tsotan]
+method = "tsotan"
+execution_horizon = 5
+planning_window = 10
+"""
+
+
+@pytest.fixture
+def bed():
+    with NetBed(["hub", "r0", "r1"], net=77 + uuid.uuid4().int % 100) as made:
+        yield made
+
+
+@pytest.fixture
+def processes(bed, tmp_path):
+    """Start commands inside the bed's namespaces; every one is ended before the bed goes."""
+    started: list[subprocess.Popen] = []
+
+    def start(node: str, argv: list[str], log: str) -> subprocess.Popen:
+        with open(tmp_path / f"{log}.stderr", "w") as stderr:
+            process = subprocess.Popen(bed.command(node, argv), cwd=REPO, env=python_env(),
+                                       stdout=subprocess.PIPE, stderr=stderr, text=True)
+        started.append(process)
+        return process
+
+    try:
+        yield start
+    finally:
+        for process in started:
+            if process.poll() is None:
+                process.terminate()
+        for process in started:
+            try:
+                process.communicate(timeout=15)
+            except subprocess.TimeoutExpired:
+                process.kill()
+                process.communicate()
+
+
+def tsotan(*args: str) -> list[str]:
+    return [sys.executable, "-m", "tsotan_dist", *args]
+
+
+def deploy(bed, processes, tmp_path: Path, *, relay_ms: tuple[float, float] | None, probability: float):
+    """The documented deployment: credentials, the coordinator on them, every robot's printed line."""
+    config = tmp_path / "mission.toml"
+    config.write_text(MISSION.format(probability=probability))
+    mission = f"net-{uuid.uuid4().hex[:8]}"
+    hub = bed.address("hub")
+    public = f"tcp/{hub}:7448" if relay_ms is not None else f"tcp/{hub}:7447"
+    creds = tmp_path / "creds"
+    made = subprocess.run(tsotan("credentials", str(config), "--hub", public, "--out", str(creds), "--mission",
+                                 mission), cwd=REPO, env=python_env(), capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    if relay_ms is not None:
+        processes("hub", [sys.executable, str(REPO / "scripts" / "netbed.py"), "relay", "--listen", f"{hub}:7448",
+                          "--to", f"{hub}:7447", "--delay-ms", str(relay_ms[0]), "--jitter-ms", str(relay_ms[1])],
+                  "relay")
+    out = tmp_path / "result.json"
+    coordinator = processes("hub", tsotan("coordinator", str(config), "--mission", mission, "--credentials",
+                                          str(creds), "--listen", f"tcp/{hub}:7447", "--out", str(out),
+                                          "--no-journal", "--agent-wait", "60"), "coordinator")
+    wait_for_line(coordinator.stdout, "waiting for")
+    shown = subprocess.run(tsotan("coordinator", str(config), "--mission", mission, "--credentials", str(creds),
+                                  "--show-agents"), cwd=REPO, env=python_env(), capture_output=True, text=True,
+                           timeout=60)
+    assert shown.returncode == 0, shown.stderr
+    for robot, line in zip(("r0", "r1"), shown.stdout.strip().splitlines()):
+        words = shlex.split(line)
+        assert f"--id {robot}" in line and f"--connect {public}" in line
+        processes(robot, tsotan(*words[1:]), f"agent-{robot}")
+    wait_for_line(coordinator.stdout, "robots are up")
+    return coordinator, out
+
+
+def finished(coordinator, out: Path) -> dict:
+    coordinator.communicate(timeout=180)
+    assert coordinator.returncode == 0
+    result = json.loads(out.read_text())
+    assert result["completed"], result["stopped_reason"]
+    assert all(task["status"] == "completed" for task in result["tasks"])
+    assert executed_path_violations(result) == []
+    return result
+
+
+def test_the_bed_connects_partitions_and_heals(bed, processes):
+    from netbed import _ECHO
+    processes("hub", [sys.executable, "-c", _ECHO.format(bed.address("hub"), 9000)], "echo")
+    deadline = time.monotonic() + 10
+    while not bed.reaches("r0", "hub", 9000):
+        assert time.monotonic() < deadline, "the listener never came up"
+    bed.partition("r0")
+    assert not bed.reaches("r0", "hub", 9000, timeout_s=0.5)
+    bed.heal("r0")
+    assert bed.reaches("r0", "hub", 9000, timeout_s=2.0)
+
+
+def test_a_mission_over_50_ms_plus_minus_10_ms_robot_links(bed, processes, tmp_path):
+    coordinator, out = deploy(bed, processes, tmp_path, relay_ms=(50, 10), probability=0.2)
+    result = finished(coordinator, out)
+    assert all(robot["failed_at"] is None for robot in result["robots"])
+
+
+def test_a_robot_partitioned_for_5_s_is_seen_failed_and_rejoins(bed, processes, tmp_path):
+    coordinator, out = deploy(bed, processes, tmp_path, relay_ms=None, probability=0.01)
+    bed.partition("r1")
+    time.sleep(5.0)           # the scenario: a 5 s partition (the checks below wait for events, not time)
+    bed.heal("r1")
+    result = finished(coordinator, out)
+    kinds = [(event["type"], event.get("robot")) for event in result["events"]]
+    assert ("robot_failed", "r1") in kinds and ("robot_rejoined", "r1") in kinds
