@@ -6,7 +6,8 @@ with one veth interface (address ``10.<net>.0.<i>/24``) whose peer sits in a
 machine's own network. The kernel here has no netem, so delay and jitter come
 from a user-space TCP relay (`Relay`, run inside the hub's namespace): robots
 connect to the relay, which forwards every chunk after ``delay ± jitter`` (in
-order), and can stall one direction. A partition is a node's bridge port set
+order), and can stall one direction (SIGUSR1: hub -> robots, SIGUSR2: robots -> hub; the
+same signal again resumes it). A partition is a node's bridge port set
 down, then up again.
 
 Everything created is removed by `NetBed.close` (also on failure: use it as a
@@ -24,6 +25,7 @@ import asyncio
 import os
 import random
 import shutil
+import signal
 import subprocess
 import sys
 import uuid
@@ -174,6 +176,11 @@ class Relay:
                              self._pipe(server_reader, client_writer, "down"))
 
     async def run(self) -> None:
+        loop = asyncio.get_running_loop()
+        # SIGUSR1 stalls (then resumes) the hub -> client direction, SIGUSR2 the client -> hub one.
+        for signum, way in ((signal.SIGUSR1, "down"), (signal.SIGUSR2, "up")):
+            loop.add_signal_handler(signum, lambda way=way: self.stall[way].clear() if self.stall[way].is_set()
+                                    else self.stall[way].set())
         server = await asyncio.start_server(self._serve, *self.listen)
         async with server:
             await server.serve_forever()

@@ -94,8 +94,9 @@ def deploy(bed, processes, tmp_path: Path, *, relay_ms: tuple[float, float] | No
     made = subprocess.run(tsotan("credentials", str(config), "--hub", public, "--out", str(creds), "--mission",
                                  mission), cwd=REPO, env=python_env(), capture_output=True, text=True, timeout=60)
     assert made.returncode == 0, made.stderr
+    relay = None
     if relay_ms is not None:
-        processes("hub", [sys.executable, str(REPO / "scripts" / "netbed.py"), "relay", "--listen", f"{hub}:7448",
+        relay = processes("hub", [sys.executable, str(REPO / "scripts" / "netbed.py"), "relay", "--listen", f"{hub}:7448",
                           "--to", f"{hub}:7447", "--delay-ms", str(relay_ms[0]), "--jitter-ms", str(relay_ms[1])],
                   "relay")
     out = tmp_path / "result.json"
@@ -112,7 +113,7 @@ def deploy(bed, processes, tmp_path: Path, *, relay_ms: tuple[float, float] | No
         assert f"--id {robot}" in line and f"--connect {public}" in line
         processes(robot, tsotan(*words[1:]), f"agent-{robot}")
     wait_for_line(coordinator.stdout, "robots are up")
-    return coordinator, out
+    return coordinator, out, relay
 
 
 def finished(coordinator, out: Path) -> dict:
@@ -138,16 +139,34 @@ def test_the_bed_connects_partitions_and_heals(bed, processes):
 
 
 def test_a_mission_over_50_ms_plus_minus_10_ms_robot_links(bed, processes, tmp_path):
-    coordinator, out = deploy(bed, processes, tmp_path, relay_ms=(50, 10), probability=0.2)
+    coordinator, out, _ = deploy(bed, processes, tmp_path, relay_ms=(50, 10), probability=0.2)
     result = finished(coordinator, out)
     assert all(robot["failed_at"] is None for robot in result["robots"])
 
 
 def test_a_robot_partitioned_for_5_s_is_seen_failed_and_rejoins(bed, processes, tmp_path):
-    coordinator, out = deploy(bed, processes, tmp_path, relay_ms=None, probability=0.01)
+    coordinator, out, _ = deploy(bed, processes, tmp_path, relay_ms=None, probability=0.01)
     bed.partition("r1")
     time.sleep(5.0)           # the scenario: a 5 s partition (the checks below wait for events, not time)
     bed.heal("r1")
     result = finished(coordinator, out)
     kinds = [(event["type"], event.get("robot")) for event in result["events"]]
     assert ("robot_failed", "r1") in kinds and ("robot_rejoined", "r1") in kinds
+
+
+def test_the_coordinators_link_partitioned_for_3_s(bed, processes, tmp_path):
+    coordinator, out, _ = deploy(bed, processes, tmp_path, relay_ms=None, probability=0.01)
+    bed.partition("hub")
+    time.sleep(3.0)           # the scenario: the hub cut off for 3 s
+    bed.heal("hub")
+    result = finished(coordinator, out)
+    assert all(robot["failed_at"] is None for robot in result["robots"]), "a robot did not come back"
+
+
+def test_a_one_way_stall_of_the_hubs_messages_for_3_s(bed, processes, tmp_path):
+    import signal
+    coordinator, out, relay = deploy(bed, processes, tmp_path, relay_ms=(0, 0), probability=0.01)
+    relay.send_signal(signal.SIGUSR1)     # hub -> robots held in the relay
+    time.sleep(3.0)
+    relay.send_signal(signal.SIGUSR1)     # and let through again
+    finished(coordinator, out)
