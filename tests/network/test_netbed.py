@@ -170,3 +170,15 @@ def test_a_one_way_stall_of_the_hubs_messages_for_3_s(bed, processes, tmp_path):
     time.sleep(3.0)
     relay.send_signal(signal.SIGUSR1)     # and let through again
     finished(coordinator, out)
+
+
+def test_a_robot_link_flapping_down_and_up_every_second_for_20_s(bed, processes, tmp_path):
+    coordinator, out, _ = deploy(bed, processes, tmp_path, relay_ms=None, probability=0.01)
+    for _ in range(10):
+        bed.partition("r1")
+        time.sleep(1.0)
+        bed.heal("r1")
+        time.sleep(1.0)
+    result = finished(coordinator, out)
+    # However often r1 was lost and back, what the result holds is a mission a robot can have done.
+    assert any(event["type"] == "robot_failed" and event.get("robot") == "r1" for event in result["events"])
