@@ -322,8 +322,9 @@ def run_flood(args: argparse.Namespace, workdir: Path) -> None:
     endpoint = f"unixsock-stream/{workdir}/f.sock"
     out = workdir / "flood.json"
     code = Path(args.code).resolve() if args.code else REPO
-    open_hub = args.insecure or args.code is not None
-    flags = ["--insecure"] if args.insecure and args.code is None else []
+    # A baseline checkout (--code) is launched as it is, with --insecure passed on if asked for.
+    open_hub = args.insecure
+    flags = ["--insecure"] if args.insecure else []
     process = subprocess.Popen([*TSOTAN, "launch", str(config), "--listen", endpoint, "--mission", mission,
                                 "--out", str(out), *flags], cwd=workdir, env=dict(os.environ, PYTHONPATH=str(code)),
                                stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
