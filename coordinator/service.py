@@ -46,13 +46,16 @@ from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorB
                                    SessionOptions, SnapshotService, SubmissionService, ZenohCostSource, close_session,
                                    hub_config, open_guarded)
 from tsotan_dist.transport.sessions import local_endpoint, zenoh_reason
+from tsotan_dist.transport.submissions import DEFAULT_RATE, RateLimit
 
 from .journal import Journal, JournalError, Restored
+from .rejected import DEFAULT_KEEP, RejectedLog
 from .reports import ReportCheck
 from .world import ZenohWorld, cancel_outcome
 
 log = logging.getLogger("coordinator")
 PROGRESS_S = 1.0   # seconds between "robots up" lines while the fleet comes up
+STOP_POLL_S = 0.1  # how often a wait for robots looks whether it was told to stop
 
 HUB_READY = "waiting for"   # in the line announcing that the hub listens (a launcher starts its agents then)
 
@@ -109,12 +112,17 @@ class CoordinatorOptions:
     resume: bool = False                # continue the interrupted mission journaled at `journal`
     hello_timeout_s: float = 2.0        # asking the agents where they stand, on resume
     instance: str | None = None         # this mission run's id (default: a new random one; a resume keeps its own)
+    keep_rejected: int = DEFAULT_KEEP   # refused submissions kept (all are counted): memory, journal, result
+    submit_rate: float | None = DEFAULT_RATE   # submissions answered per second before "too many" (None: no limit)
 
     def __post_init__(self) -> None:
         if self.resume and self.journal is None:
             raise ValueError("resuming a mission needs its journal")
         if self.instance is not None:
             MissionKeys(self.instance)   # a key chunk, as on the wire
+        RejectedLog(self.keep_rejected)  # validates it
+        if self.submit_rate is not None:
+            RateLimit(self.submit_rate)
 
 
 def new_instance() -> str:
@@ -147,19 +155,19 @@ def mission_info(setup: MissionSetup) -> MissionInfo:
 
 
 def _wait_for_robots(presence: Presence, robot_ids: list[str], timeout_s: float,
-                     announce: Callable[[str], None], stopped: Callable[[], bool] = lambda: False) -> bool:
+                     announce: Callable[[str], None] | None, stopped: Callable[[], bool] = lambda: False) -> bool:
     """Wait for every robot, with a progress line each second while a large fleet comes up (until
-    ``stopped()``: then False at once)."""
+    ``stopped()``, which a stop (Ctrl-C, SIGTERM) makes true: then False within `STOP_POLL_S`)."""
     deadline = time.monotonic() + timeout_s
     wanted = set(robot_ids)
-    shown = -1
-    while not presence.wait_for(robot_ids, min(PROGRESS_S / 4, max(0.0, deadline - time.monotonic()))):
+    shown, last_line = -1, float("-inf")
+    while not presence.wait_for(robot_ids, min(STOP_POLL_S, max(0.0, deadline - time.monotonic()))):
         if time.monotonic() >= deadline or stopped():
             return False
         up = len(wanted & presence.alive)
-        if up != shown:
+        if announce is not None and up != shown and time.monotonic() - last_line >= PROGRESS_S:
             announce(f"robots up: {up}/{len(wanted)}")
-            shown = up
+            shown, last_line = up, time.monotonic()
     return True
 
 
@@ -242,7 +250,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             for robot in policy.robots.values():
                 reports.anchor(robot.id, restored.last_t, robot.cell)
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
-                                        on_accept=journal.record_submission if journal is not None else None)
+                                        on_accept=journal.record_submission if journal is not None else None,
+                                        rate=None if options.submit_rate is None else RateLimit(options.submit_rate))
         for release in setup.releases:
             submissions.reserve(release.id, release.cell)
         if restored is not None:
@@ -254,8 +263,14 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         submissions.serve(session, keys)
         cancels = CancelService().serve(session, keys)
         snapshots = SnapshotService().serve(session, keys)
+        rejected = RejectedLog(options.keep_rejected)
+        if journal is not None and options.resume:
+            rejected.restore(*journal.refused())
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s, cancels=cancels, snapshots=snapshots)
+                           step_timeout_s=options.step_timeout_s, cancels=cancels, snapshots=snapshots,
+                           rejected=rejected)
+        if journal is not None and rejected.keep:
+            world.save_rejected = lambda count, entries: journal.record_refused(rejected.keep, count, entries)
         if restored is not None:
             # Plans published after the last journaled step may have taken up to one round per robot,
             # and the resume step publishes one more per robot.
@@ -280,7 +295,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                 announce(f"all {len(robot_ids)} robots are up; mission {setup.name} starts")
             else:
                 resume = _resume_point(policy, restored, presence, bus, options,
-                                       first_round=restored.plan_round + len(setup.robots) + 1)
+                                       first_round=restored.plan_round + len(setup.robots) + 1,
+                                       interrupted=world.interrupted)
                 clock["t"] = resume.t
                 journal.record_resume(resume.t)
                 announce(f"mission {setup.name} resumes at t={resume.t} (journaled up to t={restored.last_t}; "
@@ -300,6 +316,17 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             snapshots.finish(lambda: world.snapshot(policy, outcome.end_t))
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
+            # Refused submissions: all counted, the last ones listed as rejected tasks.
+            kept = rejected.entries
+            result["tasks"] += kept
+            result["events"] = sorted(result["events"] + [
+                {"t": entry["released_at"], "type": "task_rejected", "task": entry["id"], "reason": entry["reason"]}
+                for entry in kept], key=lambda event: event["t"])
+            result["rejected_submissions"] = rejected.to_json()
+            if world.alerts:
+                result["alerts"] = list(world.alerts)
+                result["events"] = sorted(result["events"] + [{"type": "alert", **alert} for alert in world.alerts],
+                                          key=lambda event: event["t"])
             if journal is not None:
                 if outcome.stopped is None:
                     journal.record_finished(f"completed at t={outcome.end_t}")
@@ -344,7 +371,8 @@ def _hub(options: CoordinatorOptions):
 
 
 def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, bus: CoordinatorBus,
-                  options: CoordinatorOptions, first_round: int) -> ResumePoint:
+                  options: CoordinatorOptions, first_round: int,
+                  interrupted: Callable[[], str | None] = lambda: None) -> ResumePoint:
     """Wait for the robots that were alive, ask every agent where it stands now, and bring every
     agent's clock to the resume timestep.
 
@@ -354,7 +382,7 @@ def _resume_point(policy: TsotanPolicy, restored: Restored, presence: Presence, 
     sees a gap in the ticks (an agent drops its plan after a gap, as after a hang).
     """
     expected = [robot.id for robot in policy.live_robots()]
-    if not presence.wait_for(expected, options.agent_wait_s):
+    if not _wait_for_robots(presence, expected, options.agent_wait_s, None, interrupted):
         log.warning("robots %s did not come back within %g s: they count as failed",
                     ", ".join(sorted(set(expected) - presence.alive)), options.agent_wait_s)
     hellos = bus.fetch_hellos(options.hello_timeout_s)

@@ -17,7 +17,18 @@ Robot failure, as the world sees it:
   token is up, so a hung robot stalls the mission for at most one lease;
 * a failed robot rejoins once its token is up again *and* it reported a
   timestep after its failure: then it is connected and listening again, and
-  the cell it reports is where it really stands.
+  the cell it reports is where it really stands -- if that cell is within one
+  timestep's moves (its speed) of the cell it failed at: a failed robot gets
+  no plan and no tick moves it (its executed path stands there until the
+  rejoin), so a rejoin elsewhere is a report that cannot be true and the robot
+  stays out, with the reason logged and in the result's ``alerts``;
+* a robot two streams report for (two reports of one timestep with different
+  cells, coordinator/reports.py: its credential is in other hands too) is
+  taken out for the rest of the mission: it fails at its last believed cell
+  (an obstacle for the others, its tasks back in the pool), its agent is told
+  to hold that cell, the wait for reports no longer waits for it, and an alert
+  goes to the status notice, the log and the result (``alerts``, and an
+  ``alert`` event).
 
 When every robot has failed, the world says so at once (the mission status
 names no robot alive), refuses every new submission with the reason
@@ -38,13 +49,22 @@ decided it (`cancel_outcome`), at the next `sync`.
 Every submission the `SubmissionService` rejects becomes a rejected task of
 the mission (under an id of its own, ``<id>.rejected<n>`` or
 ``rejected.<n>``, which no submission can take), so the result lists it.
+
+Every submission the `SubmissionService` rejects is counted, and the last
+`RejectedLog.keep` of them are kept (coordinator/rejected.py) as rejected
+tasks of the result (under an id of their own, ``<id>.rejected<n>`` or
+``rejected.<n>``, which no submission can take) and in the journal; a flood of
+refused submissions costs bounded memory, journal and result.
+
+A tick is *late* when it goes out more than `LATE_TICK_TOLERANCE` of
+``tick_s`` (at least `LATE_TICK_MIN_S`) behind its schedule, whatever the
+cause (a slow decision, a flood of queries, a starved machine): `late_ticks`
+counts them.
 """
 
 from __future__ import annotations
 
-import itertools
 import logging
-import queue
 import threading
 import time
 from collections import deque
@@ -56,6 +76,8 @@ from tsotan_dist.protocol import MAX_TASKS, MissionEvent, MissionStatus, Plan, T
 from tsotan_dist.runner import progress_snapshot
 from tsotan_dist.transport import CancelService, CoordinatorBus, Presence, SnapshotService, SubmissionService
 
+from .rejected import RejectedLog
+from .reports import moves_needed
 from .snapshot import mission_snapshot
 
 log = logging.getLogger("coordinator")
@@ -63,6 +85,8 @@ log = logging.getLogger("coordinator")
 PRESENCE_POLL_S = 0.01   # how often the wait for reports looks at who is still alive
 NO_ROBOT_TICKS_PER_S = 20   # the clock of a mission without a live robot (not racing to max_timesteps)
 NO_ROBOT = "no robot alive"
+LATE_TICK_TOLERANCE = 0.1   # of tick_s: a tick later than this behind its schedule is a late tick
+LATE_TICK_MIN_S = 0.005
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
@@ -106,7 +130,8 @@ def cancel_outcome(policy: TsotanPolicy, task_id: str, over: bool = False) -> Ta
 class ZenohWorld:
     def __init__(self, setup: MissionSetup, bus: CoordinatorBus, presence: Presence,
                  submissions: SubmissionService, *, tick_s: float = 0.0, step_timeout_s: float = 5.0,
-                 cancels: CancelService | None = None, snapshots: SnapshotService | None = None) -> None:
+                 cancels: CancelService | None = None, snapshots: SnapshotService | None = None,
+                 rejected: RejectedLog | None = None) -> None:
         self.setup = setup
         self.cancels = cancels
         self.snapshots = snapshots
@@ -132,15 +157,22 @@ class ZenohWorld:
         self._late_said = -LATE_TICK_EVENTS_S       # when a late tick was last announced
         self._down_since: dict[str, int] = {}       # failed robot -> the timestep it was declared failed
         self._silent: set[str] = set()              # token up but no report within a step timeout
-        self._refused: queue.Queue[TaskReply] = queue.Queue()
-        self._refused_ids: set[str] = set()
-        self._refused_numbers = itertools.count()
-        submissions.on_reject = self._refused.put
+        self.rejected = rejected if rejected is not None else RejectedLog()
+        self.save_rejected = None                   # journal hook: save_rejected(count, [(n, entry), ...])
+        self._late_ticks = 0
+        submissions.on_reject = self._on_refused
         self._open_tasks = 0                        # as of the last step, plus those taken in since
         self._admit_lock = threading.Lock()
         submissions.admission = self._admission
         self.grace_s = setup.mission.no_robot_grace_s
         self._nobody_since: float | None = None    # wall time at which the last robot was counted failed
+        self._specs = {robot.id: robot for robot in setup.robots}
+        self._cells: dict[str, Coord] = {robot.id: robot.start for robot in setup.robots}   # as last stepped
+        self._failed_at_cell: dict[str, Coord] = {}  # failed robot -> the cell its executed path stands at
+        self._out: dict[str, str] = {}              # robots out for good (two streams report for them) -> why
+        self._held: set[str] = set()                # robots out whose agent was told to hold its cell
+        self._refused_rejoins: dict[str, str] = {}  # failed robots whose rejoin is not believed -> why
+        self.alerts: list[dict] = []                # what the operator must know: {t, robot, alert, reason}
 
     # -- World ------------------------------------------------------------------------------
     def releases(self, t: int) -> list[TaskRelease]:
@@ -155,13 +187,28 @@ class ZenohWorld:
                 self._open_tasks += 1
         return due
 
+    def _conflicted(self) -> set[str]:
+        check = getattr(self.bus, "check", None)
+        conflicts = getattr(check, "conflicts", None)
+        return set(conflicts) if conflicts else set()
+
+    def _alert(self, t: int, robot_id: str, alert: str, reason: str) -> None:
+        self.alerts.append({"t": t, "robot": robot_id, "alert": alert, "reason": reason})
+        log.error("t=%d: robot %s %s: %s", t, robot_id, alert, reason)
+
     def failures(self, t: int) -> list[str]:
         alive = self.presence.alive
-        lost = sorted((self._known_alive - alive) | (self._known_alive & self._silent))
+        conflicts = getattr(getattr(self.bus, "check", None), "conflicts", None) or {}
+        for robot_id in sorted(set(conflicts) - set(self._out)):
+            self._out[robot_id] = conflicts[robot_id][1]
+            self._alert(t, robot_id, "taken out", conflicts[robot_id][1])
+        lost = sorted((self._known_alive - alive) | (self._known_alive & self._silent) |
+                      (self._known_alive & set(self._out)))
         for robot_id in lost:
             self._known_alive.discard(robot_id)
             self._down_since[robot_id] = t
-            log.warning("robot %s %s at t=%d", robot_id,
+            self._failed_at_cell[robot_id] = self._cells[robot_id]
+            log.warning("robot %s %s at t=%d", robot_id, "is taken out" if robot_id in self._out else
                         "stopped reporting" if robot_id in alive else "lost its liveliness", t)
         self._silent -= set(lost)
         if lost and not self._known_alive:
@@ -170,16 +217,27 @@ class ZenohWorld:
         return lost
 
     def rejoins(self, t: int) -> dict[str, Coord]:
-        candidates = sorted((self.presence.alive & {r.id for r in self.setup.robots}) - self._known_alive)
+        candidates = sorted((self.presence.alive & {r.id for r in self.setup.robots}) - self._known_alive -
+                            set(self._out))
         states = self.bus.states
         cells = {}
         for robot_id in candidates:
             state = states.get(robot_id)
             if state is None or state.t <= self._down_since.get(robot_id, -1):
                 continue   # its token is back, but it has not answered a tick since it failed
+            spec, failed_cell = self._specs[robot_id], self._failed_at_cell.get(robot_id, self._cells[robot_id])
+            if moves_needed(failed_cell, state.cell, spec.connectivity) > spec.speed:
+                reason = (f"reports {list(state.cell)} at t={state.t}, but it failed at {list(failed_cell)} and "
+                          f"no tick moved it since: not believed, it stays out")
+                if robot_id not in self._refused_rejoins:
+                    self._refused_rejoins[robot_id] = reason
+                    self._alert(t, robot_id, "rejoin refused", reason)
+                continue
+            self._refused_rejoins.pop(robot_id, None)
             self._known_alive.add(robot_id)
             del self._down_since[robot_id]
             cells[robot_id] = state.cell
+            self._cells[robot_id] = state.cell
             log.warning("robot %s is back at %s (t=%d)", robot_id, list(state.cell), t)
         if cells:
             self._nobody_since = None
@@ -209,15 +267,22 @@ class ZenohWorld:
             time.sleep(max(0.0, self._next_tick_at - now))
             late = time.monotonic() - due
             self._lateness_s = max(self._lateness_s, late)
+            if late > max(LATE_TICK_MIN_S, LATE_TICK_TOLERANCE * self.tick_s):
+                self._late_ticks += 1
             if late > self.tick_s / 2 and time.monotonic() - self._late_said >= LATE_TICK_EVENTS_S:
                 self._late_said = time.monotonic()
                 self.bus.publish_mission_event(MissionEvent(t, "late_tick", None, f"{1000 * late:.0f} ms late"))
         self.bus.tick(t)
-        reported = self._wait_reports(t, set(planned))
+        out = self._conflicted()
+        reported = self._wait_reports(t, set(planned) - out)
         alive = self.presence.alive
         cells = {}
         for robot_id, target in planned.items():
             state = reported.get(robot_id)
+            if robot_id in out:
+                # Two streams speak for it: neither is believed from now on; it is taken out where it was.
+                cells[robot_id] = policy.robots[robot_id].cell
+                continue
             if state is None:
                 # No report: it did not move (a dead or hung robot stops where it last was).
                 cells[robot_id] = policy.robots[robot_id].cell
@@ -227,6 +292,7 @@ class ZenohWorld:
             if state.cell != target:
                 log.warning("robot %s reports %s at t=%d, planned %s", robot_id, list(state.cell), t, list(target))
             cells[robot_id] = state.cell
+        self._cells.update(cells)
         return cells
 
     def _nobody_waits(self) -> bool:
@@ -253,6 +319,9 @@ class ZenohWorld:
     def tick_lateness_s(self) -> float:
         return self._lateness_s
 
+    def late_ticks(self) -> int:
+        return self._late_ticks
+
     # -- the coordinator's side ---------------------------------------------------------------
     @property
     def plan_round(self) -> int:
@@ -266,12 +335,13 @@ class ZenohWorld:
         self._schedule = deque(r for r in self._schedule if r.id not in policy.tasks)
         self._events_sent = len(policy.events)
         self._plan_round = plan_round
-        self._refused_numbers = itertools.count(len(policy.tasks))   # past every refused-task id in use
         # Robots failed before the crash rejoin like any failed robot: token up and a report since.
         for robot in policy.robots.values():
+            self._cells[robot.id] = robot.cell
             if not robot.alive:
                 self._known_alive.discard(robot.id)
                 self._down_since[robot.id] = robot.failed_at
+                self._failed_at_cell[robot.id] = robot.cell
 
     def request_stop(self, reason: str) -> None:
         with self._stop_lock:
@@ -286,6 +356,13 @@ class ZenohWorld:
         if policy.occupied != self._occupied:
             self._occupied = policy.occupied
             self.bus.publish_occupied(t, self._occupied)
+        for robot_id in sorted(set(self._out) - self._held):
+            robot = policy.robots[robot_id]
+            if not robot.alive:
+                # Its agent (whoever else holds its credential) is told to hold the cell it was taken out at.
+                self._plan_round += 1
+                self.bus.publish_plan(Plan(robot_id, self._plan_round, t + 1, (robot.cell,)))
+                self._held.add(robot_id)
         for robot in policy.live_robots():
             plan = (robot.plan_t, tuple(robot.plan))
             if robot.plan and self._published.get(robot.id) != plan:
@@ -301,7 +378,6 @@ class ZenohWorld:
             # The submission service already announced the tasks it accepted and the ones it refused;
             # a task handed back to the pool (its robot failed) is announced when it is assigned again.
             if name is None or (name == "accepted" and event.detail["task"] not in self._scheduled_ids) or \
-                    (name == "rejected" and event.detail["task"] in self._refused_ids) or \
                     (name == "assigned" and event.detail.get("robot") is None):
                 continue
             task = policy.tasks[event.detail["task"]]
@@ -320,12 +396,15 @@ class ZenohWorld:
     def _notice(self, policy: TsotanPolicy) -> str | None:
         if not policy.live_robots():
             return f"{NO_ROBOT}: the mission ends in {self.grace_s:g} s unless one rejoins"
+        if self.alerts:
+            latest = self.alerts[-1]
+            return f"robot {latest['robot']} {latest['alert']} at t={latest['t']}: {latest['reason']}"[:256]
         return None
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:
         snapshot = progress_snapshot(policy, t)
         alive = len(policy.live_robots())
-        status = MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"],
+        status = MissionStatus(t, snapshot["done"], snapshot["pending"], snapshot["rejected"] + self.rejected.count,
                                snapshot["J"], snapshot["omega"], alive, self._notice(policy))
         self.bus.publish_status(status)
         point = (status.t, status.assignment_makespan, status.omega)
@@ -345,16 +424,20 @@ class ZenohWorld:
             return f"the mission is full: {load} tasks open or due, at most {MAX_TASKS} at once"
         return None
 
-    def _record_refused(self, policy: TsotanPolicy, t: int) -> None:
-        while True:
-            try:
-                reply = self._refused.get_nowait()
-            except queue.Empty:
-                return
-            number = next(self._refused_numbers)
+    def _on_refused(self, reply: TaskReply) -> None:
+        """A refused submission (on a Zenoh thread): counted; the last ones kept."""
+        t = max(self.submissions.clock(), 0)
+
+        def entry(number: int) -> dict:
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
-            policy.record_rejected(task_id, reply.cell, max(t, 0), reply.reason or "rejected")
-            self._refused_ids.add(task_id)
+            return {"id": task_id, "cell": list(reply.cell) if reply.cell is not None else None,
+                    "released_at": t, "status": "rejected", "reason": reply.reason or "rejected"}
+
+        self.rejected.add(entry)
+
+    def _record_refused(self, policy: TsotanPolicy, t: int) -> None:
+        """Journal the refused submissions kept since the last step (one batch per step, not one each)."""
+        self.rejected.flush(self.save_rejected)
 
     def _wait_reports(self, t: int, robot_ids: set[str]):
         """Every live robot's report for timestep t; a robot whose token went away is not waited for."""

@@ -163,6 +163,26 @@ def test_journal_tables_hold_the_mission(tmp_path):
     db.close()
 
 
+def test_the_journal_keeps_the_last_refused_submissions_in_a_ring_and_their_count(tmp_path):
+    from coordinator.rejected import RejectedLog
+    setup = build_mission(spec_from_dict(SMALL))
+    journal = Journal.create(tmp_path / "j.sqlite", setup)
+    log = RejectedLog(keep=4)
+    for batch in range(5):
+        for _ in range(3):
+            log.add(lambda n: {"id": f"rejected.{n}", "reason": "flood"})
+        log.flush(lambda count, entries: journal.record_refused(log.keep, count, entries))
+    count, entries = journal.refused()
+    journal.close()
+    assert count == 15 and [n for n, _ in entries] == [11, 12, 13, 14]    # 4 rows, whatever the flood
+    assert entries[-1][1] == {"id": "rejected.14", "reason": "flood"}
+    restored = RejectedLog(keep=4)
+    restored.restore(count, entries)
+    assert restored.to_json() == {"count": 15, "kept": 4, "limit": 4}
+    restored.add(lambda n: {"id": f"rejected.{n}"})
+    assert restored.entries[-1] == {"id": "rejected.15"}                   # numbering goes on after a resume
+
+
 def test_a_journal_resumes_only_its_own_mission(tmp_path):
     setup = build_mission(spec_from_dict(SMALL))
     Journal.create(tmp_path / "j.sqlite", setup).close()
@@ -202,7 +222,7 @@ def hand_started(tmp_path, endpoint: str, mission: str, config_text: str):
     out, journal = tmp_path / "result.json", tmp_path / "mission.journal.sqlite"
     return build_mission(load_config(config)), out, [
         "coordinator", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
-        "--journal", str(journal), "--agent-wait", "30"]
+        "--journal", str(journal), "--agent-wait", "30", "--insecure"]
 
 
 def start_agents(launcher, setup, endpoint: str, mission: str) -> None:
@@ -281,9 +301,10 @@ def test_the_command_line_refuses_a_journal_it_cannot_resume(tmp_path, capsys):
     setup = build_mission(spec_from_dict(SMALL))
     Journal.create(tmp_path / "j.sqlite", setup).close()
     # The built-in mission is not the journal's: refused before any hub is opened.
-    assert cli_main(["coordinator", "--journal", str(tmp_path / "j.sqlite"), "--resume", "--quiet"]) == 2
+    assert cli_main(["coordinator", "--journal", str(tmp_path / "j.sqlite"), "--resume", "--quiet", "--insecure"]) == 2
     error = capsys.readouterr().err
-    assert "not for this config and seed" in error and len(error.strip().splitlines()) == 1
+    errors = [line for line in error.strip().splitlines() if "warning: --insecure" not in line]
+    assert "not for this config and seed" in error and len(errors) == 1
 
 
 @pytest.mark.zenoh

@@ -36,9 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--connectivity", type=int, default=4, choices=(4, 8),
                         help="moves per cell: 4 (straight) or 8 (also diagonal) (default 4)")
     parser.add_argument("--terrain", default="", help="extra terrain letters the robot may enter, e.g. SW")
-    parser.add_argument("--credentials", metavar="SECRETS.json",
-                        help="the mission's credentials file (tsotan launch writes it beside the result): "
-                             "log in to the hub as robot-<id>")
+    parser.add_argument("--credentials", metavar="ROBOT.json",
+                        help="this robot's credential file (robot-<id>.json, written by tsotan credentials or "
+                             "tsotan launch; it holds this robot's secret alone): log in to the hub as robot-<id>")
     parser.add_argument("--instance", help="the mission run to serve (printed by the coordinator); "
                         "default: the first run that sends this robot a plan or a tick")
     parser.add_argument("--no-prefetch", action="store_true",
@@ -63,6 +63,7 @@ def load_grid(args: argparse.Namespace):
 def run(args: argparse.Namespace) -> int:
     from agents.robot import AgentConfig, run_agent
     from ..graphs import RobotSpec
+    from ..transport.diagnosis import HubError
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
     try:
@@ -81,5 +82,5 @@ def run(args: argparse.Namespace) -> int:
         config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
                              prefetch_fields=not args.no_prefetch)
         return asyncio.run(run_agent(config))
-    except ValueError as error:
+    except (ValueError, HubError) as error:
         raise UserError(str(error)) from None

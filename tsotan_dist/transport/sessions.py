@@ -61,7 +61,7 @@ class SessionOptions:
             raise ValueError("retry delays must satisfy 0 < retry_initial_ms <= retry_max_ms")
         if self.config_file is not None:
             read_config_file(self.config_file)       # a bad file is a one-line error now, not a ZError later
-        if self.credentials is not None and not Path(self.credentials).is_file():
+        if self.credentials is not None and not Path(self.credentials).exists():
             raise ValueError(f"credentials file not found: {self.credentials}")
 
 
@@ -140,18 +140,26 @@ def _base(options: SessionOptions) -> zenoh.Config:
 
 def _secure_hub(config: zenoh.Config, credentials_file: str) -> None:
     from ..keys import MissionKeys
-    from .access import MissionCredentials, access_rules
+    from .access import CredentialsError, MissionCredentials, access_rules
     credentials = MissionCredentials.read(credentials_file)
+    if credentials.dictionary is None:
+        raise CredentialsError(f"{credentials_file} holds one role's credential, not the hub's (secrets.json)")
     config.insert_json5("transport/auth/usrpwd/dictionary_file", json.dumps(str(credentials.dictionary)))
     config.insert_json5("access_control", json.dumps(access_rules(MissionKeys(credentials.mission),
                                                                    credentials.robot_ids)))
+    if credentials.certificate is not None:
+        config.insert_json5("transport/link/tls/listen_certificate", json.dumps(str(credentials.certificate)))
+        config.insert_json5("transport/link/tls/listen_private_key", json.dumps(str(credentials.private_key)))
 
 
 def _log_in(config: zenoh.Config, credentials_file: str, user: str) -> None:
-    from .access import MissionCredentials
-    password = MissionCredentials.read(credentials_file).password(user)
+    from .access import MissionCredentials, pem_base64
+    credentials = MissionCredentials.read(credentials_file)
+    password = credentials.password(user)
     config.insert_json5("transport/auth/usrpwd/user", json.dumps(user))
     config.insert_json5("transport/auth/usrpwd/password", json.dumps(password))
+    if credentials.ca_pem is not None:
+        config.insert_json5("transport/link/tls/root_ca_certificate_base64", json.dumps(pem_base64(credentials.ca_pem)))
 
 
 def hub_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOptions = SessionOptions()) -> zenoh.Config:
@@ -190,7 +198,9 @@ def client_config(connect: Sequence[str] = (DEFAULT_ENDPOINT,), options: Session
 def _init_logging() -> None:
     global _log_ready
     if not _log_ready:
-        zenoh.init_log_from_env_or("error")   # RUST_LOG overrides
+        # Zenoh's own log lines (coloured, with Rust paths) only when asked with RUST_LOG: what goes
+        # wrong reaches the user as this project's one-line errors (transport.diagnosis).
+        zenoh.init_log_from_env_or("off")
         _log_ready = True
 
 
