@@ -21,6 +21,7 @@ COMMANDS = {
     "submit": "submit one task to a running mission",
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",
+    "lorr-check": "replay a LoRR output file against its problem: conflicts, obstacles, schedule, tasks recount",
 }
 
 
@@ -29,7 +30,7 @@ class UserError(Exception):
 
 
 def _command_module(name: str):
-    return importlib.import_module(f"tsotan_dist.commands.{name}")
+    return importlib.import_module(f"tsotan_dist.commands.{name.replace('-', '_')}")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
