@@ -21,6 +21,7 @@ COMMANDS = {
     "submit": "submit one task to a running mission",
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",
+    "lorr": "run a League of Robot Runners (LoRR 2024) instance by its rules and write its output file",
     "lorr-check": "replay a LoRR output file against its problem: conflicts, obstacles, schedule, tasks recount",
 }
 

@@ -85,7 +85,7 @@ def _step(grid: HeadingGrid, cells, headings, actions, timestep: int) -> tuple[l
     faults: list[str] = []
     nxt_cells, nxt_headings = list(cells), list(headings)
     for robot, action in enumerate(actions):
-        state = grid.step(cells[robot], headings[robot], action) if action in "FRCWT" else "bad"
+        state = grid.step(cells[robot], headings[robot], action) if len(action) == 1 and action in "FRCWT" else "bad"
         if state == "bad":
             faults.append(f"t={timestep} robot {robot}: unknown action {action!r}")
         elif state is None:

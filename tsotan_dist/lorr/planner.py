@@ -1,0 +1,190 @@
+"""One timestep of MAPF_T actions for every robot: priority inheritance (PIBT) over cells, headings costed.
+
+Each robot picks the cell it will stand on next among its four neighbours and its own cell, cheapest first,
+a neighbour in direction d costing ``turns to face d + 1 + dist((neighbour, d), goal)`` and staying
+``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`). In priority order a
+robot takes the first free cell; if another robot stands there and has not chosen yet, that robot must move
+out first (priority inheritance) and may not take its pusher's cell (no swap); if it cannot, it stays and
+the pusher tries its next cell. A chosen neighbour the robot does not face is turned towards (R or C) and
+kept as its commitment, still reserved, until it is reached (as the Start-Kit's default planner does; at
+most ``COMMIT_STEPS`` timesteps). A robot that stays turns in place when that brings it closer to its goal.
+Then a forward move into a cell whose robot does not move forward out of it is cancelled (a wait), which
+may cancel the robots behind it; a last pass cancels forward moves until no two robots share a cell or swap,
+so every answer is valid by construction.
+
+Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
+end (both as the Start-Kit's default planner does); robots with no task lowest; ties broken by a per-robot
+random fraction drawn once from the seeded generator. Like every PIBT it is not complete: two robots meeting
+head-on in a long corridor can wait for each other.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+
+from ..paths.heading import HeadingDistances, HeadingGrid
+
+COMMIT_STEPS = 3
+DEAD_END_BONUS = 10     # a busy robot in a dead end goes first: nobody else can make room for it
+_FREE_COST = 0          # a robot with no task: staying costs nothing, a move costs its turns + 1
+
+
+class HeadingPIBT:
+    """Per-timestep planner; keeps priorities and commitments between calls."""
+
+    def __init__(self, grid: HeadingGrid, distances: HeadingDistances, team_size: int,
+                 rng: np.random.Generator) -> None:
+        self.grid, self.distances = grid, distances
+        self.tie = rng.random(team_size)
+        self.elapsed = np.zeros(team_size)
+        self.last_goal = [-2] * team_size
+        self.commit = [-1] * team_size
+        self.commit_age = [0] * team_size
+        self._front = grid.forward_cell.tolist()
+        self._dead_end = ((grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1) == 1).astype(float)
+        sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * team_size + 1000))
+
+    def _costs(self, cell: int, heading: int, goal: int) -> list[tuple[int, int, int]]:
+        """(cost, turns, cell) of every next cell, the robot's own cell included."""
+        front = self._front
+        table = self.distances.table(goal) if goal >= 0 else None
+        out = []
+        for d in range(4):
+            nxt = front[cell * 4 + d]
+            if nxt < 0:
+                continue
+            turns = (1, 0, 1, 2)[(d - heading + 1) % 4]      # 0 ahead, 1 either side, 2 behind
+            rest = int(table[nxt * 4 + d]) if table is not None else _FREE_COST
+            out.append((turns + 1 + rest, turns, nxt))
+        stay = 1 + int(table[cell * 4 + heading]) if table is not None else _FREE_COST
+        out.append((stay, 3, cell))
+        return out
+
+    def plan(self, cells: list[int], headings: list[int], goals: list[int]) -> list[str]:
+        n = len(cells)
+        for r in range(n):
+            if goals[r] != self.last_goal[r]:
+                self.elapsed[r] = 0
+                self.last_goal[r] = goals[r]
+            elif goals[r] >= 0:
+                self.elapsed[r] += 1
+        busy = np.array(goals) >= 0
+        priority = np.where(busy, self.elapsed + self.tie + DEAD_END_BONUS * self._dead_end[cells], self.tie - 1.0)
+        order = np.argsort(-priority, kind="stable").tolist()
+        occupant = {cell: r for r, cell in enumerate(cells)}
+        reserved: dict[int, int] = {}
+        nxt = [-1] * n
+        for r in range(n):
+            target = self.commit[r]
+            if target >= 0 and target != cells[r] and self.commit_age[r] < COMMIT_STEPS and target not in reserved:
+                reserved[target] = r
+                nxt[r] = target
+            else:
+                self.commit[r] = -1
+
+        def pibt(i: int, pusher: int) -> bool:
+            here = cells[i]
+            for _, _, v in sorted(self._costs(here, headings[i], goals[i])):
+                if v in reserved:
+                    continue
+                if pusher >= 0 and v == cells[pusher]:
+                    continue
+                k = occupant.get(v, -1)
+                if k >= 0 and k != i and nxt[k] == here:
+                    continue                                    # k moves into our cell: no swap
+                reserved[v] = i
+                nxt[i] = v
+                if k >= 0 and k != i and nxt[k] == -1 and not pibt(k, i):
+                    continue                                    # k could not leave; it keeps v
+                return True
+            nxt[i] = here
+            reserved[here] = i
+            return False
+
+        for r in order:
+            if nxt[r] == -1:
+                pibt(r, -1)
+        actions = [self._action(r, cells[r], headings[r], nxt[r], goals[r]) for r in range(n)]
+        self._cancel_blocked(cells, headings, actions)
+        self._repair(cells, headings, actions)
+        for r in range(n):
+            if actions[r] in ("R", "C") and nxt[r] != cells[r]:
+                self.commit_age[r] = self.commit_age[r] + 1 if self.commit[r] == nxt[r] else 1
+                self.commit[r] = nxt[r]
+            elif actions[r] == "W" and self.commit[r] >= 0 and nxt[r] == self.commit[r]:
+                self.commit_age[r] += 1                        # a cancelled forward move keeps its target
+            else:
+                self.commit[r] = -1
+        return actions
+
+    def _action(self, r: int, cell: int, heading: int, target: int, goal: int) -> str:
+        if target == cell:
+            if goal < 0:
+                return "W"
+            table = self.distances.table(goal)
+            now = int(table[cell * 4 + heading])
+            right, left = int(table[cell * 4 + (heading + 1) % 4]), int(table[cell * 4 + (heading + 3) % 4])
+            best = min(right, left)
+            if best < now:
+                return "R" if right <= left else "C"
+            return "W"
+        if self._front[cell * 4 + heading] == target:
+            return "F"
+        d = next(d for d in range(4) if self._front[cell * 4 + d] == target)
+        return "C" if (d - heading) % 4 == 3 else "R"
+
+    def _cancel_blocked(self, cells: list[int], headings: list[int], actions: list[str]) -> None:
+        """A forward move into a cell whose robot does not move forward out of it becomes a wait."""
+        occupant = {cell: r for r, cell in enumerate(cells)}
+        state = [0] * len(cells)           # 0 unknown, 1 in progress, 2 moves, 3 stays
+
+        for start in range(len(cells)):
+            if actions[start] != "F" or state[start]:
+                continue
+            chain = []
+            r = start
+            verdict = None
+            while True:
+                if actions[r] != "F":
+                    verdict = False
+                    break
+                if state[r] == 2 or state[r] == 1:           # known mover, or a cycle of forward moves
+                    verdict = True
+                    break
+                if state[r] == 3:
+                    verdict = False
+                    break
+                state[r] = 1
+                chain.append(r)
+                ahead = occupant.get(self._front[cells[r] * 4 + headings[r]], -1)
+                if ahead < 0:
+                    verdict = True
+                    break
+                r = ahead
+            for robot in chain:
+                state[robot] = 2 if verdict else 3
+                if not verdict:
+                    actions[robot] = "W"
+
+    def _repair(self, cells: list[int], headings: list[int], actions: list[str]) -> None:
+        """Cancel forward moves until the set is valid (a guard: the steps above should leave nothing)."""
+        while True:
+            nxt = [self._front[cells[r] * 4 + headings[r]] if a == "F" else cells[r] for r, a in enumerate(actions)]
+            bad = set()
+            seen: dict[int, int] = {}
+            for r, cell in enumerate(nxt):
+                if cell in seen:
+                    bad.update((r, seen[cell]))
+                seen[cell] = r
+            where = {cell: r for r, cell in enumerate(cells)}
+            for r, cell in enumerate(nxt):
+                k = where.get(cell, -1)
+                if k >= 0 and k != r and nxt[k] == cells[r]:
+                    bad.update((r, k))
+            movers = [r for r in bad if actions[r] == "F"]
+            if not movers:
+                return
+            for r in movers:
+                actions[r] = "W"
