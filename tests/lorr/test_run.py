@@ -22,7 +22,7 @@ def problem(tmp_path):
     return load_problem(write_problem(tmp_path, rows=OPEN_MAP, starts=(1, 4, 19, 34), tasks=TASKS, horizon=60))
 
 
-@pytest.mark.parametrize("method", ["greedy"])
+@pytest.mark.parametrize("method", ["greedy", "minsum", "tsotan"])
 def test_run_replays_clean(problem, method):
     run = run_lorr(problem, LorrSettings(steps=60, method=method))
     data = to_json(problem, run.world.log)

@@ -20,9 +20,11 @@ def add_arguments(parser) -> None:
     parser.add_argument("--step-budget-ms", type=float, default=1000.0, metavar="MS",
                         help="wall-clock budget of one decision; each whole budget a decision overruns is a "
                              "timed-out step where every robot waits (default 1000, LoRR's)")
-    parser.add_argument("--method", choices=METHODS, default="greedy",
-                        help="task scheduler: tsotan (assignment solve on an errand cost matrix) or greedy "
-                             "(the Start-Kit default scheduler's rule); default greedy")
+    parser.add_argument("--method", choices=METHODS, default="minsum",
+                        help="task scheduler: greedy (the Start-Kit default scheduler's rule), minsum (all "
+                             "robots without an opened task matched to the unopened tasks at least total cost, "
+                             "each timestep) or tsotan (the project's min-makespan assignment solve on an errand "
+                             "cost matrix); default minsum")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's tie-breaking (default 0)")
     parser.add_argument("--out", default=None, metavar="OUTPUT.json", help="write the Start-Kit output file here")
     parser.add_argument("--quiet", action="store_true", help="no live progress on stderr")

@@ -13,7 +13,8 @@ may cancel the robots behind it; a last pass cancels forward moves until no two 
 so every answer is valid by construction.
 
 Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
-end (both as the Start-Kit's default planner does); robots with no task lowest; ties broken by a per-robot
+end (the Start-Kit's default planner adds 10; a bonus that elapsed time can outgrow let a robot wanting into
+a dead end block the one leaving it for good, measured on RANDOM-01 at 50 robots); robots with no task lowest; ties broken by a per-robot
 random fraction drawn once from the seeded generator. Like every PIBT it is not complete: two robots meeting
 head-on in a long corridor can wait for each other.
 """
@@ -27,7 +28,7 @@ import numpy as np
 from ..paths.heading import HeadingDistances, HeadingGrid
 
 COMMIT_STEPS = 3
-DEAD_END_BONUS = 10     # a busy robot in a dead end goes first: nobody else can make room for it
+DEAD_END_BONUS = 1e6    # a busy robot in a dead end goes first: only it can let the robot behind it in
 _FREE_COST = 0          # a robot with no task: staying costs nothing, a move costs its turns + 1
 
 

@@ -20,9 +20,9 @@ from ..paths.heading import HeadingDistances
 from .planner import HeadingPIBT
 from .problem import LorrProblem
 from .rules import LorrWorld
-from .schedulers import GreedyScheduler, TaskCosts
+from .schedulers import GreedyScheduler, MinSumScheduler, TaskCosts
 
-METHODS = ("greedy", "tsotan")
+METHODS = ("greedy", "minsum", "tsotan")
 TABLE_BYTES = 512 * 2**20        # distance tables kept (least recently used dropped beyond)
 
 
@@ -58,6 +58,8 @@ class LorrRun:
 def make_scheduler(method: str, costs: TaskCosts, problem: LorrProblem, budget_ms: float):
     if method == "greedy":
         return GreedyScheduler(costs)
+    if method == "minsum":
+        return MinSumScheduler(costs)
     from .tsotan_scheduler import TsotanScheduler   # the assignment solver is loaded only when asked for
     return TsotanScheduler(costs, problem, budget_ms)
 

@@ -71,3 +71,43 @@ class GreedyScheduler:
             del self.free_tasks[best]
             del self.free_robots[robot]
         return proposed
+
+
+class MinSumScheduler:
+    """Every timestep with news, all robots without an opened task and all unopened tasks matched at least
+    total cost (approach + inside, `TaskCosts`), a robot's current task a little cheaper (``STICK``) so that
+    ties do not make it turn back; opened tasks stay. Linear assignment (scipy's Hungarian method)."""
+
+    STICK = 2
+
+    def __init__(self, costs: TaskCosts) -> None:
+        self.costs = costs
+        self.started = False
+
+    def schedule(self, world: LorrWorld, new_free: list[int], new_tasks: list[int]) -> list[int]:
+        import numpy as np
+        from scipy.optimize import linear_sum_assignment
+
+        proposed = list(world.schedule)
+        if self.started and not new_free and not new_tasks:
+            return proposed
+        self.started = True
+        pool = world.pool
+        robots = [r for r, t in enumerate(world.schedule) if t == -1 or pool[t].done == 0]
+        tasks = [t for t, task in pool.items() if task.done == 0]
+        if not robots or not tasks:
+            return proposed
+        tables = [self.costs.distances.table(pool[t].cells[0]) for t in tasks]
+        inside = np.array([self.costs.inside(pool[t]) for t in tasks], dtype=float)
+        states = np.array([world.cells[r] * 4 + world.headings[r] for r in robots])
+        cost = np.stack([table[states] for table in tables], axis=1).astype(float) + inside[None, :]
+        column = {t: j for j, t in enumerate(tasks)}
+        for i, r in enumerate(robots):
+            if world.schedule[r] != -1:
+                cost[i, column[world.schedule[r]]] -= self.STICK
+        rows, cols = linear_sum_assignment(np.minimum(cost, 1e9))
+        for r in robots:
+            proposed[r] = -1
+        for i, j in zip(rows, cols):
+            proposed[robots[i]] = tasks[j]
+        return proposed
