@@ -5,9 +5,9 @@ a neighbour in direction d costing ``turns to face d + 1 + dist((neighbour, d), 
 ``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`). In priority order a
 robot takes the first free cell; if another robot stands there and has not chosen yet, that robot must move
 out first (priority inheritance) and may not take its pusher's cell (no swap); if it cannot, it stays and
-the pusher tries its next cell. A chosen neighbour the robot does not face is turned towards (R or C) and
-kept as its commitment, still reserved, until it is reached (as the Start-Kit's default planner does; at
-most ``COMMIT_STEPS`` timesteps). A robot that stays turns in place when that brings it closer to its goal.
+the pusher tries its next cell. A chosen neighbour the robot does not face is turned towards (R or C), and chosen
+afresh next timestep (the Start-Kit's default planner keeps it reserved until reached; on RANDOM-01 that
+finished fewer tasks here, 514-532 against 531-546 over three seeds). A robot that stays turns in place when that brings it closer to its goal.
 Then a forward move into a cell whose robot does not move forward out of it is cancelled (a wait), which
 may cancel the robots behind it; a last pass cancels forward moves until no two robots share a cell or swap,
 so every answer is valid by construction.
@@ -27,13 +27,12 @@ import numpy as np
 
 from ..paths.heading import HeadingDistances, HeadingGrid
 
-COMMIT_STEPS = 3
 DEAD_END_BONUS = 1e6    # a busy robot in a dead end goes first: only it can let the robot behind it in
 _FREE_COST = 0          # a robot with no task: staying costs nothing, a move costs its turns + 1
 
 
 class HeadingPIBT:
-    """Per-timestep planner; keeps priorities and commitments between calls."""
+    """Per-timestep planner; keeps priorities between calls."""
 
     def __init__(self, grid: HeadingGrid, distances: HeadingDistances, team_size: int,
                  rng: np.random.Generator) -> None:
@@ -41,8 +40,6 @@ class HeadingPIBT:
         self.tie = rng.random(team_size)
         self.elapsed = np.zeros(team_size)
         self.last_goal = [-2] * team_size
-        self.commit = [-1] * team_size
-        self.commit_age = [0] * team_size
         self._front = grid.forward_cell.tolist()
         self._dead_end = ((grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1) == 1).astype(float)
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * team_size + 1000))
@@ -77,13 +74,6 @@ class HeadingPIBT:
         occupant = {cell: r for r, cell in enumerate(cells)}
         reserved: dict[int, int] = {}
         nxt = [-1] * n
-        for r in range(n):
-            target = self.commit[r]
-            if target >= 0 and target != cells[r] and self.commit_age[r] < COMMIT_STEPS and target not in reserved:
-                reserved[target] = r
-                nxt[r] = target
-            else:
-                self.commit[r] = -1
 
         def pibt(i: int, pusher: int) -> bool:
             here = cells[i]
@@ -110,14 +100,6 @@ class HeadingPIBT:
         actions = [self._action(r, cells[r], headings[r], nxt[r], goals[r]) for r in range(n)]
         self._cancel_blocked(cells, headings, actions)
         self._repair(cells, headings, actions)
-        for r in range(n):
-            if actions[r] in ("R", "C") and nxt[r] != cells[r]:
-                self.commit_age[r] = self.commit_age[r] + 1 if self.commit[r] == nxt[r] else 1
-                self.commit[r] = nxt[r]
-            elif actions[r] == "W" and self.commit[r] >= 0 and nxt[r] == self.commit[r]:
-                self.commit_age[r] += 1                        # a cancelled forward move keeps its target
-            else:
-                self.commit[r] = -1
         return actions
 
     def _action(self, r: int, cell: int, heading: int, target: int, goal: int) -> str:
