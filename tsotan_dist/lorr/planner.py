@@ -12,7 +12,8 @@ Then a forward move into a cell whose robot does not move forward out of it is c
 may cancel the robots behind it; a last pass cancels forward moves until no two robots share a cell or swap,
 so every answer is valid by construction.
 
-Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
+Cells of equal cost and turns are tried in a random order (a fixed order by cell number jammed RANDOM-02:
+682 tasks against 736). Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
 end (the Start-Kit's default planner adds 10; a bonus that elapsed time can outgrow let a robot wanting into
 a dead end block the one leaving it for good, measured on RANDOM-01 at 50 robots); robots with no task lowest; ties broken by a per-robot
 random fraction drawn once from the seeded generator. Like every PIBT it is not complete: two robots meeting
@@ -38,6 +39,7 @@ class HeadingPIBT:
                  rng: np.random.Generator) -> None:
         self.grid, self.distances = grid, distances
         self.tie = rng.random(team_size)
+        self.rng = rng
         self.elapsed = np.zeros(team_size)
         self.last_goal = [-2] * team_size
         self._front = grid.forward_cell.tolist()
@@ -77,7 +79,9 @@ class HeadingPIBT:
 
         def pibt(i: int, pusher: int) -> bool:
             here = cells[i]
-            for _, _, v in sorted(self._costs(here, headings[i], goals[i])):
+            options = self._costs(here, headings[i], goals[i])
+            shuffle = self.rng.random(len(options))
+            for *_, v in sorted((cost, turns, shuffle[j], v) for j, (cost, turns, v) in enumerate(options)):
                 if v in reserved:
                     continue
                 if pusher >= 0 and v == cells[pusher]:
