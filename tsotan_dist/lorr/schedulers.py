@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Protocol
 
+import numpy as np
+
 from ..paths.heading import HeadingDistances
 from .rules import LorrWorld, Task
 
@@ -81,13 +83,13 @@ class MinSumScheduler:
     STICK = 2
 
     def __init__(self, costs: TaskCosts) -> None:
+        from scipy.optimize import linear_sum_assignment   # imported before the clock runs: it takes ~1 s
+
         self.costs = costs
         self.started = False
+        self._match = linear_sum_assignment
 
     def schedule(self, world: LorrWorld, new_free: list[int], new_tasks: list[int]) -> list[int]:
-        import numpy as np
-        from scipy.optimize import linear_sum_assignment
-
         proposed = list(world.schedule)
         if self.started and not new_free and not new_tasks:
             return proposed
@@ -105,7 +107,7 @@ class MinSumScheduler:
         for i, r in enumerate(robots):
             if world.schedule[r] != -1:
                 cost[i, column[world.schedule[r]]] -= self.STICK
-        rows, cols = linear_sum_assignment(np.minimum(cost, 1e9))
+        rows, cols = self._match(np.minimum(cost, 1e9))
         for r in robots:
             proposed[r] = -1
         for i, j in zip(rows, cols):

@@ -17,7 +17,6 @@ in the pool, to be re-planned at the next solve. The previous answer is the warm
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
