@@ -39,6 +39,14 @@ def test_same_seed_same_run(problem):
     assert first == second
 
 
+def test_progress_reports_the_run_as_it_goes(problem):
+    seen = []
+    run_lorr(problem, LorrSettings(steps=20), progress=lambda r: seen.append((r.world.t, r.world.log.finished)),
+             progress_every_s=0)
+    assert [t for t, _ in seen] == list(range(1, 21))
+    assert [f for _, f in seen] == sorted(f for _, f in seen)
+
+
 def test_settings_validate_themselves():
     for bad in ({"steps": 0}, {"steps": 5, "step_budget_ms": 0}, {"steps": 5, "method": "best"}):
         with pytest.raises(ValueError):
@@ -64,6 +72,7 @@ def test_cli_writes_a_checked_output(tmp_path, problem):
     assert done.returncode == 0, done.stderr
     summary = json.loads(done.stdout)
     assert summary["steps"] == 60 and summary["planner_errors"] == 0     # T from simulation_time.json
+    assert "t=60/60 tasks finished" in done.stderr                        # live progress, last line
     checked = tsotan("lorr-check", path, out)
     assert checked.returncode == 0 and f"recounted {summary['tasks_finished']}" in checked.stdout
 

@@ -53,6 +53,8 @@ def run(args) -> int:
     progress = None if args.quiet else (lambda r: print(_line(r, steps, best), file=sys.stderr, flush=True))
     result = run_lorr(problem, settings, progress=progress)
     world = result.world
+    if progress is not None:
+        progress(result)                                  # the last line: the run's end
     if args.out:
         try:
             with open(args.out, "w", encoding="utf-8") as handle:
