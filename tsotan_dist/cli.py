@@ -27,11 +27,13 @@ COMMANDS = {
     "cancel": "cancel a task of a running mission",
     "render": "draw a finished mission as a GIF or PNG",
     "view": "watch a mission in a web browser, live or replayed from its result",
+    "lorr": "run a League of Robot Runners (LoRR 2024) instance by its rules and write its output file",
+    "lorr-check": "replay a LoRR output file against its problem: conflicts, obstacles, schedule, tasks recount",
 }
 
 
 def _command_module(name: str):
-    return importlib.import_module(f"tsotan_dist.commands.{name}")
+    return importlib.import_module(f"tsotan_dist.commands.{name.replace('-', '_')}")
 
 
 def build_parser(only: str | None = None) -> argparse.ArgumentParser:
