@@ -10,7 +10,7 @@ when it can, `tsotan_dist.cost_delta`). `run_agent` puts it on the bus:
 * a hello on ``agents/<id>/hello`` at start, and as a queryable for a
   coordinator that (re)starts later;
 * a queryable on ``agents/<id>/cost`` answering cost requests it is part of;
-* plans on ``agents/<id>/plan``; on each ``clock`` tick it moves to its planned
+* plans on ``agents/<id>/plan``; on each ``clock`` tick it moves, through its driver (`tsotan_dist.drivers`), to its planned
   cell for that timestep and reports ``agents/<id>/state``;
 * ``occupied`` broadcasts change its graph; ``control`` shutdown ends it;
 * tasks accepted on ``tasks/events`` have their distance fields computed while
@@ -48,9 +48,11 @@ from typing import Mapping, Sequence
 
 import zenoh
 
+from tsotan_dist.config import ExecutionConfig
 from tsotan_dist.coords import Coord
 from tsotan_dist.cost_delta import AnswerMemory, CostDelta
 from tsotan_dist.cost_source import CostRequest
+from tsotan_dist.drivers import PerfectDriver, RobotDriver, make_driver
 from tsotan_dist.graphs import RobotGraph, RobotSpec
 from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
@@ -82,8 +84,9 @@ class RobotAgent:
     """A robot's own view: its graph, its cell, its plan, the occupied cells it was told about."""
 
     def __init__(self, spec: RobotSpec, grid: GridMap, instance: str | None = None,
-                 fields_when_idle: bool = False) -> None:
+                 fields_when_idle: bool = False, driver: RobotDriver | None = None) -> None:
         self.spec = spec
+        self.driver = driver or PerfectDriver(spec.start)   # how the robot moves (tsotan_dist/drivers.py)
         self.graph = RobotGraph.for_robot(grid, spec)
         if not self.graph.is_traversable(spec.start):
             raise ValueError(f"robot {spec.id}: start {list(spec.start)} is not a free cell for it")
@@ -180,9 +183,11 @@ class RobotAgent:
         self.occupied = frozenset(message.cells)
         self.graph.set_occupied(c for c in self.occupied if c != self.cell)
 
-    def step(self, t: int) -> RobotState | None:
-        """Move to the planned cell for timestep ``t`` (stay without a plan); None for a tick already done
-        or one not believed (`clock_ok`).
+    def step(self, t: int, told: Coord | None = None) -> RobotState | None:
+        """Move to the planned cell for timestep ``t`` — or to ``told``, the cell the tick names for this
+        robot (execution by the plan's order of passage) — through the driver; stay without a plan.
+        None for a tick already done or one not believed (`clock_ok`). The report says how many ticks
+        from t + 1 on the driver cannot move.
 
         After a gap in the ticks the plan is dropped and the robot stays until it gets a new one."""
         if not self.clock_ok(t):
@@ -191,15 +196,18 @@ class RobotAgent:
             # Ticks were missed (the process hung, or its link was down): the coordinator has
             # counted it as failed and will send a new plan when it rejoins; the old one is stale.
             self.plan = None
-        planned = self.plan.cell_at(t) if self.plan is not None else None
+        planned = told if told is not None else self.plan.cell_at(t) if self.plan is not None else None
         if planned is not None and planned != self.cell:
             if self.graph.grid.in_bounds(planned) and self.graph.grid.is_free(planned, self.spec.terrain):
-                self.cell = planned
+                self.driver.start_move(t, planned)
+                self.cell = self.driver.cell()
             else:
                 log.warning("robot %s: planned cell %s at t=%d is not free for it; staying", self.spec.id,
                             list(planned), t)
+        else:
+            self.driver.start_move(t, self.cell)
         self.t = t
-        return RobotState(self.spec.id, t, self.cell, self.instance)
+        return RobotState(self.spec.id, t, self.cell, self.instance, self.driver.stalled(t + 1))
 
 
 @dataclass(frozen=True)
@@ -213,6 +221,9 @@ class AgentConfig:
     options: SessionOptions = SessionOptions()
     instance: str | None = None        # the mission run to serve; None: the first one heard from
     prefetch_fields: bool = True       # compute announced tasks' fields before the gather asks
+    execution: ExecutionConfig = ExecutionConfig()   # its driver (tsotan_dist/drivers.py)
+    team_size: int = 1                 # the mission's robots, and this one's place among them (delay schedule)
+    team_index: int = 0
 
     def __post_init__(self) -> None:
         MissionKeys(self.mission).alive(self.spec.id)   # validates both names as key chunks
@@ -239,7 +250,9 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
     """Run one robot until shutdown, SIGTERM/SIGINT, or ``stop`` is set; returns the exit code."""
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
-    robot = RobotAgent(config.spec, config.grid, config.instance, fields_when_idle=config.prefetch_fields)
+    driver = make_driver(config.execution, config.team_size, config.team_index, config.spec.start)
+    robot = RobotAgent(config.spec, config.grid, config.instance, fields_when_idle=config.prefetch_fields,
+                       driver=driver)
     keys = MissionKeys(config.mission)
     robot_id = config.spec.id
     signals = []
@@ -304,7 +317,8 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
         def on_tick(sample: zenoh.Sample) -> None:
             last_busy[0] = loop.time()
             tick = decoded(sample, ClockTick)
-            state = robot.step(tick.t) if tick is not None and robot.ours(tick.instance) else None
+            state = robot.step(tick.t, tick.cell_for(robot_id)) if tick is not None and robot.ours(tick.instance) \
+                else None
             if state is not None:
                 state_out.put(state.encode())
 
@@ -397,6 +411,17 @@ def agent_command(mission: str, spec: RobotSpec, connect: Sequence[str], *, map_
     if instance is not None:
         command += ["--instance", instance]
     return [*command, *extra]
+
+
+def driver_arguments(execution: ExecutionConfig, team_size: int, index: int) -> list[str]:
+    """The agent command-line options that give robot `index` of `team_size` its driver (none for the
+    perfect one); its delayed driver then draws the same delays as the simulator's for that robot."""
+    if execution.driver == "perfect":
+        return []
+    low, high = execution.delay_ticks
+    return ["--driver", execution.driver, "--delay-probability", repr(float(execution.delay_probability)),
+            "--delay-ticks", str(low), str(high), "--delay-model", execution.delay_model,
+            "--delay-seed", str(execution.seed), "--team-size", str(team_size), "--team-index", str(index)]
 
 
 def main(argv: list[str] | None = None) -> int:

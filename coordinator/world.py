@@ -138,8 +138,21 @@ class ZenohWorld:
             self._nobody_since = None
         return cells
 
+    def stalled(self, t: int) -> dict[str, int]:
+        # What each robot's last report said its driver cannot do from the tick after it on.
+        found = {}
+        for robot_id, state in self.bus.states.items():
+            left = state.stalled - (t - 1 - state.t)
+            if left > 0 and robot_id in self._known_alive:
+                found[robot_id] = left
+        return found
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
         self.sync(policy, t - 1)
+        # Robots whose cell for t is not the one the plan they were sent gives (behind it, or held back by
+        # the dependencies: tsotan_dist/execution.py) are told it with the tick.
+        moves = {robot_id: cell for robot_id, cell in planned.items()
+                 if cell != self._sent_cell(robot_id, t, policy.robots[robot_id].cell)}
         self._record_refused(policy, t)
         with self._admit_lock:
             self._open_tasks = len(policy.open_tasks)
@@ -152,7 +165,7 @@ class ZenohWorld:
             self._next_tick_at = max(due, now)
             time.sleep(max(0.0, self._next_tick_at - now))
             self._lateness_s = max(self._lateness_s, time.monotonic() - due)
-        self.bus.tick(t)
+        self.bus.tick(t, moves)
         reported = self._wait_reports(t, set(planned))
         alive = self.presence.alive
         cells = {}
@@ -168,6 +181,13 @@ class ZenohWorld:
                 log.warning("robot %s reports %s at t=%d, planned %s", robot_id, list(state.cell), t, list(target))
             cells[robot_id] = state.cell
         return cells
+
+    def _sent_cell(self, robot_id: str, t: int, standing: Coord) -> Coord:
+        """Where the last plan sent to `robot_id` puts it at t (where it stands, without one)."""
+        sent = self._published.get(robot_id)
+        if sent is None or t < sent[0] or not sent[1]:
+            return standing
+        return sent[1][min(t - sent[0], len(sent[1]) - 1)]
 
     def _nobody_waits(self) -> bool:
         """With every robot failed: one slow tick more, or False once the grace period is over (then

@@ -19,6 +19,8 @@ from .generators import FAMILIES
 METHODS = ("tsotan", "complete", "greedy")
 PLANNERS = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs")
 DECISIONS = ("auto", "lockstep", "ahead")
+DRIVERS = ("perfect", "delayed")
+DELAY_MODELS = ("bernoulli", "poisson")
 
 
 class ConfigError(ValueError):
@@ -199,6 +201,32 @@ class TsotanParams:
 
 
 @dataclass(frozen=True)
+class ExecutionConfig:
+    """How robots carry out their plans (tsotan_dist/drivers.py, tsotan_dist/execution.py)."""
+
+    driver: str = "perfect"              # "delayed": seeded random delays like the LoRR 2026 delayConfig
+    delay_probability: float = 0.0       # per robot and tick, the chance that a delay starts (Poisson: team rate / N)
+    delay_ticks: tuple[int, int] = (1, 5)
+    delay_model: str = "bernoulli"
+    seed: int | None = None              # None: the mission seed
+    dependency_graph: bool = True        # false: every robot follows its own plan, ignoring the others' progress
+
+    def __post_init__(self) -> None:
+        _check(self.driver in DRIVERS, f"execution.driver must be one of {', '.join(DRIVERS)}, got {self.driver!r}")
+        _check(_number(self.delay_probability) and 0 <= self.delay_probability <= 1,
+               f"execution.delay_probability must be in [0, 1], got {self.delay_probability!r}")
+        ticks = self.delay_ticks
+        _check(isinstance(ticks, (list, tuple)) and len(ticks) == 2 and all(_integer(v) for v in ticks)
+               and 1 <= ticks[0] <= ticks[1],
+               f"execution.delay_ticks must be [min, max] with 1 <= min <= max, got {ticks!r}")
+        object.__setattr__(self, "delay_ticks", (int(ticks[0]), int(ticks[1])))
+        _check(self.delay_model in DELAY_MODELS,
+               f"execution.delay_model must be one of {', '.join(DELAY_MODELS)}, got {self.delay_model!r}")
+        _check(self.seed is None or _integer(self.seed), f"execution.seed must be an integer, got {self.seed!r}")
+        _check(isinstance(self.dependency_graph, bool), "execution.dependency_graph must be true or false")
+
+
+@dataclass(frozen=True)
 class Failure:
     """A fault to inject: robot `robot` is killed (or hangs) at timestep `t`."""
 
@@ -222,6 +250,7 @@ class MissionSpec:
     faults: tuple[Failure, ...] = ()
     seed: int = 0
     base_dir: str = "."
+    execution: ExecutionConfig = field(default_factory=ExecutionConfig)
 
     def with_overrides(self, **tsotan_overrides: Any) -> MissionSpec:
         """A copy with some `[tsotan]` parameters replaced (None values are ignored)."""
@@ -264,7 +293,7 @@ def _table(cls: type, data: Any, where: str, nested: dict[str, type] | None = No
 
 
 def spec_from_dict(data: dict[str, Any], base_dir: str | Path = ".") -> MissionSpec:
-    known = {"map", "robots", "tasks", "mission", "tsotan", "faults", "seed"}
+    known = {"map", "robots", "tasks", "mission", "tsotan", "faults", "seed", "execution"}
     unknown = sorted(set(data) - known)
     _check(not unknown, f"unknown table(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
     faults = data.get("faults", [])
@@ -280,6 +309,7 @@ def spec_from_dict(data: dict[str, Any], base_dir: str | Path = ".") -> MissionS
         faults=tuple(_table(Failure, item, "faults") for item in faults),
         seed=seed,
         base_dir=str(base_dir),
+        execution=_table(ExecutionConfig, data.get("execution", {}), "execution"),
     )
 
 

@@ -6,11 +6,12 @@ the mission seed, so the same config and seed always give the same mission.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
-from .config import ConfigError, Failure, MissionConfig, MissionSpec, TsotanParams
+from .config import ConfigError, ExecutionConfig, Failure, MissionConfig, MissionSpec, TsotanParams
 from .coords import Coord
 from .generators import generate
 from .graphs import RobotSpec
@@ -36,6 +37,7 @@ class MissionSetup:
     mission: MissionConfig
     faults: tuple[Failure, ...]
     seed: int
+    execution: ExecutionConfig = ExecutionConfig()
 
 
 def load_grid(spec: MissionSpec) -> GridMap:
@@ -125,4 +127,6 @@ def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
         if fault.robot not in known:
             raise ConfigError(f"faults: unknown robot {fault.robot!r}")
     return MissionSetup(spec.mission.name, grid, tuple(robots), tuple(sorted(releases, key=lambda r: (r.release, ids.index(r.id)))),
-                        spec.tsotan, spec.mission, spec.faults, seed)
+                        spec.tsotan, spec.mission, spec.faults, seed,
+                        # Delays are drawn from the execution seed, by default the mission's.
+                        dataclasses.replace(spec.execution, seed=seed if spec.execution.seed is None else spec.execution.seed))

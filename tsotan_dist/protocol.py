@@ -643,28 +643,48 @@ class Plan(Message):
 
 @dataclass(frozen=True)
 class ClockTick(Message):
-    """The mission clock: every robot moves to its planned cell for timestep ``t``."""
+    """The mission clock: every robot moves to its planned cell for timestep ``t``, except the robots
+    named in ``moves``, which go to the cell given there instead (execution by the plan's order of
+    passage, tsotan_dist/execution.py: a robot behind its plan, or one held back; omitted when empty)."""
 
     TYPE: ClassVar[str] = "clock"
 
     t: int
     instance: str | None = None
+    moves: tuple[tuple[str, Coord], ...] = ()
 
     def __post_init__(self) -> None:
         _set(self, "t", _int(self.t, "t"))
         _set(self, "instance", _instance(self.instance))
+        moves = tuple(self.moves.items()) if isinstance(self.moves, dict) else self.moves
+        if not isinstance(moves, (list, tuple)) or len(moves) > MAX_ROBOTS or \
+                not all(isinstance(move, (list, tuple)) and len(move) == 2 for move in moves):
+            raise ProtocolError(f"moves must map at most {MAX_ROBOTS} robot ids to cells")
+        _set(self, "moves", tuple(sorted((_chunk(robot_id, "moves robot_id"), _cell(cell, "moves cell"))
+                                         for robot_id, cell in moves)))
+
+    def cell_for(self, robot_id: str) -> Coord | None:
+        """The cell ``robot_id`` is told to go to instead of its planned one, or None."""
+        return dict(self.moves).get(robot_id)
 
     def _fields(self) -> dict[str, Any]:
-        return _with_instance({"t": self.t}, self.instance)
+        fields = {"t": self.t}
+        if self.moves:
+            fields["moves"] = {robot_id: list(cell) for robot_id, cell in self.moves}
+        return _with_instance(fields, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> ClockTick:
-        return cls(body.required("t"), body.optional("instance"))
+        moves = body.optional("moves", {})
+        if not isinstance(moves, dict):
+            raise ProtocolError("moves must be a map of robot ids to cells")
+        return cls(body.required("t"), body.optional("instance"), tuple(moves.items()))
 
 
 @dataclass(frozen=True)
 class RobotState(Message):
-    """Where a robot stands at timestep ``t`` (reported after each clock tick)."""
+    """Where a robot stands at timestep ``t`` (reported after each clock tick); ``stalled``: how many
+    ticks from t + 1 on its driver cannot move (0, omitted, when it can move at t + 1)."""
 
     TYPE: ClassVar[str] = "state"
 
@@ -672,19 +692,25 @@ class RobotState(Message):
     t: int
     cell: Coord
     instance: str | None = None
+    stalled: int = 0
 
     def __post_init__(self) -> None:
         _set(self, "robot_id", _chunk(self.robot_id, "robot_id"))
         _set(self, "t", _int(self.t, "t"))
         _set(self, "cell", _cell(self.cell, "cell"))
         _set(self, "instance", _instance(self.instance))
+        _set(self, "stalled", _int(self.stalled, "stalled"))
 
     def _fields(self) -> dict[str, Any]:
-        return _with_instance({"id": self.robot_id, "t": self.t, "cell": list(self.cell)}, self.instance)
+        fields = {"id": self.robot_id, "t": self.t, "cell": list(self.cell)}
+        if self.stalled:
+            fields["stalled"] = self.stalled
+        return _with_instance(fields, self.instance)
 
     @classmethod
     def _from_body(cls, body: _Body) -> RobotState:
-        return cls(body.required("id"), body.required("t"), body.required("cell"), body.optional("instance"))
+        return cls(body.required("id"), body.required("t"), body.required("cell"), body.optional("instance"),
+                   body.optional("stalled", 0))
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 from .coords import Coord
+from .execution import Execution
 from .mission import MissionSetup, TaskRelease
 from .policy import TsotanPolicy
 from .realtime import AheadDecisions, DecisionRunner
@@ -34,8 +35,13 @@ class World(Protocol):
         """Failed robots that are back by timestep t, with the cell they report."""
         ...
 
+    def stalled(self, t: int) -> dict[str, int]:
+        """The robots that cannot move at timestep t, each with the ticks from t on it stays put
+        (what their drivers said, tsotan_dist/drivers.py); robots not named can move."""
+        ...
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
-        """Advance to timestep t: every live robot moves to its planned cell; returns where they stand."""
+        """Advance to timestep t: every live robot is told its cell for t; returns where they stand."""
         ...
 
     def more_tasks_expected(self, t: int) -> bool:
@@ -105,6 +111,7 @@ class MissionOutcome:
     wall_s: float
     progress: list[dict] = field(default_factory=list)
     clock: dict = field(default_factory=dict)    # tick_s, ticks, late_ticks, max_tick_lateness_s, background
+    execution: dict = field(default_factory=dict)  # driver, dependency_graph, per robot delay and waited ticks
 
 
 ProgressHook = Callable[[dict], None]
@@ -120,6 +127,7 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
     params, mission = setup.params, setup.mission
     wall_start = time.perf_counter()
     decider = AheadDecisions(policy, ahead, mission.background_solves) if ahead is not None else None
+    execution = Execution(setup.execution, [robot.id for robot in setup.robots])
 
     def advance(t: int, cells: dict[str, Coord], back: dict[str, Coord], replan: bool) -> None:
         step = StepInputs(t, cells, tuple(world.releases(t)), tuple(world.failures(t)), {**world.rejoins(t), **back})
@@ -171,9 +179,11 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
         stopped = world.interrupted()
         if stopped is not None:
             break
-        planned = {r.id: policy.planned_cell(r.id, t + 1) for r in policy.live_robots()}
+        planned = execution.release(t + 1, policy, world.stalled(t + 1))
         t += 1
-        advance(t, world.step(t, planned, policy), {}, replan=False)
+        cells = world.step(t, planned, policy)
+        execution.observe(t, cells)
+        advance(t, cells, {}, replan=False)
     if decider is not None:
         decider.finish()
     clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
@@ -182,7 +192,10 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
              # discarded, and the makespan the adopted ones gained over the plan in force.
              "background": dict(decider.background) if decider is not None else
              {"started": 0, "adopted": 0, "discarded": 0, "gained": 0.0}}
-    return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start, clock=clock)
+    executed = {"driver": setup.execution.driver, "dependency_graph": setup.execution.dependency_graph,
+                **execution.to_json()}
+    return MissionOutcome(policy, setup, t, stopped, time.perf_counter() - wall_start, clock=clock,
+                          execution=executed)
 
 
 def progress_snapshot(policy: TsotanPolicy, t: int) -> dict:
@@ -264,6 +277,7 @@ def mission_result(outcome: MissionOutcome) -> dict:
         "bounds": policy.bounds,
         "gathers": policy.gathers.to_json(),
         "clock": outcome.clock,
+        "execution": outcome.execution,
         "events": [event.to_json() for event in policy.events],
     }
 

@@ -1,4 +1,5 @@
-"""The one-process mission simulator: discrete time, robots move exactly as planned."""
+"""The one-process mission simulator: discrete time, robots move through their drivers
+(tsotan_dist/drivers.py): exactly as told with the perfect one, late with the delayed one."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from . import fields
 from .config import MissionSpec
 from .coords import Coord
 from .cost_source import LocalCostSource
+from .delays import DelaySchedule
+from .drivers import RobotDriver, make_driver
 from .graphs import RobotGraph
 from .mission import MissionSetup, TaskRelease, build_mission
 from .policy import TsotanPolicy
@@ -16,9 +19,15 @@ from .runner import MissionOutcome, ProgressHook, run_mission
 
 
 class SimulatedWorld:
-    """Releases the scheduled tasks on time and injects the configured faults."""
+    """Releases the scheduled tasks on time, injects the configured faults, and moves the robots
+    through their drivers."""
 
     def __init__(self, setup: MissionSetup) -> None:
+        team = [robot.id for robot in setup.robots]
+        schedule = DelaySchedule(setup.execution, len(team)) if setup.execution.driver == "delayed" else None
+        self.drivers: dict[str, RobotDriver] = {
+            robot.id: make_driver(setup.execution, len(team), index, robot.start, schedule)
+            for index, robot in enumerate(setup.robots)}
         self._releases: dict[int, list[TaskRelease]] = defaultdict(list)
         for release in setup.releases:
             self._releases[release.release].append(release)
@@ -43,8 +52,21 @@ class SimulatedWorld:
     def rejoins(self, t: int) -> dict[str, Coord]:
         return {}
 
+    def stalled(self, t: int) -> dict[str, int]:
+        found = {}
+        for robot_id, driver in self.drivers.items():
+            ticks = driver.stalled(t)
+            if ticks:
+                found[robot_id] = ticks
+        return found
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
-        return planned
+        cells = {}
+        for robot_id, target in planned.items():
+            driver = self.drivers[robot_id]
+            driver.start_move(t, target)
+            cells[robot_id] = driver.cell()
+        return cells
 
     def more_tasks_expected(self, t: int) -> bool:
         return t < self._last_release

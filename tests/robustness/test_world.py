@@ -31,7 +31,7 @@ class FakeBus:
     def wait_states(self, t, robot_ids, timeout):
         return {r: s for r, s in self.reports.items() if r in set(robot_ids) and s.t >= t}
 
-    def tick(self, t):
+    def tick(self, t, moves=None):
         pass
 
     def publish_occupied(self, t, cells):

@@ -77,6 +77,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-prefetch", action="store_true",
                         help="compute every field inside the cost gather (default: the fields of tasks "
                              "announced on tasks/events, and of new tasks an answer did without, while idle)")
+    driver = parser.add_argument_group("driver (how the robot moves; tsotan launch sets these from [execution])")
+    driver.add_argument("--driver", default="perfect", choices=("perfect", "delayed"),
+                        help="perfect: where it is told; delayed: seeded random delays (default perfect)")
+    driver.add_argument("--delay-probability", type=float, default=0.0, help="per tick, the chance a delay starts")
+    driver.add_argument("--delay-ticks", type=int, nargs=2, default=(1, 5), metavar=("MIN", "MAX"),
+                        help="a delay's length in ticks (default 1 5)")
+    driver.add_argument("--delay-model", default="bernoulli", choices=("bernoulli", "poisson"))
+    driver.add_argument("--delay-seed", type=int, default=0, help="the mission's delay seed (default 0)")
+    driver.add_argument("--team-size", type=int, default=1, help="the mission's number of robots (default 1)")
+    driver.add_argument("--team-index", type=int, default=0,
+                        help="this robot's place in the mission's robot order, from 0 (default 0)")
     parser.add_argument("--log-level", default="warning", choices=("debug", "info", "warning", "error"))
     add_session_arguments(parser, connect_timeout_ms=2000)
 
@@ -94,6 +105,7 @@ def load_grid(args: argparse.Namespace):
 
 def run(args: argparse.Namespace) -> int:
     from agents.robot import AgentConfig, run_agent
+    from ..config import ConfigError, ExecutionConfig
     from ..graphs import RobotSpec
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
@@ -102,7 +114,12 @@ def run(args: argparse.Namespace) -> int:
         spec = RobotSpec(check_chunk(args.id, "--id"), tuple(args.start), args.radius, args.speed,
                          args.connectivity, frozenset(args.terrain))
         instance = None if args.instance is None else check_chunk(args.instance, "--instance")
-    except (KeyNameError, ValueError) as error:
+        execution = ExecutionConfig(driver=args.driver, delay_probability=args.delay_probability,
+                                    delay_ticks=tuple(args.delay_ticks), delay_model=args.delay_model,
+                                    seed=args.delay_seed)
+        if not 0 <= args.team_index < args.team_size:
+            raise ValueError(f"--team-index {args.team_index} is outside a team of --team-size {args.team_size}")
+    except (KeyNameError, ConfigError, ValueError) as error:
         raise UserError(str(error)) from None
     grid = load_grid(args)
     try:
@@ -111,7 +128,8 @@ def run(args: argparse.Namespace) -> int:
             from ..transport.access import robot_user
             options = dataclasses.replace(options, credentials=args.credentials, user=robot_user(spec.id))
         config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
-                             prefetch_fields=not args.no_prefetch)
+                             prefetch_fields=not args.no_prefetch, execution=execution,
+                             team_size=args.team_size, team_index=args.team_index)
         return asyncio.run(run_agent(config))
     except ValueError as error:
         raise UserError(str(error)) from None

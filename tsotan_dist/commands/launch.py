@@ -288,7 +288,7 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.robot import agent_command
+    from agents.robot import agent_command, driver_arguments
     from coordinator.service import HUB_READY, new_instance
     from ..transport.sessions import check_endpoints
 
@@ -336,10 +336,12 @@ def run(args: argparse.Namespace) -> int:
         stopping["signal"] = signum
 
     def start_agents(held: bool = False) -> dict[str, subprocess.Popen]:
-        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, extra=agent_extra,
-                                                  **map_source), stdout=subprocess.DEVNULL,
+        team = len(setup.robots)
+        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, **map_source,
+                                                  extra=agent_extra + driver_arguments(setup.execution, team, k)),
+                                    stdout=subprocess.DEVNULL,
                                     **({"stderr": subprocess.PIPE, "text": True} if held else {}))
-                   for robot in setup.robots}
+                   for k, robot in enumerate(setup.robots)}
         for process in started.values() if held else ():
             HeldStderr(process, relay.ready)
         return started

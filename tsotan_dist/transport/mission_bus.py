@@ -19,7 +19,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Callable, Iterable, Protocol
+from typing import Callable, Iterable, Mapping, Protocol
 
 import zenoh
 
@@ -73,10 +73,11 @@ class CoordinatorBus:
         plan = Plan(plan.robot_id, plan.round, plan.start_t, plan.cells, self.instance)
         self._put(self.keys.agent_plan(plan.robot_id), plan)
 
-    def tick(self, t: int) -> None:
+    def tick(self, t: int, moves: Mapping[str, Coord] | None = None) -> None:
+        """Tick t: every robot goes to its planned cell, those in `moves` to the cell given there."""
         with self._state_changed:
             self._clock_t = max(self._clock_t, t)
-        self._put(self.keys.clock, ClockTick(t, self.instance))
+        self._put(self.keys.clock, ClockTick(t, self.instance, tuple((moves or {}).items())))
 
     def publish_occupied(self, t: int, cells: Iterable[Coord]) -> None:
         self._put(self.keys.occupied, OccupiedCells(t, tuple(cells), self.instance))
