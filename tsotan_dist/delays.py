@@ -1,7 +1,9 @@
 """Random execution delays, drawn the way the LoRR 2026 Start-Kit draws them (`delayConfig`).
 
-At every tick t = 1, 2, ... each robot that is not already delayed is
-*available*. Among the available robots some start a delay:
+At every tick t = 2, 3, ... each robot that is not already delayed is
+*available*. (Tick 1 has no delays: a robot tells the coordinator that it is
+stalled in its report after a tick, tsotan_dist/drivers.py, and before the
+first tick there is none.) Among the available robots some start a delay:
 
 * ``bernoulli``: each one independently with probability p;
 * ``poisson``: k ~ Poisson(N·p) of them (N the team size), at most all of
@@ -52,6 +54,9 @@ class DelaySchedule:
     def _advance(self) -> None:
         self._t += 1
         left = np.maximum(self._remaining - 1, 0)
+        if self._t == 1:                                   # no delay at the first tick (module docstring)
+            self._history[1] = left
+            return
         available = np.flatnonzero(left == 0)
         if self.model == "bernoulli":
             draws = self._rng.random(self.team)          # one draw per robot and tick, whether available or not
