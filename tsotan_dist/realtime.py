@@ -207,6 +207,7 @@ class AheadDecisions:
         self.background_solves = background     # False: an unproven complete reassignment stays as it is
         self.pending: _Pending | None = None
         self.late_ticks = 0
+        self.strayed_ticks = 0      # of which: re-deciding, the robots not where the decision assumed (late, lost)
         self._runtimes_s: deque[float] = deque(maxlen=RUNTIMES_KEPT)
         # The background solve (one at a time) and its answer until a spliced decision weighed it.
         self.solving: BackgroundSolve | None = None
@@ -250,14 +251,14 @@ class AheadDecisions:
         if pending is None or t < pending.target:
             return False
         if not self.runner.ready(t):
-            self._hold(t)
+            self._hold(t, strayed=not pending.valid)
             return False
         if not pending.valid:
             # Made from a state that did not come true: decide again from the real one, which is t's.
             self._start(t, t)
             pending = self.pending
             if not self.runner.ready(t):
-                self._hold(t)
+                self._hold(t, strayed=True)
                 return False
         self.pending = None
         self.policy.adopt(pending.fork, pending.events_from, shift=t - pending.target)
@@ -337,6 +338,7 @@ class AheadDecisions:
         ticks = BACKGROUND_WINDOWS * self.horizon - self.lead() - 1
         return max(ticks, 0) * self.runner.tick_s
 
-    def _hold(self, t: int) -> None:
+    def _hold(self, t: int, strayed: bool) -> None:
         self.policy.stand_still(t)
         self.late_ticks += 1
+        self.strayed_ticks += strayed

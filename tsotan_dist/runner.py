@@ -187,6 +187,9 @@ def run_mission(setup: MissionSetup, policy: TsotanPolicy, world: World,
     if decider is not None:
         decider.finish()
     clock = {"tick_s": mission.tick_s, "ticks": t, "late_ticks": decider.late_ticks if decider is not None else 0,
+             # Of the late ticks, those spent deciding again because the robots were not where the decision
+             # made ahead assumed (late robots, robots lost or back); the others waited on the coordinator.
+             "late_ticks_strayed": decider.strayed_ticks if decider is not None else 0,
              "max_tick_lateness_s": round(world.tick_lateness_s(), 6),
              # Complete reassignments solved beside the mission (deciding ahead): started, adopted,
              # discarded, and the makespan the adopted ones gained over the plan in force.
