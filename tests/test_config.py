@@ -80,3 +80,22 @@ def test_invalid_toml_is_one_clear_error(tmp_path):
     ("auto", 0.0, False), ("auto", 0.2, True), (True, 0.0, True), (False, 0.5, False)])
 def test_agents_prefetch_fields_by_default_only_on_a_wall_clock(setting, tick_s, expected):
     assert TsotanParams(prefetch_fields=setting).prefetches(tick_s) is expected
+
+
+def test_the_execution_table_validates_itself_and_defaults_to_the_perfect_driver():
+    assert spec_from_dict({}).execution.driver == "perfect"
+    execution = spec_from_dict({"execution": {"driver": "delayed", "delay_probability": 0.05,
+                                              "delay_ticks": [1, 5], "delay_model": "poisson"}}).execution
+    assert execution.delay_ticks == (1, 5) and execution.dependency_graph and execution.seed is None
+    for bad, words in (({"driver": "fast"}, "execution.driver"), ({"delay_probability": 1.5}, "delay_probability"),
+                       ({"delay_ticks": [3, 1]}, "delay_ticks"), ({"delay_ticks": [0, 2]}, "delay_ticks"),
+                       ({"delay_model": "gauss"}, "delay_model"), ({"dependency_graph": 1}, "dependency_graph"),
+                       ({"seed": "x"}, "execution.seed"), ({"delay": 1}, "unknown key")):
+        with pytest.raises(ConfigError, match=words):
+            spec_from_dict({"execution": bad})
+
+
+def test_the_delays_seed_defaults_to_the_mission_s():
+    from tsotan_dist.mission import build_mission
+    assert build_mission(spec_from_dict({"seed": 7}), None).execution.seed == 7
+    assert build_mission(spec_from_dict({"seed": 7, "execution": {"seed": 2}}), 9).execution.seed == 2

@@ -164,3 +164,32 @@ def test_footprints_overlap_is_static_and_counts_touching_as_apart():
     assert not footprints_overlap([(0, 0), (1, 0)], 0.5, [(2, 0)], 0.5)             # touching only
     assert footprints_overlap([(0, 0), (1, 0)], 0.5, [(2, 0)], 0.51)
     assert not footprints_overlap([(0, 0)], 0.3, [(1, 1)], 0.3)
+
+
+DENSE = {"seed": 0, "map": {"generator": "random", "width": 16, "height": 16, "obstacle_density": 0.1, "seed": 2},
+         "robots": {"count": 24}, "tasks": {"initial": 24, "queued": 120, "probability": 1.0},
+         "execution": {"driver": "delayed", "delay_probability": 0.1, "delay_ticks": [1, 5]}}
+
+
+def dense_result(**execution):
+    from tsotan_dist.config import spec_from_dict
+    from tsotan_dist.runner import mission_result
+    from tsotan_dist.simulator import simulate
+    data = {**DENSE, "execution": {**DENSE["execution"], **execution}}
+    return mission_result(simulate(spec_from_dict(data)))
+
+
+def test_a_delayed_mission_is_safe_same_seed_same_result_and_says_who_was_late():
+    from tsotan_dist.result_validation import executed_path_violations
+    from tsotan_dist.runner import without_timings
+    result = dense_result()
+    assert result["completed"] and executed_path_violations(result) == []
+    assert result["execution"]["driver"] == "delayed" and sum(result["execution"]["delay_ticks"].values()) > 0
+    assert set(result["execution"]["waited_ticks"]) == {robot["id"] for robot in result["robots"]}
+    assert without_timings(dense_result()) == without_timings(result)
+
+
+def test_the_same_delays_executed_by_the_clock_collide():
+    from tsotan_dist.result_validation import executed_path_violations
+    result = dense_result(dependency_graph=False)
+    assert any(v.kind == "collision" for v in executed_path_violations(result))

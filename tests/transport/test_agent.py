@@ -301,3 +301,18 @@ def test_an_agent_computes_announced_tasks_fields_ahead_and_keeps_following_tick
         assert computed and computed[-1].split("robot r0: ")[1].startswith("3 fields"), log[-2000:]
     else:
         assert computed == []
+
+
+def test_step_goes_where_the_tick_says_and_a_delayed_driver_keeps_it_still_and_says_so():
+    from tsotan_dist.config import ExecutionConfig
+    from tsotan_dist.drivers import make_driver
+    agent = _agent()
+    agent.take_plan(Plan("r0", 1, 0, ((0, 0), (1, 0), (2, 0))))
+    assert agent.step(1, (0, 0)).cell == (0, 0)          # held back: told to stay
+    assert agent.step(2, (1, 0)).cell == (1, 0)          # behind its plan: told its next cell
+    config = ExecutionConfig(driver="delayed", delay_probability=1.0, delay_ticks=(3, 3), seed=1)
+    late = RobotAgent(RobotSpec("r0", (0, 0)), TINY, driver=make_driver(config, 1, 0, (0, 0)))
+    late.take_plan(Plan("r0", 1, 0, ((0, 0), (1, 0), (2, 0))))
+    assert late.step(1).cell == (1, 0) and late.step(1) is None       # no delay at tick 1
+    state = late.step(2)
+    assert state.cell == (1, 0) and state.stalled == 2                # delayed at 2, 3 and 4

@@ -358,3 +358,18 @@ def test_decode_for_one_robot_reads_only_its_start():
     assert dict(CostQuery.decode_for(data, "r7").request.starts) == {}
     with pytest.raises(ProtocolError):
         CostQuery.decode_for(_with(CostQuery(REQUEST), starts={"r1": {"cell": [-1, 0]}}), "r1")
+
+
+def test_a_tick_names_the_robots_off_their_plans_clock_and_a_state_its_stall_only_when_there_are_some():
+    from tsotan_dist.protocol import ClockTick
+    plain, told = ClockTick(4, "run"), ClockTick(4, "run", {"r1": (2, 3)})
+    assert "moves" not in msgpack.unpackb(plain.encode()) and plain.cell_for("r1") is None
+    assert ClockTick.decode(told.encode()) == told and told.cell_for("r1") == (2, 3)
+    assert "stalled" not in msgpack.unpackb(RobotState("r0", 3, (1, 1)).encode())
+    late = RobotState("r0", 3, (1, 1), stalled=2)
+    assert RobotState.decode(late.encode()).stalled == 2
+    for bad in ({"r1": (2, -1)}, {"bad id!": (1, 1)}, ((1, 2, 3),)):
+        with pytest.raises(ProtocolError):
+            ClockTick(4, "run", bad)
+    with pytest.raises(ProtocolError):
+        RobotState("r0", 3, (1, 1), stalled=-1)
