@@ -27,10 +27,15 @@ def summary_line(result: dict) -> str:
     statuses = [task["status"] for task in result["tasks"]]
     counts = result["reassignments"]
     state = "completed" if result["completed"] else f"STOPPED: {result['stopped_reason']}"
+    execution = result.get("execution", {})
+    late = ""
+    if execution.get("driver", "perfect") != "perfect":     # late robots: what it cost them
+        late = (f", delays {sum(execution['delay_ticks'].values())} robot-ticks, waited on dependencies "
+                f"{sum(execution['waited_ticks'].values())}")
     return (f"{result['method']}: makespan {result['makespan']}, {statuses.count('completed')}/{len(statuses)} tasks done"
             f" ({statuses.count('rejected')} rejected), runtime {result['runtime_s']:.3f} s"
             f" (initial {result['initial_runtime_s']:.3f} s), partial {counts['partial']}, complete {counts['complete']},"
-            f" deadlocks {result['deadlocks']} [{state}]")
+            f" deadlocks {result['deadlocks']}{late} [{state}]")
 
 
 def run(args: argparse.Namespace) -> int:
