@@ -1,9 +1,11 @@
 """The mission loop, shared by the one-process simulator and the Zenoh coordinator.
 
-A `World` is whatever executes the plans: the simulator moves robots exactly
-as planned; the coordinator sends the plans to robot processes and reads back
-where they are. Everything else — when windows end, which tasks join, what
-failures do — happens here and in the policy, identically for both.
+A `World` is whatever executes the plans: the simulator moves robots through
+their drivers in-process; the coordinator sends the plans to robot processes
+and reads back where they are. Each tick, `Execution` (tsotan_dist/execution.py)
+releases the moves the plans' order of passage allows, given which robots
+their drivers say are stalled. Everything else — when windows end, which tasks
+join, what failures do — happens here and in the policy, identically for both.
 """
 
 from __future__ import annotations
