@@ -251,9 +251,22 @@ class ZenohWorld:
         return self.cancels.take(lambda task_id: policy is not None and task_id not in policy.tasks
                                  and self.submissions.knows(task_id))
 
+    def stalled(self, t: int) -> dict[str, int]:
+        # What each robot's last report said its driver cannot do from the tick after it on.
+        found = {}
+        for robot_id, state in self.bus.states.items():
+            left = state.stalled - (t - 1 - state.t)
+            if left > 0 and robot_id in self._known_alive:
+                found[robot_id] = left
+        return found
+
     def step(self, t: int, planned: dict[str, Coord], policy: TsotanPolicy) -> dict[str, Coord]:
         self._policy = policy
         self.sync(policy, t - 1)
+        # Robots whose cell for t is not the one the plan they were sent gives (behind it, or held back by
+        # the dependencies: tsotan_dist/execution.py) are told it with the tick.
+        moves = {robot_id: cell for robot_id, cell in planned.items()
+                 if cell != self._sent_cell(robot_id, t, policy.robots[robot_id].cell)}
         self._record_refused(policy, t)
         with self._admit_lock:
             self._open_tasks = len(policy.open_tasks)
@@ -272,7 +285,7 @@ class ZenohWorld:
             if late > self.tick_s / 2 and time.monotonic() - self._late_said >= LATE_TICK_EVENTS_S:
                 self._late_said = time.monotonic()
                 self.bus.publish_mission_event(MissionEvent(t, "late_tick", None, f"{1000 * late:.0f} ms late"))
-        self.bus.tick(t)
+        self.bus.tick(t, moves)
         out = self._conflicted()
         reported = self._wait_reports(t, set(planned) - out)
         alive = self.presence.alive
@@ -294,6 +307,13 @@ class ZenohWorld:
             cells[robot_id] = state.cell
         self._cells.update(cells)
         return cells
+
+    def _sent_cell(self, robot_id: str, t: int, standing: Coord) -> Coord:
+        """Where the last plan sent to `robot_id` puts it at t (where it stands, without one)."""
+        sent = self._published.get(robot_id)
+        if sent is None or t < sent[0] or not sent[1]:
+            return standing
+        return sent[1][min(t - sent[0], len(sent[1]) - 1)]
 
     def _nobody_waits(self) -> bool:
         """With every robot failed: one slow tick more, or False once the grace period is over (then

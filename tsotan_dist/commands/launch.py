@@ -305,7 +305,7 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.robot import agent_command
+    from agents.robot import agent_command, driver_arguments
     from coordinator.journal import default_journal_path
     from coordinator.service import HUB_READY, new_instance
     from ..transport.sessions import check_endpoints, read_config_file
@@ -364,11 +364,13 @@ def run(args: argparse.Namespace) -> int:
             return [] if secrets_path is None else ["--credentials", str(robot_credential_file(str(secrets_path),
                                                                                                 robot_id))]
 
-        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance,
-                                                  extra=agent_extra + own(robot.id), **map_source),
+        team = len(setup.robots)
+        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, **map_source,
+                                                  extra=agent_extra + own(robot.id)
+                                                  + driver_arguments(setup.execution, team, k)),
                                     stdout=subprocess.DEVNULL,
                                     **({"stderr": subprocess.PIPE, "text": True} if held else {}))
-                   for robot in setup.robots}
+                   for k, robot in enumerate(setup.robots)}
         for process in started.values() if held else ():
             HeldStderr(process, relay.ready)
         return started

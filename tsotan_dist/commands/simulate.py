@@ -29,10 +29,15 @@ def summary_line(result: dict) -> str:
     state = "completed" if result["completed"] else f"STOPPED: {result['stopped_reason']}"
     makespan = "none (unfinished)" if result["makespan"] is None else result["makespan"]
     open_tasks = f", {statuses.count('unfinished')} unfinished" if "unfinished" in statuses else ""
+    execution = result.get("execution", {})
+    late = ""
+    if execution.get("driver", "perfect") != "perfect":     # late robots: what it cost them
+        late = (f", delays {sum(execution['delay_ticks'].values())} robot-ticks, waited on dependencies "
+                f"{sum(execution['waited_ticks'].values())}")
     return (f"{result['method']}: makespan {makespan}, {statuses.count('completed')}/{len(statuses)} tasks done"
             f" ({statuses.count('rejected')} rejected{open_tasks}), runtime {result['runtime_s']:.3f} s"
             f" (initial {result['initial_runtime_s']:.3f} s), partial {counts['partial']}, complete {counts['complete']},"
-            f" deadlocks {result['deadlocks']} [{state}]")
+            f" deadlocks {result['deadlocks']}{late} [{state}]")
 
 
 def run(args: argparse.Namespace) -> int:
