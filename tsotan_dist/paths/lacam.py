@@ -30,6 +30,7 @@ import numpy as np
 
 from ..coords import Coord
 from .agent import PlanningAgent
+from .flat import FlatSearch, fits_classic
 from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorities, priority_order
 from .refine import refine
 
@@ -148,6 +149,8 @@ class LaCAMPlanner:
         # (agents and their graph masks, paths, per agent and timestep the targets still to visit)
         self._solution: tuple[list[tuple], list[list[Coord]], list[list[tuple[Coord, ...]]]] | None = None
         self._offset = 0     # where the latest continuation started
+        # Called with the running `flat.FlatSearch` between chunks of a long search (None: silent).
+        self.progress = None
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
@@ -159,7 +162,11 @@ class LaCAMPlanner:
             with _without_cyclic_gc():
                 began = time.perf_counter()
                 deadline = began + self.time_limit_s
-                found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
+                if fits_classic(agents):
+                    search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)))
+                    found = search.run(self.node_limit, deadline, self.progress)
+                else:
+                    found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
                 if found is None:
                     self._solution = None
                     return self._record("pibt", self.pibt.plan(agents, window))

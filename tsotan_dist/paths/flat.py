@@ -1,0 +1,178 @@
+"""The fast LaCAM search: agents laid out as flat arrays for `flatcore`, its arrays grown on demand.
+
+`fits_classic` says whether a set of agents is in the classic model the core handles
+(one 4-connected graph shared by all, speed 1, any two radii summing to less than
+1/sqrt(2), so that discs only meet in vertex or swap conflicts); `FlatSearch` runs the
+search in chunks of work (high-level iterations), so that a caller can report progress
+and apply a wall-clock cap between chunks while the answer for a given seed depends on
+the work budget alone.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable, Sequence
+
+import numpy as np
+
+from . import flatcore as core
+from .agent import PlanningAgent
+
+# Two discs on a 4-connected grid moving one cell per step come within 1/sqrt(2) of each other
+# when one follows the other round a corner; closer than that they only meet in vertex or swap
+# conflicts.
+CLASSIC_REACH = math.sqrt(0.5) - 1e-9
+# The search nodes may take this much memory; the node budget is cut to fit (a rule on the agent
+# count alone, hence the same on every machine).
+NODE_MEMORY_BYTES = 1 << 30
+# Iterations per chunk of `FlatSearch.run` (about the same work per chunk whatever the crowd).
+CHUNK_WORK = 4_000_000
+
+
+def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
+    """Whether the flat core plans these agents exactly (see the module docstring)."""
+    if not agents:
+        return False
+    graph = agents[0].graph
+    if graph.connectivity != 4 or graph.speed != 1:
+        return False
+    for agent in agents:
+        other = agent.graph
+        if other is not graph and (other.connectivity != 4 or other.speed != 1 or other.grid is not graph.grid
+                                   or not np.array_equal(other.mask, graph.mask)):
+            return False
+    radii = sorted(float(agent.radius) for agent in agents)
+    return radii[-1] + (radii[-2] if len(radii) > 1 else radii[-1]) < CLASSIC_REACH
+
+
+class FlatSearch:
+    """One LaCAM search from ``starts`` (cell indices ``y * width + x``) to every agent's last target."""
+
+    def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int) -> None:
+        graph = agents[0].graph
+        width = graph.grid.width
+        mask = graph.mask.ravel()
+        cells = np.flatnonzero(mask)
+        self.cells = cells                           # state -> cell index
+        compact = np.full(mask.size, -1, dtype=np.int64)
+        compact[cells] = np.arange(len(cells))
+        height = mask.size // width
+        xs, ys = cells % width, cells // width
+        moves = graph.moves()
+        nbr = np.full((len(cells), len(moves)), -1, dtype=np.int32)
+        deg = np.zeros(len(cells), dtype=np.int32)
+        for dx, dy in moves:   # neighbours in the graph's move order, packed to the front
+            nx, ny = xs + dx, ys + dy
+            inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < height)
+            target = np.where(inside, compact[np.where(inside, ny * width + nx, 0)], -1)
+            ok = target >= 0
+            nbr[ok, deg[ok]] = target[ok]
+            deg[ok] += 1
+        n = len(agents)
+        targets = [agent.targets for agent in agents]
+        longest = max(len(t) for t in targets)
+        distinct = sorted({cell for t in targets for cell in t})
+        row_of = {cell: r for r, cell in enumerate(distinct)}
+        fields = graph.compact_fields(distinct)
+        unreachable = graph.unreachable
+        dist = np.empty((len(distinct), len(cells)), dtype=np.int32)
+        for r, field in enumerate(fields):
+            row = field[cells].astype(np.int32)
+            row[field[cells] == unreachable] = 1 << 30
+            dist[r] = row
+        trow = np.zeros((n, longest), dtype=np.int32)
+        tstate = np.full((n, longest), -1, dtype=np.int32)
+        ntg = np.zeros(n, dtype=np.int32)
+        for i, t in enumerate(targets):
+            ntg[i] = len(t)
+            for k, cell in enumerate(t):
+                trow[i, k] = row_of[cell]
+                tstate[i, k] = compact[cell[1] * width + cell[0]]
+        has_goals = np.array([bool(agent.goals) for agent in agents], dtype=np.bool_)
+        start_states = compact[np.asarray(starts, dtype=np.int64)].astype(np.int32)
+        # PIBT's tie-breaking fractions: the longer way to the first target, the higher.
+        first = dist[trow[:, 0], start_states].astype(np.float64)
+        first[first >= 1 << 30] = 0.0
+        fraction = (first / (first.max(initial=0.0) + 1.0)).astype(np.float32)
+        self.graph = (nbr, deg, np.arange(len(cells), dtype=np.int32), dist, trow, tstate, ntg, has_goals, fraction)
+        self.n = n
+        per_node = n * (4 + 2 + 4 + 4) + 32
+        self.max_nodes = max(1, NODE_MEMORY_BYTES // per_node)
+        capacity = 1024
+        self.nodes = [np.zeros((capacity, n), dtype=np.int32), np.zeros((capacity, n), dtype=np.int16),
+                      np.zeros((capacity, n), dtype=np.float32), np.zeros((capacity, n), dtype=np.int32),
+                      np.zeros(capacity, dtype=np.int32), np.zeros(capacity, dtype=np.int32),
+                      np.zeros(capacity, dtype=np.int32), np.zeros(capacity, dtype=np.int64)]
+        self.table = np.full(4 * capacity, -1, dtype=np.int32)
+        cons = 8 * capacity
+        self.cons = [np.zeros(cons, dtype=np.int32) for _ in range(5)]
+        self.stack = np.zeros(2 * capacity, dtype=np.int32)
+        width_moves = nbr.shape[1] + 1
+        self.scratch = [np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
+                        np.full(len(cells), -1, dtype=np.int32), np.full(len(cells), -1, dtype=np.int32),
+                        np.zeros((n, width_moves), dtype=np.int32), np.zeros(width_moves, dtype=np.float64),
+                        np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int16), np.zeros(n, dtype=np.float32),
+                        np.zeros(width_moves, dtype=np.int32)]
+        self.ctr = np.zeros(8, dtype=np.int64)
+        self.ctr[core.C_FOUND] = -1
+        self.ctr[core.C_BEST] = n + 1
+        self.ctr[core.C_RNG] = (int(seed) & core.MASK32) or 1
+        vis = np.array([core._advance(i, 0, int(s), tstate, ntg) for i, s in enumerate(start_states)], dtype=np.int16)
+        core.add_node(start_states, vis, fraction.copy(), -1, *self.nodes[:4], self.nodes[4], self.nodes[5],
+                      self.nodes[6], self.nodes[7], self.table, *self.cons, self.stack, tstate, ntg, has_goals, self.ctr)
+
+    @property
+    def configurations(self) -> int:
+        return int(self.ctr[core.C_NODES])
+
+    @property
+    def iterations(self) -> int:
+        return int(self.ctr[core.C_ITER])
+
+    @property
+    def best_off_goal(self) -> int:
+        """The fewest agents off their goals in any configuration so far."""
+        return int(self.ctr[core.C_BEST])
+
+    def _grow(self) -> None:
+        ctr = self.ctr
+        nodes = self.nodes
+        if ctr[core.C_NODES] + 1 > nodes[0].shape[0] or 2 * (ctr[core.C_NODES] + 1) > self.table.shape[0]:
+            self.nodes = [np.concatenate([a, np.zeros_like(a)]) for a in nodes]
+            self.table = np.full(4 * self.nodes[0].shape[0], -1, dtype=np.int32)
+            core.rehash(self.table, self.nodes[7], int(ctr[core.C_NODES]))
+        if ctr[core.C_CONS] + self.graph[0].shape[1] + 2 > self.cons[0].shape[0]:
+            self.cons = [np.concatenate([a, np.zeros_like(a)]) for a in self.cons]
+        if ctr[core.C_SP] + 2 > self.stack.shape[0]:
+            self.stack = np.concatenate([self.stack, np.zeros_like(self.stack)])
+
+    def run(self, node_limit: int, deadline: float = math.inf,
+            progress: Callable[[FlatSearch], None] | None = None) -> list[tuple[int, ...]] | None:
+        """Configurations (cell indices per agent, one per timestep) from the start to the goal, or
+        None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
+        wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk."""
+        limit = min(node_limit, self.max_nodes)
+        chunk = max(16, CHUNK_WORK // max(1, self.n))
+        while True:
+            status = core.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
+                                 *self.scratch, self.ctr)
+            if status == core.SOLVED:
+                return self._backtrack(int(self.ctr[core.C_FOUND]))
+            if status == core.EXHAUSTED:
+                return None
+            if status == core.NEED_SPACE:
+                self._grow()
+                continue
+            if self.ctr[core.C_NODES] >= limit or time.perf_counter() > deadline:
+                return None
+            if progress is not None:
+                progress(self)
+
+    def _backtrack(self, node: int) -> list[tuple[int, ...]]:
+        cfg, parent = self.nodes[0], self.nodes[4]
+        out = []
+        while node != -1:
+            out.append(tuple(self.cells[cfg[node]].tolist()))
+            node = int(parent[node])
+        return out[::-1]
