@@ -17,7 +17,7 @@ from .coords import Coord, as_coord
 from .generators import FAMILIES
 
 METHODS = ("tsotan", "complete", "greedy")
-PLANNERS = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs")
+PLANNERS = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs", "auto")
 DECISIONS = ("auto", "lockstep", "ahead")
 
 

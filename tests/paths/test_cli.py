@@ -102,8 +102,8 @@ def test_lacam_solves_the_example_pbs_deadlocks_on(capsys, planner):
     assert main(["paths", str(example), "--planner", planner]) == 0
     answer = json.loads(capsys.readouterr().out)
     assert answer["completed"]
-    # PBS's windows jam both robots (judged, as with --planner pbs) before LaCAM's solution takes over.
-    assert answer["deadlocked"] == ([] if planner == "lacam" else ["east", "west"])
+    # PBS's windows jam both robots before LaCAM's solution takes over; a completed run leaves nobody stuck.
+    assert answer["deadlocked"] == []
     instance = json.loads(example.read_text())
     assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]]) == []
     assert all(p[-1] == a["goals"][-1] for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])

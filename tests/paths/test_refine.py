@@ -77,4 +77,4 @@ def test_a_recurring_configuration_does_not_replay_the_solution_forever():
 def test_refinement_budget_is_validated():
     with pytest.raises(ValueError, match="refine_s"):
         LaCAMPlanner(5.0, refine_s=-1.0)
-    assert LaCAMPlanner(5.0).refine_s is None   # default: as long as the search, at least REFINE_FLOOR_S
+    assert LaCAMPlanner(5.0).refine_s is None   # default: no wall-clock cap of its own (work: refine_trials)

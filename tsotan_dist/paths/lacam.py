@@ -35,8 +35,8 @@ from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorit
 from .refine import refine
 
 
-# The least time the default refinement gets after a search (seconds; see `LaCAMPlanner`).
-REFINE_FLOOR_S = 0.6
+# The default refinement's work budget: neighbourhoods tried per agent (see `LaCAMPlanner`).
+REFINE_TRIALS_PER_AGENT = 1
 
 
 @contextmanager
@@ -122,25 +122,35 @@ def _backtrack(node: _Node) -> list[tuple[int, ...]]:
 
 class LaCAMPlanner:
     """One-shot LaCAM from the current configuration to every agent's last target, reused while the
-    agents follow it; a window it cannot solve within ``time_limit_s`` (or ``node_limit``
-    configurations) is planned by PIBT, which always answers.
+    agents follow it; a window it cannot solve within its budget is planned by PIBT, which always
+    answers.
 
-    The solution is then improved (`refine`: robots PIBT pushed off goals they had reached) for
-    ``refine_s`` seconds, by default (None) for as long as the search took but at least
-    `REFINE_FLOOR_S`: what refinement can gain grows with the crowd much as the search time does,
-    and small instances still get a useful pass. It never runs past the search's own deadline
-    (``time_limit_s`` from the start of the search), and stops earlier when a pass changes nothing. Windowed callers execute a prefix of each plan and call again: when the agents stand where the
+    Budgets are counted in work, so that the same agents and seed give the same paths on any
+    machine: ``node_limit`` configurations per search, then ``refine_trials`` neighbourhoods of
+    refinement (`refine`: robots PIBT pushed off goals they had reached; default None:
+    `REFINE_TRIALS_PER_AGENT` per agent, 0 for none). Wall clock is only an outer cap:
+    ``time_limit_s`` for the search and its refinement together, ``refine_s`` (None: no cap of its
+    own) for the refinement. Agents in the classic model (`flat.fits_classic`: one 4-connected
+    graph, speed 1, small radii) are searched by the flat-array core (`flatcore`), the others by
+    `lacam_search` on the general motion model.
+
+    Windowed callers execute a prefix of each plan and call again: when the agents stand where the
     cached solution says they should, with the same remaining targets, its continuation is returned.
     """
 
-    def __init__(self, time_limit_s: float = 10.0, rng: np.random.Generator | None = None,
-                 node_limit: int = 2_000_000, refine_s: float | None = None) -> None:
+    def __init__(self, time_limit_s: float = 60.0, rng: np.random.Generator | None = None,
+                 node_limit: int = 2_000_000, refine_s: float | None = None,
+                 refine_trials: int | None = None) -> None:
         if not time_limit_s > 0:
             raise ValueError(f"time_limit_s must be positive, got {time_limit_s!r}")
         if refine_s is not None and not refine_s >= 0:
-            raise ValueError(f"refine_s must be >= 0 or None (as long as the search), got {refine_s!r}")
+            raise ValueError(f"refine_s must be >= 0 or None (no cap of its own), got {refine_s!r}")
+        if refine_trials is not None and (isinstance(refine_trials, bool) or not isinstance(refine_trials, int)
+                                          or refine_trials < 0):
+            raise ValueError(f"refine_trials must be a non-negative integer or None, got {refine_trials!r}")
         self.time_limit_s = time_limit_s
         self.refine_s = refine_s
+        self.refine_trials = refine_trials
         self.node_limit = node_limit
         self.rng = rng if rng is not None else np.random.default_rng(0)
         self.pibt = PIBTPlanner(self.rng)
@@ -171,10 +181,11 @@ class LaCAMPlanner:
                     self._solution = None
                     return self._record("pibt", self.pibt.plan(agents, window))
                 paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
-                searched = time.perf_counter()
-                budget = self.refine_s if self.refine_s is not None else max(REFINE_FLOOR_S, searched - began)
-                if budget:
-                    paths = refine(agents, paths, min(deadline, searched + budget))
+                trials = self.refine_trials if self.refine_trials is not None \
+                    else REFINE_TRIALS_PER_AGENT * len(agents)
+                if trials and self.refine_s != 0:
+                    cap = deadline if self.refine_s is None else min(deadline, time.perf_counter() + self.refine_s)
+                    paths = refine(agents, paths, cap, trials)
             self._remember(agents, paths)
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)

@@ -144,12 +144,14 @@ class FallbackChain:
         return self.record("pibt", self.pibt.plan(agents, window))
 
 
-PLANNER_NAMES = ("pbs", "cbs", "pibt", "lacam", "lacam+pbs")
+PLANNER_NAMES = ("auto", "pbs", "cbs", "pibt", "lacam", "lacam+pbs")
 
 
 def make_planner(name: str, **params) -> Planner:
-    """``"cbs"``, ``"pbs"``, ``"pibt"``, ``"lacam"`` or ``"lacam+pbs"`` with that planner's keyword parameters."""
+    """``"auto"`` (`choice.AutoPlanner`: PBS or LaCAM by the crowd's size and density), ``"cbs"``,
+    ``"pbs"``, ``"pibt"``, ``"lacam"`` or ``"lacam+pbs"`` with that planner's keyword parameters."""
     from .cbs import CBSPlanner
+    from .choice import AutoPlanner
     from .hybrid import LaCAMPBSPlanner
     from .lacam import LaCAMPlanner
     from .pbs import PBSPlanner
@@ -157,8 +159,10 @@ def make_planner(name: str, **params) -> Planner:
     if name == "pibt":
         # PIBT has no search to budget: callers that pass every planner a time limit may.
         params.pop("time_limit_s", None)
-    planners = {"cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner,
+    planners = {"auto": AutoPlanner, "cbs": CBSPlanner, "pbs": PBSPlanner, "pibt": PIBTPlanner, "lacam": LaCAMPlanner,
                 "lacam+pbs": LaCAMPBSPlanner}
     if name not in planners:
         raise ValueError(f"unknown planner {name!r}; choose from {sorted(planners)}")
+    if name == "auto":
+        return AutoPlanner(make_planner, **params)
     return planners[name](**params)

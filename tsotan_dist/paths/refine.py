@@ -164,8 +164,13 @@ class _Others:
         return True
 
 
-def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], deadline: float) -> list[list[Coord]]:
-    """A solution at most as costly as ``paths`` (complete: every path ends on its last target)."""
+def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], deadline: float = math.inf,
+           trials: int | None = None) -> list[list[Coord]]:
+    """A solution at most as costly as ``paths`` (complete: every path ends on its last target).
+
+    The work budget ``trials`` counts neighbourhoods tried (None: no limit), so that a given
+    solution is always refined to the same one; ``deadline`` (wall clock) is only an outer cap."""
+    left = math.inf if trials is None else trials
     horizon = max(len(path) for path in paths) - 1 + SLACK
     paths = [list(path) + [path[-1]] * (horizon + 1 - len(path)) for path in paths]
     finder = ConflictFinder(agents, horizon)
@@ -179,10 +184,10 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
         improved = True
         failed = set()   # tried in this stage without success: the next stage's larger budget retries them
         # Passes over the robots that lost time, most costly first, until one changes nothing (or time is up).
-        while improved and time.perf_counter() <= deadline:
+        while improved and left > 0 and time.perf_counter() <= deadline:
             improved = False
             for d in _losers(costs, bounds, failed, detours):
-                if time.perf_counter() > deadline:
+                if left <= 0 or time.perf_counter() > deadline:
                     break
                 last, first = costs[d]
                 if last > first:
@@ -197,6 +202,7 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
                     relief = shortest[d]
                 else:
                     continue   # on its shortest path since an earlier change in this pass
+                left -= 1
                 trial = _relieved(agents, paths, d, relief, finder, positions, trajectories, costs, limit,
                                   expansions * horizon)
                 if trial is None:

@@ -33,7 +33,8 @@ class PathsResult:
     #                                   an agent not there when the run stopped counts the stopping time
     runtime_s: float
     window_times_s: list[float] = field(default_factory=list)
-    deadlocked: tuple[str, ...] = ()  # agents judged deadlocked (in the order judged)
+    deadlocked: tuple[str, ...] = ()  # agents still judged deadlocked when an incomplete run stopped
+    #                                   (sorted; () for a completed run)
     completed: bool = False           # every agent visited all its goals and stands on its last one
     methods: dict[str, int] = field(default_factory=dict)   # plans per method (fallbacks show here)
     first_visit_makespan: int = 0     # the timestep of the last first visit of a last goal
@@ -67,7 +68,6 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
                                  for agent, goals, final in zip(agents, remaining, finals)]
     executed = [[agent.start] for agent in agents]
     window_times: list[float] = []
-    judged: list[str] = []
     now = 0
 
     def unsettled() -> list[int]:
@@ -104,7 +104,7 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
             for i, final in enumerate(finals):
                 if final is not None and settled[i] is not None:
                     deadlock.forget(agents[i].id)   # home: its next displacement starts a fresh record
-            judged.extend(sorted(deadlock.update(progress)))
+            deadlock.update(progress)
             # A planner following a complete solution (LaCAM) gets there even through long waits.
             if progress and set(progress) <= deadlock.deadlocked and not getattr(planner, "plan_is_complete", False):
                 break
@@ -113,6 +113,10 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
             path.pop()
     methods = dict(getattr(planner, "counts", {}))
     costs = [now if settled[i] is None else settled[i] for i, final in enumerate(finals) if final is not None]
+    # Judged agents that got going again (or home) are no longer deadlocked: what is left names the
+    # robots a stopped run left stuck.
+    stuck = () if deadlock is None or not unsettled() else tuple(
+        sorted(agents[i].id for i in unsettled() if agents[i].id in deadlock.deadlocked))
     return PathsResult(executed, max(costs, default=0), sum(costs), time.perf_counter() - began,
-                       window_times, tuple(judged), not unsettled(), methods,
+                       window_times, stuck, not unsettled(), methods,
                        max(first_finish, default=0), sum(first_finish))
