@@ -11,6 +11,7 @@ the work budget alone.
 from __future__ import annotations
 
 import math
+import sys
 import time
 from typing import Callable, Sequence
 
@@ -18,6 +19,7 @@ import numpy as np
 
 from . import flatcore as core
 from .agent import PlanningAgent
+from .jit import compiled
 
 # Two discs on a 4-connected grid moving one cell per step come within 1/sqrt(2) of each other
 # when one follows the other round a corner; closer than that they only meet in vertex or swap
@@ -28,6 +30,9 @@ CLASSIC_REACH = math.sqrt(0.5) - 1e-9
 NODE_MEMORY_BYTES = 1 << 30
 # Iterations per chunk of `FlatSearch.run` (about the same work per chunk whatever the crowd).
 CHUNK_WORK = 4_000_000
+# Seconds of plain-Python search before the compiled core takes over, and the plain chunks' work.
+COMPILE_AFTER_S = 0.15
+PLAIN_CHUNK_WORK = 20_000
 
 
 def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
@@ -141,7 +146,7 @@ class FlatSearch:
         if ctr[core.C_NODES] + 1 > nodes[0].shape[0] or 2 * (ctr[core.C_NODES] + 1) > self.table.shape[0]:
             self.nodes = [np.concatenate([a, np.zeros_like(a)]) for a in nodes]
             self.table = np.full(4 * self.nodes[0].shape[0], -1, dtype=np.int32)
-            core.rehash(self.table, self.nodes[7], int(ctr[core.C_NODES]))
+            getattr(self, "kernel", core).rehash(self.table, self.nodes[7], int(ctr[core.C_NODES]))
         if ctr[core.C_CONS] + self.graph[0].shape[1] + 2 > self.cons[0].shape[0]:
             self.cons = [np.concatenate([a, np.zeros_like(a)]) for a in self.cons]
         if ctr[core.C_SP] + 2 > self.stack.shape[0]:
@@ -153,10 +158,16 @@ class FlatSearch:
         None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
         wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk."""
         limit = min(node_limit, self.max_nodes)
-        chunk = max(16, CHUNK_WORK // max(1, self.n))
+        # A push chain is one frame per agent in plain Python: a crowd in a corridor may need them all.
+        sys.setrecursionlimit(max(sys.getrecursionlimit(), 3 * self.n + 200))
+        began = time.perf_counter()
         while True:
-            status = core.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
-                                 *self.scratch, self.ctr)
+            plain = time.perf_counter() - began < COMPILE_AFTER_S
+            kernel = core if plain else (compiled(core, core.FUNCTIONS) or core)
+            self.kernel = kernel
+            chunk = max(1, (PLAIN_CHUNK_WORK if plain else CHUNK_WORK) // max(1, self.n))
+            status = kernel.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
+                                   *self.scratch, self.ctr)
             if status == core.SOLVED:
                 return self._backtrack(int(self.ctr[core.C_FOUND]))
             if status == core.EXHAUSTED:

@@ -32,8 +32,10 @@ the agents on the cells it wants. It includes the *swap* technique of Okumura (I
 a corridor where one must pass the other, the one pushing steps back and pulls the other
 along, instead of both waiting for ever.
 
-Random numbers come from the core's own xorshift generator (seeded from the caller's numpy
-generator), so the compiled and the plain-Python runs of this module give identical paths.
+The functions are plain Python in the subset numba compiles (`jit.compiled`). Random numbers
+come from the core's own xorshift generator (seeded from the caller's numpy generator) and all
+arithmetic is on integers that fit 64 bits, so the compiled and the plain runs give identical
+paths.
 `search` works in chunks of ``budget`` high-level iterations and can be called again to
 resume; it returns `RUNNING`, `SOLVED`, `EXHAUSTED` or `NEED_SPACE` (the caller grows the
 arrays and resumes).
@@ -43,8 +45,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import compile_
-
 RUNNING, SOLVED, EXHAUSTED, NEED_SPACE = 0, 1, 2, 3
 # Counters (``ctr``): nodes, constraints, stack size, iterations, random state, solution node,
 # fewest agents off their goal in any configuration so far.
@@ -53,7 +53,6 @@ MASK32 = 0xFFFFFFFF
 HASH_MASK = (1 << 43) - 1
 
 
-@compile_
 def _random(ctr):
     """The next 32-bit xorshift number (state in ``ctr[C_RNG]``, never 0)."""
     x = ctr[C_RNG]
@@ -64,7 +63,6 @@ def _random(ctr):
     return x
 
 
-@compile_
 def _hash(cfg, vis):
     h = np.int64(1469598103)
     for i in range(cfg.shape[0]):
@@ -72,12 +70,10 @@ def _hash(cfg, vis):
     return h
 
 
-@compile_
 def _slot(h, size):
     return (h ^ (h >> 17)) & (size - 1)
 
 
-@compile_
 def _lookup(table, nhash, cfg_pool, vis_pool, h, cfg, vis):
     """The node holding (cfg, vis), or -1."""
     size = table.shape[0]
@@ -96,7 +92,6 @@ def _lookup(table, nhash, cfg_pool, vis_pool, h, cfg, vis):
     return -1
 
 
-@compile_
 def _insert(table, h, node):
     size = table.shape[0]
     s = _slot(h, size)
@@ -105,19 +100,16 @@ def _insert(table, h, node):
     table[s] = node
 
 
-@compile_
 def rehash(table, nhash, count):
     """Fill an empty (larger) ``table`` with nodes 0 .. count-1."""
     for node in range(count):
         _insert(table, nhash[node], node)
 
 
-@compile_
 def _dist(dist, rows, agent, state):
     return dist[rows[agent], state]
 
 
-@compile_
 def _blocked(state, origin, nbr, deg, occ_now, dist, rows, cell_of):
     """Whether neighbour ``state`` of a corridor cell counts as a wall: where we came from, or a
     dead end holding a robot on its target."""
@@ -130,7 +122,6 @@ def _blocked(state, origin, nbr, deg, occ_now, dist, rows, cell_of):
     return False
 
 
-@compile_
 def _swap_required(pusher, puller, v_pusher, v_puller, nbr, deg, occ_now, dist, rows, cell_of):
     """Simulates pushing ``puller`` down a corridor: True when the pusher cannot get past unless
     the two swap (the corridor ends before a cell where one could step aside)."""
@@ -154,7 +145,6 @@ def _swap_required(pusher, puller, v_pusher, v_puller, nbr, deg, occ_now, dist, 
             and (dist[rows[pusher], v_pusher] == 0 or dist[rows[pusher], v_puller] < dist[rows[pusher], v_pusher]))
 
 
-@compile_
 def _swap_possible(v_pusher, v_puller, nbr, deg, occ_now, dist, rows, cell_of):
     """Whether going back along the corridor from ``v_puller`` reaches a cell with room to swap."""
     origin = v_pusher
@@ -177,7 +167,6 @@ def _swap_possible(v_pusher, v_puller, nbr, deg, occ_now, dist, rows, cell_of):
     return False
 
 
-@compile_
 def _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of):
     """The robot agent i should swap with (it then retreats and pulls that robot along), or -1."""
     v = cur[i]
@@ -200,7 +189,6 @@ def _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of):
     return -1
 
 
-@compile_
 def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
     """Give agent i a next state (PIBT with priority inheritance, backtracking and swap)."""
     v = cur[i]
@@ -251,7 +239,6 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
     return False
 
 
-@compile_
 def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, deg, dist, cell_of,
                cfg_pool, order_pool, c_parent, c_who, c_where, ctr):
     """PIBT's next configuration from ``node`` under constraint ``con`` into ``nxt``; False when
@@ -310,14 +297,12 @@ def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, de
     return ok
 
 
-@compile_
 def _advance(agent, visited, state, tstate, ntg):
     while visited < ntg[agent] and tstate[agent, visited] == state:
         visited += 1
     return visited
 
 
-@compile_
 def _off_goal(cfg, vis, tstate, ntg, has_goals):
     """How many agents with goals have not visited them all or stand off their last one."""
     off = 0
@@ -327,7 +312,6 @@ def _off_goal(cfg, vis, tstate, ntg, has_goals):
     return off
 
 
-@compile_
 def _set_rows(node, vis_pool, trow, ntg, rows):
     for i in range(rows.shape[0]):
         g = vis_pool[node, i]
@@ -336,7 +320,6 @@ def _set_rows(node, vis_pool, trow, ntg, rows):
         rows[i] = trow[i, g]
 
 
-@compile_
 def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
              nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr):
     """Store a new node (its root constraint queued), push it; returns its id."""
@@ -372,7 +355,6 @@ def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, pa
     return node
 
 
-@compile_
 def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_goals, fraction,
            cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail, nhash, table,
            c_parent, c_who, c_where, c_depth, c_next, stack,
@@ -448,3 +430,7 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
         add_node(nxt, new_vis, new_pri, node, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
                  nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr)
     return RUNNING if ctr[C_FOUND] == -1 else SOLVED
+
+
+# What `jit.compiled` compiles (every function here).
+FUNCTIONS = ("_random", "_hash", "_slot", "_lookup", "_insert", "rehash", "_dist", "_blocked", "_swap_required", "_swap_possible", "_swap_partner", "_pibt", "_configure", "_advance", "_off_goal", "_set_rows", "add_node", "search")

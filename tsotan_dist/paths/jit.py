@@ -1,27 +1,47 @@
-"""The optional compiler of the flat search core (`flatcore`): numba when it is installed.
+"""The optional compiler of the flat search core (`flatcore`): numba, when it is installed.
 
-`compile_` is numba's ``njit(cache=True)`` (machine code cached on disk next to the
-module after the first run) or, when numba is missing or ``TSOTAN_NO_JIT=1`` is set,
-the identity: the same source then runs as plain Python, the reference the tests compare
-the compiled core with (same integer arithmetic and the core's own random numbers, so
-both give identical paths).
+`flatcore` is written in the subset of Python numba compiles, and its functions stay plain
+Python: `compiled` returns a namespace of numba-compiled copies of them (machine code cached
+on disk after the first run, calls between them resolved to the compiled copies), built on
+first use so that numba is imported only by a search long enough to need it. The plain
+functions are the reference the compiled ones are tested against: same integer arithmetic and
+the core's own random numbers, hence identical results, so a search may even switch from one to
+the other midway. ``TSOTAN_NO_JIT=1`` (or numba missing) keeps everything in plain Python.
 """
 
 from __future__ import annotations
 
 import os
+import types
+from types import ModuleType, SimpleNamespace
 
-JIT = False
-if os.environ.get("TSOTAN_NO_JIT", "") not in ("1", "true", "yes"):
+_COMPILED: dict[str, SimpleNamespace] = {}
+
+
+def available() -> bool:
+    """Whether compiled copies can be made (numba importable and not switched off)."""
+    if os.environ.get("TSOTAN_NO_JIT", "") in ("1", "true", "yes"):
+        return False
     try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def compiled(module: ModuleType, names: tuple[str, ...]) -> SimpleNamespace | None:
+    """The module's functions ``names`` compiled by numba (None when `available` is false)."""
+    found = _COMPILED.get(module.__name__)
+    if found is None:
+        if not available():
+            return None
         import numba
-        JIT = True
-    except ImportError:   # pragma: no cover - numba is a declared dependency
-        pass
-
-
-def compile_(function):
-    """``function`` compiled to machine code when numba is available, else unchanged."""
-    if JIT:
-        return numba.njit(cache=True, nogil=True)(function)
-    return function
+        space = dict(vars(module))   # constants as they are, functions replaced below
+        for name in names:
+            plain = getattr(module, name)
+            copy = types.FunctionType(plain.__code__, space, name, plain.__defaults__, plain.__closure__)
+            copy.__module__ = module.__name__
+            copy.__qualname__ = plain.__qualname__
+            space[name] = numba.njit(cache=True, nogil=True)(copy)
+        found = _COMPILED[module.__name__] = SimpleNamespace(**{name: space[name] for name in names})
+    return found
