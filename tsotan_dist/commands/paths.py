@@ -24,6 +24,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--node-limit", type=int, default=None, metavar="N",
                         help="lacam: configurations per search before falling back on PIBT (default 2,000,000, "
                              "capped by memory)")
+    parser.add_argument("--refine-trials", type=int, default=None, metavar="N",
+                        help="lacam: neighbourhoods tried to improve a solution (default half the agent count; 0: none)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="wall-clock budget in seconds before falling back: per window for pbs, cbs and "
                              "lacam+pbs (default 1); for lacam only an outer cap per search (default 60)")
@@ -53,8 +55,13 @@ def run(args) -> int:
     params = {"rng": np.random.default_rng(args.seed)}
     if args.time_limit is not None:
         params["time_limit_s"] = args.time_limit
-    if args.node_limit is not None and args.planner in ("auto", "lacam"):
-        params["node_limit"] = args.node_limit
+    if args.refine_trials is not None and args.refine_trials < 0:
+        raise UserError("--refine-trials must be >= 0")
+    if args.planner in ("auto", "lacam"):
+        if args.node_limit is not None:
+            params["node_limit"] = args.node_limit
+        if args.refine_trials is not None:
+            params["refine_trials"] = args.refine_trials
     planner = make_planner(args.planner, **params)
     if hasattr(planner, "progress"):
         planner.progress = _Progress()

@@ -47,6 +47,7 @@ class AutoPlanner:
             params = dict(self.params)
             if self.name != "lacam":
                 params.pop("node_limit", None)
+                params.pop("refine_trials", None)
             self.chosen = self.factory(self.name, **params)
             if self.name == "lacam":
                 self.chosen.progress = self.progress

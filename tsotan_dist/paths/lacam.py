@@ -20,6 +20,7 @@ every step: each successor is one PIBT step (continuous-space checks).
 from __future__ import annotations
 
 import gc
+import math
 import time
 from collections import deque
 from contextlib import contextmanager
@@ -36,7 +37,9 @@ from .refine import refine
 
 
 # The default refinement's work budget: neighbourhoods tried per agent (see `LaCAMPlanner`).
-REFINE_TRIALS_PER_AGENT = 1
+# Measured (docs/paths.md): on random-32-32-20 K = 100 half a trial per agent takes the sum of
+# costs from 1.37 to 1.19 times its bound in 0.27 s; more buys little for its time in dense crowds.
+REFINE_TRIALS_PER_AGENT = 0.5
 
 
 @contextmanager
@@ -182,7 +185,7 @@ class LaCAMPlanner:
                     return self._record("pibt", self.pibt.plan(agents, window))
                 paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
                 trials = self.refine_trials if self.refine_trials is not None \
-                    else REFINE_TRIALS_PER_AGENT * len(agents)
+                    else math.ceil(REFINE_TRIALS_PER_AGENT * len(agents))
                 if trials and self.refine_s != 0:
                     cap = deadline if self.refine_s is None else min(deadline, time.perf_counter() + self.refine_s)
                     paths = refine(agents, paths, cap, trials)

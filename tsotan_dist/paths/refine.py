@@ -44,6 +44,8 @@ STAGES = ((3, 8, True), (6, 8, False), (3, 80, True), (6, 80, True), (6, 2_000, 
 # shortest paths by more than this factor: below it (ost003d at K = 100 after the displaced robots:
 # 1.007) their many small neighbourhoods would take all of the budget for a few timesteps.
 DETOURS_ABOVE = 1.01
+# The fewest failed neighbourhoods in a row after which a budgeted refinement gives up.
+FUTILE_TRIALS = 20
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -169,8 +171,13 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
     """A solution at most as costly as ``paths`` (complete: every path ends on its last target).
 
     The work budget ``trials`` counts neighbourhoods tried (None: no limit), so that a given
-    solution is always refined to the same one; ``deadline`` (wall clock) is only an outer cap."""
+    solution is always refined to the same one; ``deadline`` (wall clock) is only an outer cap.
+    With a budget, refining also stops after a quarter of it (at least `FUTILE_TRIALS`) failed in a
+    row: in a dense crowd almost every neighbourhood fails, and the rest of the budget would buy
+    nothing."""
     left = math.inf if trials is None else trials
+    futile_limit = math.inf if trials is None else max(FUTILE_TRIALS, trials // 4)
+    futile = 0
     horizon = max(len(path) for path in paths) - 1 + SLACK
     paths = [list(path) + [path[-1]] * (horizon + 1 - len(path)) for path in paths]
     finder = ConflictFinder(agents, horizon)
@@ -207,9 +214,13 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
                                   expansions * horizon)
                 if trial is None:
                     failed.add(d)
+                    futile += 1
+                    if futile >= futile_limit:
+                        left = 0
                 else:
                     paths = trial
                     improved = True
+                    futile = 0
     return paths
 
 
