@@ -21,6 +21,12 @@ the whole run:
     python scripts/bench_paths.py --ladder --maps random-32-32-20 --agents 25 50 100 200 300 \
         --planners pbs pibt lacam
     python scripts/bench_paths.py --ladder --maps warehouse-96-64 --agents 300 400 500 --planners pibt lacam
+
+``--targets`` prints the dense-crowd targets' table instead (every argument after it goes to
+``scripts/bench_paths_targets.py``: a baseline checkout, peer solvers such as lacam3):
+
+    python scripts/bench_paths.py --targets --seeds 0 1 --baseline /tmp/main-copy \
+        --peer lacam3='/opt/lacam3/build/main -m {map} -i {scen} -N {k} -o {out} -s {seed} -t 60 -v 0'
 """
 
 from __future__ import annotations
@@ -41,7 +47,7 @@ from tsotan_dist.paths import DeadlockDetector, PlanningAgent, lower_bound, make
 MOVINGAI = Path("/work/shared/benchmarks/movingai")
 MAPS = ("random-50-50-20-generated", "random-32-32-20", "random-64-64-20", "den520d", "ost003d", "warehouse-96-64")
 SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen", "ost003d": "ost003d-random-1.scen"}
-PLANNERS = ("cbs", "pbs", "pibt", "lacam", "lacam+pbs")
+PLANNERS = ("auto", "cbs", "pbs", "pibt", "lacam", "lacam+pbs")
 
 
 def load_map(name: str, seed: int):
@@ -135,6 +141,11 @@ def percentile(values, q):
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--targets" in argv:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from bench_paths_targets import main as targets
+        return targets([a for a in argv if a != "--targets"])
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--maps", nargs="+", default=[m for m in MAPS if m != "warehouse-96-64"], choices=MAPS,
                         help="default: all but the generated warehouse (which the --ladder runs ask for)")

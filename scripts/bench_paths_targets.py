@@ -5,7 +5,8 @@ Each instance is one goal per agent, 4-connected, radius 0.3 (classic vertex and
 classic goal semantics. It is written as a `tsotan paths` instance and run in a fresh process
 (``python -m tsotan_dist paths``) with the default planner and each seed; a baseline checkout
 (``--baseline DIR``, e.g. a ``git archive main`` copy) runs the same file with ``--planner lacam``
-(its fastest planner on these instances) under ``--timeout``. Every answer is checked by this
+(its fastest planner on these instances) under ``--timeout``, once per instance (it has no
+``--seed``). Every answer is checked by this
 checkout's independent validator. Columns: the planner's own ``runtime_s`` (planning and
 executing, the figure the targets are about), the process's wall time (with interpreter start and
 loading the compiled core), sum of costs over its lower bound (each agent's shortest path) and the
@@ -189,7 +190,9 @@ def main(argv=None) -> int:
                 bad += status == "INVALID"
                 row = (f"{stem:<24} {seed:>4} {target if target else '-':>8} | {_num(seconds, 9, 2)} "
                        f"{_num(wall, 7, 2)} {_num(soc, 7, 0)} {_num(ratio, 6, 3)} {status:<8}")
-                if args.baseline:
+                if args.baseline and seed != args.seeds[0]:
+                    row += f" | {'(seed-free)':>21}"
+                elif args.baseline:
                     answer, _ = run_tsotan(args.baseline, path, ["--planner", "lacam"], args.timeout)
                     b_seconds, _, b_ratio, b_status = cell(answer, agents, bound)
                     row += f" | {_num(b_seconds, 7, 2)} {_num(b_ratio, 11, 3)} {b_status:<8}"

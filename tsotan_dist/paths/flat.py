@@ -153,16 +153,18 @@ class FlatSearch:
             self.stack = np.concatenate([self.stack, np.zeros_like(self.stack)])
 
     def run(self, node_limit: int, deadline: float = math.inf,
-            progress: Callable[[FlatSearch], None] | None = None) -> list[tuple[int, ...]] | None:
+            progress: Callable[[FlatSearch], None] | None = None,
+            compile_after_s: float = COMPILE_AFTER_S) -> list[tuple[int, ...]] | None:
         """Configurations (cell indices per agent, one per timestep) from the start to the goal, or
         None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
-        wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk."""
+        wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk
+        that did not end the search; the compiled core takes over after ``compile_after_s``."""
         limit = min(node_limit, self.max_nodes)
         # A push chain is one frame per agent in plain Python: a crowd in a corridor may need them all.
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 3 * self.n + 200))
         began = time.perf_counter()
         while True:
-            plain = time.perf_counter() - began < COMPILE_AFTER_S
+            plain = time.perf_counter() - began < compile_after_s
             kernel = core if plain else (compiled(core, core.FUNCTIONS) or core)
             self.kernel = kernel
             chunk = max(1, (PLAIN_CHUNK_WORK if plain else CHUNK_WORK) // max(1, self.n))
