@@ -40,6 +40,10 @@ from .refine import refine
 # Measured (docs/paths.md): on random-32-32-20 K = 100 half a trial per agent takes the sum of
 # costs from 1.37 to 1.19 times its bound in 0.27 s; more buys little for its time in dense crowds.
 REFINE_TRIALS_PER_AGENT = 0.5
+# ... and at most this many agent-timesteps of solution per trial in all: a trial's conflict query
+# scans every agent's whole path, so on a large map with a long solution (warehouse 200x120
+# K = 1000: 290 steps) half a trial per agent would cost more than the search.
+REFINE_WORK = 30_000_000
 
 
 @contextmanager
@@ -131,7 +135,7 @@ class LaCAMPlanner:
     Budgets are counted in work, so that the same agents and seed give the same paths on any
     machine: ``node_limit`` configurations per search, then ``refine_trials`` neighbourhoods of
     refinement (`refine`: robots PIBT pushed off goals they had reached; default None:
-    `REFINE_TRIALS_PER_AGENT` per agent, 0 for none). Wall clock is only an outer cap:
+    `REFINE_TRIALS_PER_AGENT` per agent within `REFINE_WORK`, 0 for none). Wall clock is only an outer cap:
     ``time_limit_s`` for the search and its refinement together, ``refine_s`` (None: no cap of its
     own) for the refinement. Agents in the classic model (`flat.fits_classic`: one 4-connected
     graph, speed 1, small radii) are searched by the flat-array core (`flatcore`), the others by
@@ -184,8 +188,8 @@ class LaCAMPlanner:
                     self._solution = None
                     return self._record("pibt", self.pibt.plan(agents, window))
                 paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
-                trials = self.refine_trials if self.refine_trials is not None \
-                    else math.ceil(REFINE_TRIALS_PER_AGENT * len(agents))
+                trials = self.refine_trials if self.refine_trials is not None else min(
+                    math.ceil(REFINE_TRIALS_PER_AGENT * len(agents)), REFINE_WORK // (len(agents) * len(found)))
                 if trials and self.refine_s != 0:
                     cap = deadline if self.refine_s is None else min(deadline, time.perf_counter() + self.refine_s)
                     paths = refine(agents, paths, cap, trials)
