@@ -116,8 +116,6 @@ def test_lacam_on_a_classic_crowd_is_deterministic_through_run_windowed():
 
 
 def test_the_default_planner_is_pbs_for_a_small_sparse_crowd_and_lacam_otherwise():
-    grid = movingai_map("random-32-32-20.map")
-    graph = RobotGraph(grid)
     assert choose_planner(scenario(20)) == "pbs"
     assert choose_planner(scenario(100)) == "lacam"
     small_room = ascii_graph("....\n....\n....")
@@ -128,7 +126,6 @@ def test_the_default_planner_is_pbs_for_a_small_sparse_crowd_and_lacam_otherwise
     result = run_windowed(agents, auto, 10, 5)
     assert auto.name == "lacam" and result.completed and set(result.methods) == {"lacam"}
     assert validate_paths(agents, result.paths) == []
-    del graph
 
 
 def test_tsotan_paths_with_a_seed_prints_the_same_paths_twice(tmp_path):

@@ -106,10 +106,6 @@ def rehash(table, nhash, count):
         _insert(table, nhash[node], node)
 
 
-def _dist(dist, rows, agent, state):
-    return dist[rows[agent], state]
-
-
 def _blocked(state, origin, nbr, deg, occ_now, dist, rows, cell_of):
     """Whether neighbour ``state`` of a corridor cell counts as a wall: where we came from, or a
     dead end holding a robot on its target."""
@@ -433,4 +429,4 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
 
 
 # What `jit.compiled` compiles (every function here).
-FUNCTIONS = ("_random", "_hash", "_slot", "_lookup", "_insert", "rehash", "_dist", "_blocked", "_swap_required", "_swap_possible", "_swap_partner", "_pibt", "_configure", "_advance", "_off_goal", "_set_rows", "add_node", "search")
+FUNCTIONS = ("_random", "_hash", "_slot", "_lookup", "_insert", "rehash", "_blocked", "_swap_required", "_swap_possible", "_swap_partner", "_pibt", "_configure", "_advance", "_off_goal", "_set_rows", "add_node", "search")
