@@ -36,6 +36,18 @@ def scenario(count, seed=0):
     return crowd_on(grid, count, np.random.default_rng(seed), [graph], [0.3])
 
 
+# First: it compiles in this process and leaves the ready mark, so that later searches need no
+# background compiler (`jit`).
+@pytest.mark.skipif(not available(), reason="numba is not installed (or TSOTAN_NO_JIT is set)")
+def test_the_compiled_core_finds_exactly_the_plain_python_paths():
+    agents = scenario(200, seed=3)
+    plain, plain_search = solve(agents, seed=5, compile_after_s=math.inf)
+    fast, fast_search = solve(agents, seed=5, compile_after_s=0.0, wait_for_compiler=True)
+    assert plain_search.kernel.__name__.endswith("flatcore") and not hasattr(fast_search.kernel, "__file__")
+    assert plain is not None and plain == fast
+    assert plain_search.iterations == fast_search.iterations
+
+
 def test_the_classic_model_is_one_4_connected_unit_speed_graph_with_small_radii():
     graph = ascii_graph("....\n....")
     assert fits_classic([agent("a", graph, (0, 0), (3, 0)), agent("b", graph, (3, 1), (0, 1))])
@@ -79,16 +91,6 @@ def test_crowds_on_random_32_32_20_are_solved_validly(count):
     agents = scenario(count)
     paths, _ = solve(agents)
     assert paths is not None and validate_paths(agents, paths) == []
-
-
-@pytest.mark.skipif(not available(), reason="numba is not installed (or TSOTAN_NO_JIT is set)")
-def test_the_compiled_core_finds_exactly_the_plain_python_paths():
-    agents = scenario(200, seed=3)
-    plain, plain_search = solve(agents, seed=5, compile_after_s=math.inf)
-    fast, fast_search = solve(agents, seed=5, compile_after_s=0.0)
-    assert plain_search.kernel.__name__.endswith("flatcore") and not hasattr(fast_search.kernel, "__file__")
-    assert plain is not None and plain == fast
-    assert plain_search.iterations == fast_search.iterations
 
 
 def test_the_same_seed_gives_the_same_paths_and_another_seed_may_not():

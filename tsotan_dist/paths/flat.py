@@ -19,7 +19,7 @@ import numpy as np
 
 from . import flatcore as core
 from .agent import PlanningAgent
-from .jit import compiled
+from .jit import compiled, mark_ready
 
 # Two discs on a 4-connected grid moving one cell per step come within 1/sqrt(2) of each other
 # when one follows the other round a corner; closer than that they only meet in vertex or swap
@@ -30,6 +30,8 @@ CLASSIC_REACH = math.sqrt(0.5) - 1e-9
 NODE_MEMORY_BYTES = 1 << 30
 # Iterations per chunk of `FlatSearch.run` (about the same work per chunk whatever the crowd).
 CHUNK_WORK = 4_000_000
+# What a child process runs to compile the core on a machine where it never was (`jit`).
+WARM_UP = "from tsotan_dist.paths.flat import warm_up; warm_up()"
 # Seconds of plain-Python search before the compiled core takes over, and the plain chunks' work.
 COMPILE_AFTER_S = 0.15
 PLAIN_CHUNK_WORK = 20_000
@@ -154,22 +156,28 @@ class FlatSearch:
 
     def run(self, node_limit: int, deadline: float = math.inf,
             progress: Callable[[FlatSearch], None] | None = None,
-            compile_after_s: float = COMPILE_AFTER_S) -> list[tuple[int, ...]] | None:
+            compile_after_s: float = COMPILE_AFTER_S, wait_for_compiler: bool = False) -> list[tuple[int, ...]] | None:
         """Configurations (cell indices per agent, one per timestep) from the start to the goal, or
         None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
         wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk
-        that did not end the search; the compiled core takes over after ``compile_after_s``."""
+        that did not end the search; the compiled core takes over after ``compile_after_s``, once it
+        is compiled (in the background unless ``wait_for_compiler``)."""
         limit = min(node_limit, self.max_nodes)
         # A push chain is one frame per agent in plain Python: a crowd in a corridor may need them all.
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 3 * self.n + 200))
         began = time.perf_counter()
+        self.marked = False
         while True:
             plain = time.perf_counter() - began < compile_after_s
-            kernel = core if plain else (compiled(core, core.FUNCTIONS) or core)
+            kernel = core if plain else (compiled(core, core.FUNCTIONS, None if wait_for_compiler else WARM_UP)
+                                         or core)
             self.kernel = kernel
             chunk = max(1, (PLAIN_CHUNK_WORK if plain else CHUNK_WORK) // max(1, self.n))
             status = kernel.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
                                    *self.scratch, self.ctr)
+            if kernel is not core and not self.marked:
+                mark_ready(core)   # compiled here: later processes need not warm up
+                self.marked = True
             if status == core.SOLVED:
                 return self._backtrack(int(self.ctr[core.C_FOUND]))
             if status == core.EXHAUSTED:
@@ -189,3 +197,14 @@ class FlatSearch:
             out.append(tuple(self.cells[cfg[node]].tolist()))
             node = int(parent[node])
         return out[::-1]
+
+
+def warm_up() -> None:
+    """Compile the core (numba fills its disk cache): a tiny search through the compiled functions."""
+    from ..graphs import RobotGraph
+    from ..maps import GridMap
+
+    graph = RobotGraph(GridMap.from_ascii("....\n.@..\n...."))
+    agents = [PlanningAgent("a", graph, (0, 0), ((3, 2),), 0.3), PlanningAgent("b", graph, (3, 2), ((0, 0),), 0.3)]
+    FlatSearch(agents, [0, 11], 1).run(1000, compile_after_s=0.0, wait_for_compiler=True)
+    mark_ready(core)
