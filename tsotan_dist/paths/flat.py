@@ -207,4 +207,6 @@ def warm_up() -> None:
     graph = RobotGraph(GridMap.from_ascii("....\n.@..\n...."))
     agents = [PlanningAgent("a", graph, (0, 0), ((3, 2),), 0.3), PlanningAgent("b", graph, (3, 2), ((0, 0),), 0.3)]
     FlatSearch(agents, [0, 11], 1).run(1000, compile_after_s=0.0, wait_for_compiler=True)
+    # Growing the hash table is the one compiled entry point a tiny search does not reach.
+    compiled(core, core.FUNCTIONS).rehash(np.full(8, -1, dtype=np.int32), np.zeros(4, dtype=np.int64), 0)
     mark_ready(core)
