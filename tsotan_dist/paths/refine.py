@@ -44,6 +44,8 @@ STAGES = ((3, 8, True), (6, 8, False), (3, 80, True), (6, 80, True), (6, 2_000, 
 # shortest paths by more than this factor: below it (ost003d at K = 100 after the displaced robots:
 # 1.007) their many small neighbourhoods would take all of the budget for a few timesteps.
 DETOURS_ABOVE = 1.01
+# The fewest failed neighbourhoods in a row after which a budgeted refinement gives up.
+FUTILE_TRIALS = 20
 
 
 def classic_cost(agent: PlanningAgent, path: Sequence[Coord]) -> tuple[int, int]:
@@ -164,8 +166,18 @@ class _Others:
         return True
 
 
-def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], deadline: float) -> list[list[Coord]]:
-    """A solution at most as costly as ``paths`` (complete: every path ends on its last target)."""
+def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], deadline: float = math.inf,
+           trials: int | None = None) -> list[list[Coord]]:
+    """A solution at most as costly as ``paths`` (complete: every path ends on its last target).
+
+    The work budget ``trials`` counts neighbourhoods tried (None: no limit), so that a given
+    solution is always refined to the same one; ``deadline`` (wall clock) is only an outer cap.
+    With a budget, refining also stops after a quarter of it (at least `FUTILE_TRIALS`) failed in a
+    row: in a dense crowd almost every neighbourhood fails, and the rest of the budget would buy
+    nothing."""
+    left = math.inf if trials is None else trials
+    futile_limit = math.inf if trials is None else max(FUTILE_TRIALS, trials // 4)
+    futile = 0
     horizon = max(len(path) for path in paths) - 1 + SLACK
     paths = [list(path) + [path[-1]] * (horizon + 1 - len(path)) for path in paths]
     finder = ConflictFinder(agents, horizon)
@@ -179,10 +191,10 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
         improved = True
         failed = set()   # tried in this stage without success: the next stage's larger budget retries them
         # Passes over the robots that lost time, most costly first, until one changes nothing (or time is up).
-        while improved and time.perf_counter() <= deadline:
+        while improved and left > 0 and time.perf_counter() <= deadline:
             improved = False
             for d in _losers(costs, bounds, failed, detours):
-                if time.perf_counter() > deadline:
+                if left <= 0 or time.perf_counter() > deadline:
                     break
                 last, first = costs[d]
                 if last > first:
@@ -197,13 +209,18 @@ def refine(agents: Sequence[PlanningAgent], paths: Sequence[Sequence[Coord]], de
                     relief = shortest[d]
                 else:
                     continue   # on its shortest path since an earlier change in this pass
+                left -= 1
                 trial = _relieved(agents, paths, d, relief, finder, positions, trajectories, costs, limit,
                                   expansions * horizon)
                 if trial is None:
                     failed.add(d)
+                    futile += 1
+                    if futile >= futile_limit:
+                        left = 0
                 else:
                     paths = trial
                     improved = True
+                    futile = 0
     return paths
 
 
