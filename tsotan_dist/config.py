@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from .coords import Coord, as_coord
+from .coords import MAX_ERRANDS, Coord, as_coord, errand_cells
 from .generators import FAMILIES
 
 METHODS = ("tsotan", "complete", "greedy")
@@ -102,15 +102,30 @@ class RobotsConfig:
 
 @dataclass(frozen=True)
 class TaskEntry:
-    cell: Coord
+    """One listed task: ``cell = [x, y]`` (one errand) or ``errands = [[x, y], ...]`` visited in order."""
+
+    cell: Coord | None = None
     release: int = 0
     id: str | None = None
+    errands: tuple[Coord, ...] = ()
 
     def __post_init__(self) -> None:
-        try:
-            object.__setattr__(self, "cell", as_coord(self.cell))
-        except ValueError as error:
-            raise ConfigError(f"tasks.list[].cell: {error}") from None
+        _check(self.cell is not None or not isinstance(self.errands, tuple) or len(self.errands) > 0, "tasks.list[] needs cell = [x, y] or errands = [[x, y], ...]")
+        if not isinstance(self.errands, tuple) or self.errands:
+            try:
+                object.__setattr__(self, "errands", errand_cells(self.errands, "tasks.list[].errands"))
+            except ValueError as error:
+                raise ConfigError(str(error)) from None
+        if self.cell is not None:
+            try:
+                object.__setattr__(self, "cell", as_coord(self.cell))
+            except ValueError as error:
+                raise ConfigError(f"tasks.list[].cell: {error}") from None
+        if not self.errands:
+            object.__setattr__(self, "errands", (self.cell,))
+        _check(self.cell is None or self.cell == self.errands[0],
+               f"tasks.list[]: cell {list(self.cell or ())} is not the first of its errands")
+        object.__setattr__(self, "cell", self.errands[0])
         _check(_integer(self.release) and self.release >= 0, f"tasks.list[].release must be an integer >= 0, got {self.release!r}")
 
 
@@ -120,8 +135,17 @@ class TasksConfig:
     queued: int = 8
     probability: float = 0.25
     list: tuple[TaskEntry, ...] = ()
+    errands: int | tuple[int, int] = 1   # errands of each generated task: K, or [low, high] drawn per task
 
     def __post_init__(self) -> None:
+        if isinstance(self.errands, (list, tuple)):
+            _check(len(self.errands) == 2 and all(_integer(k) for k in self.errands)
+                   and 1 <= self.errands[0] <= self.errands[1] <= MAX_ERRANDS,
+                   f"tasks.errands range must be [low, high] with 1 <= low <= high <= {MAX_ERRANDS}, got {list(self.errands)!r}")
+            object.__setattr__(self, "errands", tuple(self.errands))
+        else:
+            _check(_integer(self.errands) and 1 <= self.errands <= MAX_ERRANDS,
+                   f"tasks.errands must be an integer in 1..{MAX_ERRANDS} or a range [low, high], got {self.errands!r}")
         _check(_integer(self.initial) and self.initial >= 0, f"tasks.initial must be an integer >= 0, got {self.initial!r}")
         _check(_integer(self.queued) and self.queued >= 0, f"tasks.queued must be an integer >= 0, got {self.queued!r}")
         _check(_number(self.probability) and 0 < self.probability <= 1,

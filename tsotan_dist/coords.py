@@ -17,3 +17,21 @@ def as_coord(value) -> Coord:
     if isinstance(x, bool) or isinstance(y, bool) or not isinstance(x, int) or not isinstance(y, int):
         raise ValueError(f"a cell must be two integers [x, y], got {value!r}")
     return (x, y)
+
+
+MAX_ERRANDS = 64          # errands in one task (the LoRR benchmark's tasks have 2-5)
+
+
+def errand_cells(cells, what: str = "errands") -> tuple[Coord, ...]:
+    """A task's errands as a non-empty tuple of cells (ValueError with a one-line reason otherwise)."""
+    if isinstance(cells, (str, bytes)) or not hasattr(cells, "__len__"):
+        raise ValueError(f"{what} must be a list of [x, y] cells, got {cells!r}")
+    if not 1 <= len(cells) <= MAX_ERRANDS:
+        raise ValueError(f"{what} must hold 1 to {MAX_ERRANDS} cells, got {len(cells)}")
+    out = []
+    for index, cell in enumerate(cells):
+        try:
+            out.append(as_coord(cell))
+        except ValueError as error:
+            raise ValueError(f"{what}[{index}]: {error}") from None
+    return tuple(out)

@@ -276,9 +276,10 @@ class AnswerMemory:
         (fewer than half of the tasks fresh); otherwise whole."""
         start = occupy(graph, request, robot_id)
         occupied = graph.topology.occupied
-        last, self.last = self.last, (request.round, request.tasks, occupied)
+        # Errand tasks are answered whole and are never a base: a delta keys kept entries on task cells alone.
+        last, self.last = self.last, (None if request.tails else (request.round, request.tasks, occupied))
         self.owed = []
-        if base is not None and last is not None and last[0] == base and last[2] == occupied:
+        if base is not None and last is not None and last[0] == base and last[2] == occupied and not request.tails:
             source = kept_sources(last[1], request.tasks)
             if 2 * (int((source < 0).sum()) + 1) <= len(request.tasks):
                 delta, self.owed = delta_for(graph, start, request.tasks, source, base, self.defer_fields)

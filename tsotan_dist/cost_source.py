@@ -38,25 +38,33 @@ class RouteStart:
 
 @dataclass(frozen=True)
 class CostRequest:
-    """One round of cost generation: the task cells (columns 1..M) and each asked robot's route start."""
+    """One round of cost generation: the task cells (columns 1..M) and each asked robot's route start.
+
+    ``tasks`` are the tasks' first errands; ``tails[k]`` task k's errands after its first, or ``()``
+    when every task is one cell (tsotan_dist/errands.py)."""
 
     round: int
     tasks: tuple[Coord, ...]
     starts: Mapping[str, RouteStart]
     occupied: tuple[Coord, ...] = field(default=())
+    tails: tuple[tuple[Coord, ...], ...] = field(default=())
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "tasks", tuple(as_coord(c) for c in self.tasks))
         object.__setattr__(self, "occupied", tuple(sorted(as_coord(c) for c in self.occupied)))
+        tails = tuple(tuple(as_coord(c) for c in tail) for tail in self.tails)
+        if tails and len(tails) != len(self.tasks):
+            raise ValueError(f"tails needs one entry per task ({len(self.tasks)}), got {len(tails)}")
+        object.__setattr__(self, "tails", tails if any(tails) else ())
 
     @classmethod
     def of_checked(cls, round: int, tasks: tuple[Coord, ...], starts: Mapping[str, RouteStart],
-                   occupied: tuple[Coord, ...]) -> CostRequest:
+                   occupied: tuple[Coord, ...], tails: tuple[tuple[Coord, ...], ...] = ()) -> CostRequest:
         """A request whose cells are already tuples of two ints (a decoder checked them): built without
         checking each cell again, which is most of an agent's decode at fleet size."""
         request = object.__new__(cls)
         for name, value in (("round", round), ("tasks", tasks), ("starts", starts),
-                            ("occupied", tuple(sorted(occupied)))):
+                            ("occupied", tuple(sorted(occupied))), ("tails", tails if any(tails) else ())):
             object.__setattr__(request, name, value)
         return request
 
@@ -82,8 +90,8 @@ def robot_matrix(graph: RobotGraph, request: CostRequest, robot_id: str) -> np.n
     """One robot's answer to `request`, computed on its own graph (occupied cells applied first, `occupy`)."""
     start = occupy(graph, request, robot_id)
     if start.modified:
-        return modified_matrix(graph, start.cell, start.remaining_cost, request.tasks)
-    return complete_matrix(graph, start.cell, request.tasks)
+        return modified_matrix(graph, start.cell, start.remaining_cost, request.tasks, request.tails)
+    return complete_matrix(graph, start.cell, request.tasks, request.tails)
 
 
 class LocalCostSource:

@@ -10,6 +10,11 @@ fields alone (dist(start, j) = field_j[start]). Those fields are shared by
 every graph of the same shape in the process, and so is the task-to-task block
 of one cost round (`Topology.travel_block`): each robot adds only its row 0,
 and a new task costs one search, the rest is read from cached fields.
+
+A task of several errands (tsotan_dist/errands.py) is one column too: entry
+[j, k] is the travel from j's last errand to k's first plus k's own chain,
+read off the same fields (k's first errand's, and one per later errand for
+the chain).
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from .coords import Coord, as_coord
+from .errands import chain_times, has_chains
 from .fields import to_travel_time
 from .graphs import RobotGraph
 
@@ -36,8 +42,13 @@ def check_remaining_cost(remaining_cost: float) -> float:
     return remaining_cost
 
 
-def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> np.ndarray:
-    """The complete matrix for a robot with no assignment, standing at ``start``."""
+def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord],
+                    tails: Sequence[tuple[Coord, ...]] = ()) -> np.ndarray:
+    """The complete matrix for a robot with no assignment, standing at ``start``.
+
+    ``tasks`` are the tasks' first errands; ``tails[k]``, when given, task k's
+    errands after its first (tsotan_dist/errands.py): entry [j, k] is then the
+    travel from j's last errand to k's first plus k's own chain."""
     topology = graph.topology
     tasks = tuple(tasks)
     fields, _ = topology.moves_block(tasks)
@@ -45,9 +56,12 @@ def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> 
     if here < 0:
         raise outside_map_error(graph, start)
     matrix = np.empty((len(tasks) + 1, len(tasks) + 1))
-    matrix[1:, 1:] = topology.travel_block(tasks, graph.speed)
     row = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
     matrix[0, 1:] = to_travel_time(row, topology.unreachable, graph.speed)
+    if has_chains(tails):
+        _errand_block(graph, matrix, fields, tasks, tuple(tails))
+    else:
+        matrix[1:, 1:] = topology.travel_block(tasks, graph.speed)
     matrix[:, 0] = 0.0
     # A robot standing on a blocked cell (e.g. marked occupied) can still leave it only
     # if it is traversable; otherwise nothing is reachable from it.
@@ -57,8 +71,26 @@ def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord]) -> 
     return matrix
 
 
+def _errand_block(graph: RobotGraph, matrix: np.ndarray, fields: list[np.ndarray], tasks: tuple[Coord, ...],
+                  tails: tuple[tuple[Coord, ...], ...]) -> None:
+    """Rows 0..M, columns 1..M of an errand matrix: travel to each task's first errand (row 0 holds it
+    already; rows 1..M from each task's last errand) plus the task's own chain."""
+    topology = graph.topology
+    if len(tails) != len(tasks):
+        raise ValueError(f"tails needs one entry per task ({len(tasks)}), got {len(tails)}")
+    lasts = topology.flat_cells([tail[-1] if tail else first for first, tail in zip(tasks, tails)])
+    inside = lasts >= 0
+    at = np.where(inside, lasts, 0)
+    moves = np.empty((len(tasks), len(tasks)), dtype=topology.dtype)
+    for k, field in enumerate(fields):
+        moves[:, k] = np.where(inside, field[at], topology.unreachable)
+    chain = chain_times(topology, graph.speed, tails, tasks)
+    matrix[1:, 1:] = to_travel_time(moves, topology.unreachable, graph.speed) + chain[None, :]
+    matrix[0, 1:] += chain
+
+
 def modified_matrix(graph: RobotGraph, last_task: Coord, remaining_cost: float,
-                    tasks: Sequence[Coord]) -> np.ndarray:
+                    tasks: Sequence[Coord], tails: Sequence[tuple[Coord, ...]] = ()) -> np.ndarray:
     """The modified matrix for a robot that already has an assignment.
 
     Row 0 starts at the robot's last assigned task and carries the cost of the
@@ -66,7 +98,7 @@ def modified_matrix(graph: RobotGraph, last_task: Coord, remaining_cost: float,
     whole finishing time.
     """
     check_remaining_cost(remaining_cost)
-    matrix = complete_matrix(graph, last_task, tasks)
+    matrix = complete_matrix(graph, last_task, tasks, tails)
     matrix[0, 1:] += remaining_cost
     return matrix
 

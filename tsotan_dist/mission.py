@@ -19,11 +19,13 @@ from .maps import TERRAIN, GridMap, MapError, read_map
 
 @dataclass(frozen=True)
 class TaskRelease:
-    """A task that becomes known at timestep `release`."""
+    """A task that becomes known at timestep `release`; ``errands`` (first one ``cell``) when it has more
+    than one."""
 
     id: str
     cell: Coord
     release: int
+    errands: tuple[Coord, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -69,6 +71,23 @@ def _draw_cells(rng: np.random.Generator, free: list[Coord], count: int, taken: 
     return [free[int(i)] for i in picks]
 
 
+def _draw_chains(rng: np.random.Generator, free: list[Coord], firsts: list[Coord],
+                 errands: int | tuple[int, int]) -> list[tuple[Coord, ...]]:
+    """Each generated task's errands (``()`` for a one-errand task): its first cell, then random free
+    cells, ``errands`` of them in all (or a count drawn in the range ``[low, high]`` per task)."""
+    if errands == 1:
+        return [()] * len(firsts)
+    if isinstance(errands, tuple):
+        counts = [int(k) for k in rng.integers(errands[0], errands[1] + 1, size=len(firsts))]
+    else:
+        counts = [errands] * len(firsts)
+    chains = []
+    for first, count in zip(firsts, counts):
+        later = [free[int(i)] for i in rng.choice(len(free), size=count - 1, replace=True)] if count > 1 else []
+        chains.append((first, *later) if later else ())
+    return chains
+
+
 def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
     seed = spec.seed if seed is None else seed
     rng = np.random.default_rng(seed)
@@ -106,17 +125,23 @@ def build_mission(spec: MissionSpec, seed: int | None = None) -> MissionSetup:
     if tasks.list:
         releases = []
         for index, item in enumerate(tasks.list):
-            if not grid.in_bounds(item.cell):
-                raise ConfigError(f"task {list(item.cell)} is outside the {grid.width}x{grid.height} map")
-            if not grid.is_free(item.cell, TERRAIN):
-                # Bad input, as the contract says (a submission on an obstacle is rejected on the bus instead).
-                raise ConfigError(f"task {list(item.cell)} is on an obstacle")
-            releases.append(TaskRelease(item.id or f"t{index}", item.cell, item.release))
+            for k, cell in enumerate(item.errands):
+                which = f" (errand {k + 1} of {len(item.errands)})" if len(item.errands) > 1 else ""
+                if not grid.in_bounds(cell):
+                    raise ConfigError(f"task {list(cell)}{which} is outside the {grid.width}x{grid.height} map")
+                if not grid.is_free(cell, TERRAIN):
+                    # Bad input, as the contract says (a submission on an obstacle is rejected on the bus instead).
+                    raise ConfigError(f"task {list(cell)}{which} is on an obstacle")
+            releases.append(TaskRelease(item.id or f"t{index}", item.cell, item.release,
+                                        item.errands if len(item.errands) > 1 else ()))
     else:
         free = grid.free_cells()
         cells = _draw_cells(rng, free, tasks.initial + tasks.queued, taken)
         times = [0] * tasks.initial + release_times(rng, tasks.queued, tasks.probability)
-        releases = [TaskRelease(f"t{i}", cell, time) for i, (cell, time) in enumerate(zip(cells, times))]
+        # Later errands are drawn after everything a one-errand mission draws: its tasks and times stay the same.
+        chains = _draw_chains(rng, free, cells, tasks.errands)
+        releases = [TaskRelease(f"t{i}", cell, time, chain)
+                    for i, (cell, time, chain) in enumerate(zip(cells, times, chains))]
     ids = [r.id for r in releases]
     if len(ids) != len(set(ids)):
         raise ConfigError("tasks.list has duplicate ids")

@@ -30,6 +30,14 @@ now until every known task is done):
   would not either, but one back, or unparked, could (more robots, one obstacle
   less), so any of these changes drops the answer and its bound together.
 
+A task of several errands is *opened* when its robot reaches the first: it
+stays first on that robot's route (out of the problem; the robot's row 0 starts
+at its last errand, `_route_starts`), so Ω bounds the optimum over schedules
+that respect that. A robot that fails or deadlocks with an opened task hands
+it back with its errands restarting at the first; that frees a task the
+optimum had to leave with the robot, which can lower it, so Ω restarts from
+the reach bound (docs/assignment.md, "Tasks of several errands").
+
 The partial assignment's makespan O is compared with γ·Ω; above it, a complete
 reassignment searches within Ω ≤ J ≤ O.
 
@@ -65,6 +73,7 @@ from .background import BackgroundSolve, late_bound
 from .config import TsotanParams
 from .coords import Coord, as_coord
 from .cost_source import CostRequest, CostSource, RouteStart
+from .errands import walk_time
 from .graphs import RobotGraph, RobotSpec
 from .maps import GridMap
 from .paths import DeadlockDetector, PlanningAgent, Planner, make_planner
@@ -74,6 +83,10 @@ log = logging.getLogger("tsotan.policy")
 
 @dataclass
 class Task:
+    """A task: its errands (``cell`` is the first; a one-cell task has just that one), visited in
+    order by one robot. ``reached`` holds the timestep each errand was reached, so far; a task whose
+    first errand was reached is *opened* and stays with its robot (see `TsotanPolicy`)."""
+
     id: str
     cell: Coord
     released_at: int
@@ -82,10 +95,32 @@ class Task:
     completed_at: int | None = None
     completed_by: str | None = None
     reason: str | None = None
+    errands: tuple[Coord, ...] = ()
+    reached: tuple[int, ...] = ()
+    restarts: tuple[int, ...] = ()   # timesteps its robot handed it back opened (errands restarted at the first)
+
+    def __post_init__(self) -> None:
+        if not self.errands and self.cell is not None:
+            self.errands = (self.cell,)
 
     @property
     def open(self) -> bool:
         return self.status in ("pending", "assigned")
+
+    @property
+    def opened(self) -> bool:
+        """Its robot reached its first errand and it is not done: it goes on with that robot only."""
+        return self.status == "assigned" and 0 < len(self.reached) < len(self.errands)
+
+    @property
+    def remaining(self) -> tuple[Coord, ...]:
+        """The errands still to visit, in order."""
+        return self.errands[len(self.reached):]
+
+    @property
+    def chained(self) -> bool:
+        """More than one errand (the result and the journal then say each one)."""
+        return len(self.errands) > 1
 
 
 @dataclass
@@ -100,6 +135,7 @@ class Robot:
     plan: list[Coord] = field(default_factory=list)
     plan_t: int = 0
     completed: int = 0
+    errands_reached: int = 0         # errands reached that did not finish a task (deadlock progress)
     watched: tuple[int, str | None] = (0, None)   # (completed, next task) at the last deadlock check
 
     @property
@@ -210,29 +246,39 @@ class TsotanPolicy:
     def _route_time(self, robot: Robot) -> float:
         cell, total = robot.cell, 0.0
         for task_id in robot.route:
-            target = self.tasks[task_id].cell
-            total += robot.graph.travel_time(robot.graph.moves_between(cell, target))
-            cell = target
+            for target in self.tasks[task_id].remaining:
+                total += robot.graph.travel_time(robot.graph.moves_between(cell, target))
+                cell = target
         return total
 
     # -- what the driver tells ----------------------------------------------------
-    def add_task(self, task_id: str, cell: Coord, t: int) -> Task:
-        task = Task(task_id, cell, t)
+    def add_task(self, task_id: str, cell: Coord, t: int, errands: Sequence[Coord] = ()) -> Task:
+        """A task joins the mission; ``errands`` (first one ``cell``) when it has more than one."""
+        task = Task(task_id, cell, t, errands=tuple(errands))
         self.tasks[task_id] = task
-        if not self.grid.in_bounds(cell):
-            self._reject(task, t, f"cell {list(cell)} is outside the {self.grid.width}x{self.grid.height} map")
-        elif not any(self.grid.is_free(cell, r.spec.terrain) for r in self.robots.values()):
-            self._reject(task, t, f"cell {list(cell)} is an obstacle")
+        bad = next(((k, c) for k, c in enumerate(task.errands) if not self.grid.in_bounds(c)
+                    or not any(self.grid.is_free(c, r.spec.terrain) for r in self.robots.values())), None)
+        if bad is not None:
+            k, c = bad
+            which = f"errand {k + 1} of {len(task.errands)}: " if task.chained else ""
+            if not self.grid.in_bounds(c):
+                self._reject(task, t, f"{which}cell {list(c)} is outside the {self.grid.width}x{self.grid.height} map")
+            else:
+                self._reject(task, t, f"{which}cell {list(c)} is an obstacle")
         else:
             self.unassigned.append(task_id)
-            self._log(t, "task_accepted", task=task_id, cell=list(cell))
+            if task.chained:
+                self._log(t, "task_accepted", task=task_id, cell=list(cell), errands=[list(c) for c in task.errands])
+            else:
+                self._log(t, "task_accepted", task=task_id, cell=list(cell))
         return task
 
-    def record_rejected(self, task_id: str, cell: Coord, t: int, reason: str) -> Task:
+    def record_rejected(self, task_id: str, cell: Coord, t: int, reason: str,
+                        errands: Sequence[Coord] = ()) -> Task:
         """A task refused before it joined the mission (e.g. a bad submission), kept for the result."""
         if task_id in self.tasks:
             raise ValueError(f"task id {task_id} is already in the mission")
-        task = Task(task_id, cell, t)
+        task = Task(task_id, cell, t, errands=tuple(errands))
         self.tasks[task_id] = task
         self._reject(task, t, reason)
         return task
@@ -350,11 +396,13 @@ class TsotanPolicy:
             mine = self.tasks[task_id]
             mine.status, mine.robot, mine.reason = task.status, task.robot, task.reason
             mine.completed_at, mine.completed_by = task.completed_at, task.completed_by
+            mine.reached, mine.restarts = task.reached, task.restarts
         self.unassigned = list(decided.unassigned) + [task_id for task_id in self.unassigned
                                                       if task_id not in decided.tasks]
         for robot_id, robot in decided.robots.items():
             mine = self.robots[robot_id]
             mine.route, mine.plan, mine.plan_t = list(robot.route), list(robot.plan), robot.plan_t + shift
+            mine.errands_reached = robot.errands_reached
             mine.parked_until = robot.parked_until + shift if robot.parked_until >= 0 else robot.parked_until
             mine.watched = robot.watched
 
@@ -377,10 +425,12 @@ class TsotanPolicy:
             "tasks": [{"id": task.id, "cell": list(task.cell) if task.cell is not None else None,
                        "released_at": task.released_at,
                        "status": task.status, "robot": task.robot, "completed_at": task.completed_at,
-                       "completed_by": task.completed_by, "reason": task.reason} for task in self.tasks.values()],
+                       "completed_by": task.completed_by, "reason": task.reason, **_progress_state(task)}
+                      for task in self.tasks.values()],
             "robots": [{"id": robot.id, "cell": list(robot.cell), "route": list(robot.route),
                         "failed_at": robot.failed_at, "parked_until": robot.parked_until,
                         "plan": [list(c) for c in robot.plan], "plan_t": robot.plan_t, "completed": robot.completed,
+                        **({"errands_reached": robot.errands_reached} if robot.errands_reached else {}),
                         "watched": list(robot.watched), "path_length": len(robot.path),
                         "occupied": sorted(list(c) for c in robot.graph.occupied)}
                        for robot in self.robots.values()],
@@ -404,7 +454,9 @@ class TsotanPolicy:
             cell = as_coord(entry["cell"]) if entry["cell"] is not None else None
             self.tasks[entry["id"]] = Task(entry["id"], cell, entry["released_at"], entry["status"],
                                            entry["robot"], entry["completed_at"], entry["completed_by"],
-                                           entry["reason"])
+                                           entry["reason"],
+                                           tuple(as_coord(c) for c in entry.get("errands", ())),
+                                           tuple(entry.get("reached", ())), tuple(entry.get("restarts", ())))
         for entry in state["robots"]:
             robot = self.robots[entry["id"]]
             robot.cell = as_coord(entry["cell"])
@@ -412,6 +464,7 @@ class TsotanPolicy:
             robot.failed_at, robot.parked_until = entry["failed_at"], entry["parked_until"]
             robot.plan, robot.plan_t = [as_coord(c) for c in entry["plan"]], entry["plan_t"]
             robot.completed = entry["completed"]
+            robot.errands_reached = entry.get("errands_reached", 0)
             robot.watched = (entry["watched"][0], entry["watched"][1])
             # The deadlock check measures distances on the graph as it was last planned on.
             robot.graph.set_occupied(as_coord(c) for c in entry["occupied"])
@@ -435,16 +488,36 @@ class TsotanPolicy:
         robot.route = []
 
     def _unassign(self, task_id: str, t: int) -> None:
-        """The task goes back to the pool (its robot failed, deadlocked or can no longer reach it)."""
+        """The task goes back to the pool (its robot failed, deadlocked or can no longer reach it).
+
+        An opened task goes back with its errands restarting at the first (the load went with the
+        robot). That frees a task the optimum Ω bounds had to leave with its robot, which can lower
+        the optimum, so Ω restarts from the reach bound."""
         task = self.tasks[task_id]
+        if task.opened:
+            robot_id = task.robot
+            task.reached, task.restarts = (), task.restarts + (t,)
+            self._log(t, "task_reopened", task=task_id, robot=robot_id)
+            self.omega = 0.0
+            self._log(t, "omega_reset", reason=f"opened task {task_id} handed back by {robot_id}: Omega restarts "
+                                               f"from the reach bound", robots=[robot_id])
         task.status, task.robot = "pending", None
         self.unassigned.append(task_id)
         self._log(t, "assigned", task=task_id, robot=None)
 
     def _complete_arrivals(self, robot: Robot, t: int) -> list[str]:
+        """Errands reached at t, in route order: a task whose last errand is reached is done."""
         done = []
-        while robot.route and self.tasks[robot.route[0]].cell == robot.cell:
-            task = self.tasks[robot.route.pop(0)]
+        while robot.route:
+            task = self.tasks[robot.route[0]]
+            if task.errands[len(task.reached)] != robot.cell:
+                break
+            task.reached += (t,)
+            if len(task.reached) < len(task.errands):
+                robot.errands_reached += 1
+                self._log(t, "errand_reached", task=task.id, robot=robot.id, errand=len(task.reached))
+                continue
+            robot.route.pop(0)
             task.status, task.completed_at, task.completed_by = "completed", t, robot.id
             robot.completed += 1
             done.append(task.id)
@@ -464,8 +537,9 @@ class TsotanPolicy:
             if robot.watched[0] == robot.completed and robot.watched[1] != robot.route[0]:
                 self.detector.forget(robot.id)
             robot.watched = (robot.completed, robot.route[0])
-            target = self.tasks[robot.route[0]].cell
-            progress[robot.id] = (-robot.completed, robot.graph.moves_between(robot.cell, target))
+            target = self.tasks[robot.route[0]].remaining[0]
+            progress[robot.id] = (-(robot.completed + robot.errands_reached),
+                                  robot.graph.moves_between(robot.cell, target))
         for robot_id in sorted(self.detector.update(progress)):
             robot = self.robots[robot_id]
             self.deadlocks += 1
@@ -486,14 +560,16 @@ class TsotanPolicy:
         for robot in self.live_robots():
             if robot not in robots and robot.route:
                 self._release_route(robot, t)
-        order = [task_id for robot in robots for task_id in robot.route] + list(self.unassigned)
+        starts = self._route_starts(t, robots)
+        order = [task_id for robot in robots for task_id in robot.route[robot.id in starts:]] + list(self.unassigned)
         if not robots or not order:
             if self.unassigned:
                 self._log(t, "no_robot", tasks=list(self.unassigned))
             return None
         self.round += 1
         request = CostRequest(self.round, tuple(self.tasks[i].cell for i in order),
-                              {r.id: RouteStart(r.cell) for r in robots}, self.occupied)
+                              {r.id: starts.get(r.id) or RouteStart(r.cell) for r in robots}, self.occupied,
+                              tuple(self.tasks[i].errands[1:] for i in order))
         began = self.clock()
         matrices = self.cost_source.gather(request)
         gather_s = self.clock() - began
@@ -510,7 +586,7 @@ class TsotanPolicy:
             return None
         costs = [np.asarray(matrices[r.id], dtype=float) for r in answered]
         column = {task_id: k + 1 for k, task_id in enumerate(order)}
-        held = self._drop_unreachable(t, answered, costs, column)
+        held = self._drop_unreachable(t, answered, costs, column, starts)
         # A robot that did not answer keeps its tasks: they are not in this round's problem.
         kept = {task_id for robot in robots if robot.id in missing for task_id in robot.route}
         tasks = [task_id for task_id in order if task_id not in held and task_id not in kept]
@@ -520,12 +596,14 @@ class TsotanPolicy:
         # each was 72 MB a round). The views are read-only; nothing here writes the gathered matrices.
         whole = len(tasks) == len(order)
         index = [0] + [column[task_id] for task_id in tasks]
-        problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs))
+        # A robot with an opened task finishes it before anything else, even given no task this round.
+        idle = tuple(starts[r.id].remaining_cost if r.id in starts else 0.0 for r in answered) if starts else ()
+        problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs), idle)
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
         position = {task_id: k + 1 for k, task_id in enumerate(tasks)}
         solving = self.clock()
-        in_force = [tuple(position[task_id] for task_id in robot.route) for robot in answered]
+        in_force = [tuple(position[task_id] for task_id in robot.route[robot.id in starts:]) for robot in answered]
         adopted, weighed = self._weigh_background(t, problem, position, answered, missing, in_force)
         if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
             return None
@@ -538,7 +616,7 @@ class TsotanPolicy:
         if decision == "complete":
             self._ask_background(t, problem, tasks, answered, result)
         for robot, route in zip(answered, result.routes):
-            robot.route = [tasks[k - 1] for k in route]
+            robot.route = robot.route[:robot.id in starts] + [tasks[k - 1] for k in route]
             for task_id in robot.route:
                 task = self.tasks[task_id]
                 if task.robot != robot.id:
@@ -612,12 +690,32 @@ class TsotanPolicy:
                       robots=sorted(team - self._team))
         self._team = team
 
+    def _route_starts(self, t: int, robots: list[Robot]) -> dict[str, RouteStart]:
+        """The route starts of robots whose first task is opened: its last errand, with the travel
+        through its remaining errands as the remaining cost (a modified matrix), so the task stays
+        first on that robot's route and out of the problem. One whose remaining errands it can no
+        longer reach (on its graph with this round's occupied cells) hands the task back."""
+        starts = {}
+        for robot in robots:
+            if not (robot.route and self.tasks[robot.route[0]].opened):
+                continue
+            task = self.tasks[robot.route[0]]
+            robot.graph.set_occupied(c for c in self.occupied if c != robot.cell)
+            remaining = walk_time(robot.graph, robot.cell, task.remaining)
+            if np.isfinite(remaining):
+                starts[robot.id] = RouteStart(task.errands[-1], remaining, modified=True, standing=robot.cell)
+            else:
+                robot.route.pop(0)
+                self._unassign(task.id, t)
+        return starts
+
     def _drop_unreachable(self, t: int, answered: list[Robot], costs: list[np.ndarray],
-                          column: dict[str, int]) -> set[str]:
+                          column: dict[str, int], starts: dict[str, RouteStart]) -> set[str]:
         """Robots give back tasks they can no longer reach; pool tasks nobody can reach are held
         for a later round, or rejected when nothing temporary (a deadlock, a missed reply) blocks them."""
         for robot, matrix in zip(answered, costs):
-            for task_id in [task_id for task_id in robot.route if not np.isfinite(matrix[0, column[task_id]])]:
+            for task_id in [task_id for task_id in robot.route[robot.id in starts:]
+                            if not np.isfinite(matrix[0, column[task_id]])]:
                 robot.route.remove(task_id)
                 self._unassign(task_id, t)
         permanent = len(answered) == len(self.live_robots()) and all(r.parked_until <= t for r in answered)
@@ -733,8 +831,8 @@ class TsotanPolicy:
         if missing:
             return f"no costs from {', '.join(missing)}"
         for event in self.events:
-            if event.t > job.t and event.kind in ("robot_failed", "robot_rejoined", "deadlock"):
-                return f"{event.kind.replace('_', ' ')}: {event.detail['robot']} at t={event.t}"
+            if event.t > job.t and event.kind in ("robot_failed", "robot_rejoined", "deadlock", "task_reopened"):
+                return f"{event.kind.replace('_', ' ')}: {event.detail.get('robot')} at t={event.t}"
         team, then = {robot.id for robot in answered}, set(job.robots)
         if team != then:
             return f"the team changed (joined: {sorted(team - then)}, gone: {sorted(then - team)})"
@@ -745,7 +843,7 @@ class TsotanPolicy:
         agents = []
         for robot in self.live_robots():
             robot.graph.set_occupied(c for c in occupied if c != robot.cell)
-            goals = tuple(self.tasks[task_id].cell for task_id in robot.route)
+            goals = tuple(cell for task_id in robot.route for cell in self.tasks[task_id].remaining)
             agents.append(PlanningAgent(robot.id, robot.graph, robot.cell, goals, robot.spec.radius))
         if not agents:
             return
@@ -753,3 +851,10 @@ class TsotanPolicy:
         for agent, path in zip(agents, paths):
             robot = self.robots[agent.id]
             robot.plan, robot.plan_t = list(path), t
+
+
+def _progress_state(task: Task) -> dict:
+    """A task's errands and progress for a checkpoint, when it has more than one errand or was handed back."""
+    if not task.chained and not task.restarts:
+        return {}
+    return {"errands": [list(c) for c in task.errands], "reached": list(task.reached), "restarts": list(task.restarts)}

@@ -8,6 +8,7 @@ failures do — happens here and in the policy, identically for both.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -79,7 +80,7 @@ def apply_step(policy: TsotanPolicy, step: StepInputs) -> None:
     """The policy takes in one timestep, in the order the mission loop always uses."""
     policy.observe(step.t, step.cells)
     for release in step.released:
-        policy.add_task(release.id, release.cell, step.t)
+        policy.add_task(release.id, release.cell, step.t, release.errands)
     for robot_id in step.lost:
         policy.fail(robot_id, step.t)
     for robot_id, cell in step.back.items():
@@ -241,6 +242,12 @@ def mission_result(outcome: MissionOutcome) -> dict:
         else:
             entry["status"] = "rejected"
             entry["reason"] = task.reason or f"not completed: the mission stopped ({outcome.stopped})"
+        if task.chained:
+            # Each errand, with the timestep its robot reached it (the last robot to hold the task).
+            entry["errands"] = [{"cell": list(cell), "reached_at": reached}
+                                for cell, reached in itertools.zip_longest(task.errands, task.reached)]
+        if task.restarts:
+            entry["restarted_at"] = list(task.restarts)
         tasks.append(entry)
     completed = [task.completed_at for task in policy.tasks.values() if task.status == "completed"]
     return {
