@@ -50,6 +50,7 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS steps (t INTEGER PRIMARY KEY, cells TEXT NOT NULL, released TEXT NOT NULL,
                                   lost TEXT NOT NULL, back TEXT NOT NULL, plan_round INTEGER NOT NULL);
 CREATE TABLE IF NOT EXISTS submissions (id TEXT PRIMARY KEY, x INTEGER NOT NULL, y INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS submission_errands (id TEXT PRIMARY KEY, errands TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS checkpoint (id INTEGER PRIMARY KEY CHECK (id = 1), t INTEGER NOT NULL,
                                        state TEXT NOT NULL);
 CREATE TABLE IF NOT EXISTS tasks (id TEXT PRIMARY KEY, seq INTEGER NOT NULL, x INTEGER, y INTEGER,
@@ -79,7 +80,8 @@ def mission_fingerprint(setup: MissionSetup) -> str:
     description = {
         "name": setup.name, "seed": setup.seed, "rows": list(setup.grid.rows),
         "robots": [[r.id, list(r.start), r.radius, r.speed, r.connectivity, sorted(r.terrain)] for r in setup.robots],
-        "releases": [[r.id, list(r.cell), r.release] for r in setup.releases],
+        "releases": [[r.id, list(r.cell), r.release, *([[list(c) for c in r.errands]] if r.errands else [])]
+                     for r in setup.releases],
         "params": repr(setup.params),
     }
     return hashlib.sha256(json.dumps(description, sort_keys=True).encode()).hexdigest()
@@ -203,7 +205,8 @@ class Journal:
     def record_step(self, step: StepInputs) -> None:
         start = time.perf_counter()
         row = (step.t, json.dumps({r: list(c) for r, c in step.cells.items()}),
-               json.dumps([[r.id, r.cell[0], r.cell[1], r.release] for r in step.released]),
+               json.dumps([[r.id, r.cell[0], r.cell[1], r.release, *([[list(c) for c in r.errands]] if r.errands else [])]
+                           for r in step.released]),
                json.dumps(list(step.lost)), json.dumps({r: list(c) for r, c in step.back.items()}),
                int(self.plan_round()))
         with self._writing() as db:
@@ -215,12 +218,21 @@ class Journal:
         start = time.perf_counter()
         with self._writing() as db:
             db.execute("INSERT OR IGNORE INTO submissions VALUES (?, ?, ?)", (task.task_id, *task.cell))
+            if task.errands:
+                db.execute("INSERT OR IGNORE INTO submission_errands VALUES (?, ?)",
+                           (task.task_id, json.dumps([list(c) for c in task.errands])))
         self.costs.submissions += 1
         self.costs.submission_s += time.perf_counter() - start
 
     def record_window(self, policy: TsotanPolicy, t: int) -> None:
         start = time.perf_counter()
         state = policy.checkpoint_state()
+        # Errand progress rides in the checkpoint's JSON (the tasks and robots tables hold one-cell columns).
+        progress = {task["id"]: {key: task[key] for key in ("errands", "reached", "restarts")}
+                    for task in state["tasks"] if "errands" in task}
+        reached = {robot["id"]: robot["errands_reached"] for robot in state["robots"] if "errands_reached" in robot}
+        if progress or reached:
+            state["task_progress"], state["errands_reached"] = progress, reached
         tasks = [(task["id"], seq, *(task["cell"] or (None, None)), task["released_at"], task["status"], task["robot"],
                   task["completed_at"], task["completed_by"], task["reason"])
                  for seq, task in enumerate(state.pop("tasks"))]
@@ -299,6 +311,11 @@ class Journal:
                 for i, x, y, route, failed_at, parked_until, plan, plan_t, completed, watched, path_length, occupied
                 in db.execute("SELECT id, x, y, route, failed_at, parked_until, plan, plan_t, completed, watched, "
                               "path_length, occupied FROM robots")]
+            for task in state["tasks"]:
+                task.update(state.get("task_progress", {}).get(task["id"], {}))
+            for robot in state["robots"]:
+                if robot["id"] in state.get("errands_reached", {}):
+                    robot["errands_reached"] = state["errands_reached"][robot["id"]]
             paths: dict[str, list[Coord]] = {robot_id: [] for robot_id in policy.robots}
             for robot_id, x, y in db.execute("SELECT robot, x, y FROM paths ORDER BY robot, t"):
                 paths[robot_id].append((x, y))
@@ -317,7 +334,8 @@ class Journal:
         for t, cells, released, lost, back, _round in steps:
             apply_step(policy, StepInputs(
                 t, {r: as_coord(c) for r, c in json.loads(cells).items()},
-                tuple(TaskRelease(i, (x, y), release) for i, x, y, release in json.loads(released)),
+                tuple(TaskRelease(i, (x, y), release, tuple(as_coord(c) for c in errands[0]) if errands else ())
+                      for i, x, y, release, *errands in json.loads(released)),
                 tuple(json.loads(lost)), {r: as_coord(c) for r, c in json.loads(back).items()}))
         self._events_written, self._bounds_written = state["events"], state["bounds"]
         self._path_written = {robot["id"]: robot["path_length"] for robot in state["robots"]}
@@ -326,4 +344,7 @@ class Journal:
 
 
 def _submitted(db: sqlite3.Connection) -> tuple[AcceptedTask, ...]:
-    return tuple(AcceptedTask(i, (x, y)) for i, x, y in db.execute("SELECT id, x, y FROM submissions ORDER BY rowid"))
+    errands = {i: tuple(as_coord(c) for c in json.loads(cells))
+               for i, cells in db.execute("SELECT id, errands FROM submission_errands")}
+    return tuple(AcceptedTask(i, (x, y), errands.get(i, ()))
+                 for i, x, y in db.execute("SELECT id, x, y FROM submissions ORDER BY rowid"))

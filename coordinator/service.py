@@ -192,12 +192,12 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         submissions = SubmissionService(setup.grid, StaticReach(setup), clock=lambda: clock["t"],
                                         on_accept=journal.record_submission if journal is not None else None)
         for release in setup.releases:
-            submissions.reserve(release.id, release.cell)
+            submissions.reserve(release.id, release.cell, release.errands)
         if restored is not None:
             for task in policy.tasks.values():
-                submissions.reserve(task.id, task.cell)
+                submissions.reserve(task.id, task.cell, task.errands if task.chained else ())
         for task in (restored.pending if restored is not None else carried):
-            submissions.reserve(task.task_id, task.cell)
+            submissions.reserve(task.task_id, task.cell, task.errands)
             submissions.accepted.put(task)
         submissions.serve(session, keys)
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,

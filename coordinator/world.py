@@ -59,7 +59,7 @@ NO_ROBOT = "no robot alive"
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
-               "task_rejected": "rejected"}
+               "task_rejected": "rejected", "errand_reached": "errand", "task_reopened": "reopened"}
 
 
 class ZenohWorld:
@@ -104,7 +104,7 @@ class ZenohWorld:
                 self._open_tasks += 1
             while not self.submissions.accepted.empty():
                 task = self.submissions.accepted.get_nowait()
-                due.append(TaskRelease(task.task_id, task.cell, t))
+                due.append(TaskRelease(task.task_id, task.cell, t, task.errands))
                 self._open_tasks += 1
         return due
 
@@ -243,7 +243,9 @@ class ZenohWorld:
                 continue
             task = policy.tasks[event.detail["task"]]
             self.bus.publish_event(TaskEvent(name, task.id, task.cell, event.t, robot=event.detail.get("robot"),
-                                             reason=event.detail.get("reason")))
+                                             reason=event.detail.get("reason"),
+                                             errands=task.errands if task.chained and name == "accepted" else (),
+                                             errand=event.detail.get("errand")))
         self._events_sent = len(events)
 
     def publish_status(self, policy: TsotanPolicy, t: int) -> dict:

@@ -512,11 +512,12 @@ class TsotanPolicy:
             task = self.tasks[robot.route[0]]
             if task.errands[len(task.reached)] != robot.cell:
                 break
-            task.reached += (t,)
-            if len(task.reached) < len(task.errands):
-                robot.errands_reached += 1
-                self._log(t, "errand_reached", task=task.id, robot=robot.id, errand=len(task.reached))
-                continue
+            if task.chained:     # a one-cell task's progress is its completion alone
+                task.reached += (t,)
+                if len(task.reached) < len(task.errands):
+                    robot.errands_reached += 1
+                    self._log(t, "errand_reached", task=task.id, robot=robot.id, errand=len(task.reached))
+                    continue
             robot.route.pop(0)
             task.status, task.completed_at, task.completed_by = "completed", t, robot.id
             robot.completed += 1

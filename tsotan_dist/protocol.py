@@ -51,6 +51,7 @@ MAX_TASKS = 1024                      # tasks in one cost request
 MAX_MATRIX_SIDE = MAX_TASKS + 1       # a cost matrix is (M+1)x(M+1)
 MAX_ROBOTS = 1024                     # route starts in one cost request
 MAX_CELLS = 65536                     # cells in one plan or occupied broadcast
+MAX_ERRANDS = 64                      # errands of one task (tsotan_dist.coords.MAX_ERRANDS)
 MAX_COORD = 65535                     # a map side
 MAX_TIME = 2**40                      # timesteps and rounds
 MAX_TEXT = 256                        # reasons
@@ -68,7 +69,7 @@ _INF_MARKS = {dtype: np.iinfo(dtype).max for dtype in UNSIGNED_DTYPES}   # np.ii
 # matrix (tsotan_dist/cost_delta.py). A coordinator names the newest it reads in its request.
 COST_REPLY_VERSION = 2
 
-TASK_EVENTS = ("accepted", "assigned", "completed", "rejected")
+TASK_EVENTS = ("accepted", "assigned", "errand", "completed", "reopened", "rejected")
 REPLY_STATUSES = ("accepted", "rejected")
 
 
@@ -158,6 +159,24 @@ def _cells(value: Any, name: str, max_count: int = MAX_CELLS) -> tuple[Coord, ..
                 continue
         cells.append(_cell(c, f"{name}[{len(cells)}]"))
     return tuple(cells)
+
+
+def _errands(value: Any, name: str) -> tuple[Coord, ...]:
+    """A task's errands: 1 to MAX_ERRANDS cells."""
+    cells = _cells(value, name, MAX_ERRANDS)
+    if not cells:
+        raise ProtocolError(f"{name} must hold at least one cell")
+    return cells
+
+
+def _tails(value: Any, tasks: int) -> tuple[tuple[Coord, ...], ...]:
+    """A cost request's ``tails``: for each task, its errands after the first (absent: all one-errand)."""
+    if value is None:
+        return ()
+    if not isinstance(value, (list, tuple)) or len(value) != tasks:
+        raise ProtocolError(f"tails must be a list of one cell list per task ({tasks})")
+    tails = tuple(_cells(tail, f"tails[{k}]", MAX_ERRANDS - 1) for k, tail in enumerate(value))
+    return tails if any(tails) else ()
 
 
 def _matrix(value: Any, name: str) -> np.ndarray:
@@ -458,6 +477,8 @@ class CostQuery(Message):
         _int(request.round, "round")
         _cells(request.tasks, "tasks", MAX_TASKS)
         _cells(request.occupied, "occupied")
+        if request.tails:
+            _tails(request.tails, len(request.tasks))
         if len(request.starts) > MAX_ROBOTS:
             raise ProtocolError(f"starts has {len(request.starts)} robots, more than {MAX_ROBOTS}")
         for robot_id, start in request.starts.items():
@@ -484,6 +505,8 @@ class CostQuery(Message):
             starts[rid] = start
         fields = {"round": r.round, "tasks": [list(c) for c in r.tasks], "occupied": [list(c) for c in r.occupied],
                   "starts": starts}
+        if r.tails:
+            fields["tails"] = [[list(c) for c in tail] for tail in r.tails]
         if self.reply_version != 1:
             fields["reply_version"] = self.reply_version
         return _with_instance(fields, self.instance)
@@ -520,9 +543,10 @@ class CostQuery(Message):
                 standing=_cell(s.optional("standing", s.required("cell")), f"starts[{robot_id}].standing"))
             if s.optional("base") is not None:
                 bases[robot_id] = _int(s.optional("base"), f"starts[{robot_id}].base")
-        request = CostRequest.of_checked(_int(body.required("round"), "round"),
-                                         _cells(body.required("tasks"), "tasks", MAX_TASKS), starts,
-                                         _cells(body.optional("occupied", []), "occupied"))
+        tasks = _cells(body.required("tasks"), "tasks", MAX_TASKS)
+        request = CostRequest.of_checked(_int(body.required("round"), "round"), tasks, starts,
+                                         _cells(body.optional("occupied", []), "occupied"),
+                                         _tails(body.optional("tails"), len(tasks)))
         # Every field is checked above, each exactly as __post_init__ checks it: skip checking them
         # twice (every agent decodes every request; the tasks' check is most of the decode).
         query = object.__new__(cls)
@@ -713,17 +737,28 @@ class OccupiedCells(Message):
 # -- tasks -----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class TaskSubmit(Message):
-    """A task from a generator: ``{"x": .., "y": .., "id": optional}`` (JSON or msgpack)."""
+    """A task from a generator: ``{"x": .., "y": .., "id": optional}``, or a task of several errands
+    visited in order, ``{"errands": [[x, y], ...], "id": optional}`` (JSON or msgpack).
+
+    ``errands`` is ``()`` for a one-cell task; given, ``x`` and ``y`` are its first errand."""
 
     TYPE: ClassVar[str] = "task_submit"
     ACCEPTS_JSON: ClassVar[bool] = True
     LENIENT: ClassVar[bool] = True
 
-    x: int
-    y: int
+    x: int | None
+    y: int | None
     task_id: str | None = None
+    errands: tuple[Coord, ...] = ()
 
     def __post_init__(self) -> None:
+        if self.errands != ():    # given (even empty): checked
+            errands = _errands(self.errands, "errands")
+            if (self.x, self.y) not in ((None, None), errands[0]):
+                raise ProtocolError(f"x, y ({self.x}, {self.y}) is not the first errand {list(errands[0])}")
+            _set(self, "x", errands[0][0])
+            _set(self, "y", errands[0][1])
+            _set(self, "errands", errands if len(errands) > 1 else ())
         _set(self, "x", _int(self.x, "x", 0, MAX_COORD))
         _set(self, "y", _int(self.y, "y", 0, MAX_COORD))
         if self.task_id is not None:
@@ -733,11 +768,20 @@ class TaskSubmit(Message):
     def cell(self) -> Coord:
         return (self.x, self.y)
 
+    @property
+    def chain(self) -> tuple[Coord, ...]:
+        """Every errand, in order (the one cell of a one-cell task)."""
+        return self.errands or (self.cell,)
+
     def _fields(self) -> dict[str, Any]:
-        return {"x": self.x, "y": self.y, **({"id": self.task_id} if self.task_id is not None else {})}
+        where = {"errands": [list(c) for c in self.errands]} if self.errands else {"x": self.x, "y": self.y}
+        return {**where, **({"id": self.task_id} if self.task_id is not None else {})}
 
     @classmethod
     def _from_body(cls, body: _Body) -> TaskSubmit:
+        errands = body.optional("errands")
+        if errands is not None:
+            return cls(body.optional("x"), body.optional("y"), body.optional("id"), errands)
         return cls(body.required("x"), body.required("y"), body.optional("id"))
 
 
@@ -753,9 +797,12 @@ class TaskReply(Message):
     task_id: str | None = None
     cell: Coord | None = None
     reason: str | None = None
+    errands: tuple[Coord, ...] = ()     # a task of several errands: all of them (first one ``cell``)
 
     def __post_init__(self) -> None:
         _choice(self.status, "status", REPLY_STATUSES)
+        if self.errands:
+            _set(self, "errands", _errands(self.errands, "errands"))
         if self.task_id is not None:
             _set(self, "task_id", _chunk(self.task_id, "id"))
         if self.cell is not None:
@@ -772,12 +819,13 @@ class TaskReply(Message):
         return self.status == "accepted"
 
     @classmethod
-    def accept(cls, task_id: str, cell: Coord) -> TaskReply:
-        return cls("accepted", task_id, cell)
+    def accept(cls, task_id: str, cell: Coord, errands: tuple[Coord, ...] = ()) -> TaskReply:
+        return cls("accepted", task_id, cell, errands=errands)
 
     @classmethod
-    def reject(cls, reason: str, task_id: str | None = None, cell: Coord | None = None) -> TaskReply:
-        return cls("rejected", task_id, cell, reason[:MAX_TEXT])
+    def reject(cls, reason: str, task_id: str | None = None, cell: Coord | None = None,
+               errands: tuple[Coord, ...] = ()) -> TaskReply:
+        return cls("rejected", task_id, cell, reason[:MAX_TEXT], errands)
 
     def _fields(self) -> dict[str, Any]:
         out: dict[str, Any] = {"status": self.status}
@@ -787,16 +835,22 @@ class TaskReply(Message):
             out["cell"] = list(self.cell)
         if self.reason is not None:
             out["reason"] = self.reason
+        if self.errands:
+            out["errands"] = [list(c) for c in self.errands]
         return out
 
     @classmethod
     def _from_body(cls, body: _Body) -> TaskReply:
-        return cls(body.required("status"), body.optional("id"), body.optional("cell"), body.optional("reason"))
+        return cls(body.required("status"), body.optional("id"), body.optional("cell"), body.optional("reason"),
+                   body.optional("errands", ()))
 
 
 @dataclass(frozen=True)
 class TaskEvent(Message):
-    """Something happened to a task: accepted, assigned (to ``robot``), completed (by ``robot``), rejected."""
+    """Something happened to a task: accepted, assigned (to ``robot``), errand (``robot`` reached its
+    ``errand``-th errand, not the last), completed (by ``robot``), reopened (``robot`` handed it back
+    opened: its errands restart at the first), rejected. ``errands``: a task of several errands, all of
+    them (first one ``cell``), on its accepted event."""
 
     TYPE: ClassVar[str] = "task_event"
 
@@ -806,8 +860,16 @@ class TaskEvent(Message):
     t: int
     robot: str | None = None
     reason: str | None = None
+    errands: tuple[Coord, ...] = ()
+    errand: int | None = None
 
     def __post_init__(self) -> None:
+        if self.errands:
+            _set(self, "errands", _errands(self.errands, "errands"))
+        if self.errand is not None:
+            _set(self, "errand", _int(self.errand, "errand", 1, MAX_ERRANDS))
+        if self.event == "errand" and self.errand is None:
+            raise ProtocolError("an errand event needs the errand's number")
         _choice(self.event, "event", TASK_EVENTS)
         _set(self, "task_id", _chunk(self.task_id, "task id"))
         _set(self, "cell", _cell(self.cell, "cell"))
@@ -816,7 +878,7 @@ class TaskEvent(Message):
             _set(self, "robot", _chunk(self.robot, "robot"))
         if self.reason is not None:
             _set(self, "reason", _text(self.reason, "reason"))
-        if self.event in ("assigned", "completed") and self.robot is None:
+        if self.event in ("assigned", "errand", "completed", "reopened") and self.robot is None:
             raise ProtocolError(f"a {self.event} event needs a robot")
         if self.event == "rejected" and not self.reason:
             raise ProtocolError("a rejected event needs a reason")
@@ -827,12 +889,17 @@ class TaskEvent(Message):
             out["robot"] = self.robot
         if self.reason is not None:
             out["reason"] = self.reason
+        if self.errands:
+            out["errands"] = [list(c) for c in self.errands]
+        if self.errand is not None:
+            out["errand"] = self.errand
         return out
 
     @classmethod
     def _from_body(cls, body: _Body) -> TaskEvent:
         return cls(body.required("event"), body.required("id"), body.required("cell"), body.required("t"),
-                   body.optional("robot"), body.optional("reason"))
+                   body.optional("robot"), body.optional("reason"), body.optional("errands", ()),
+                   body.optional("errand"))
 
 
 # -- mission ----------------------------------------------------------------------------------------

@@ -1,5 +1,8 @@
 """``tsotan submit``: submit one task to a running mission and print the coordinator's reply.
 
+``tsotan submit --mission M X Y`` submits a one-cell task; ``X Y X Y ...`` a
+task of several errands, visited in that order by one robot.
+
 Exit code 0 when the task was accepted, 1 when it was rejected (the reason on
 stderr), 2 when no coordinator answered.
 """
@@ -18,9 +21,9 @@ from .agent import add_session_arguments, endpoints, session_options
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--mission", required=True, help="mission name")
-    parser.add_argument("x", type=int, help="task cell column")
-    parser.add_argument("y", type=int, help="task cell row")
-    parser.add_argument("--id", help="task id (submitting the same id and cell again is harmless)")
+    parser.add_argument("cells", type=int, nargs="+", metavar="X Y",
+                        help="the task's cell as column row; more pairs: a task of several errands, in order")
+    parser.add_argument("--id", help="task id (submitting the same id and cells again is harmless)")
     parser.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the reply (default 5)")
     add_session_arguments(parser, connect_timeout_ms=2000)
 
@@ -31,7 +34,10 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         keys = MissionKeys(args.mission)
-        request = TaskSubmit(args.x, args.y, args.id)
+        if len(args.cells) % 2:
+            raise UserError(f"cells come as X Y pairs: {len(args.cells)} numbers given")
+        errands = tuple(zip(args.cells[::2], args.cells[1::2]))
+        request = TaskSubmit(*errands[0], args.id, errands if len(errands) > 1 else ())
     except (KeyNameError, ProtocolError) as error:
         raise UserError(str(error)) from None
     if not args.timeout > 0:

@@ -54,6 +54,7 @@ class AcceptedTask:
 
     task_id: str
     cell: Coord
+    errands: tuple[Coord, ...] = ()      # a task of several errands: all of them, first one ``cell``
 
 
 class SubmissionService:
@@ -77,7 +78,7 @@ class SubmissionService:
         self.clock = clock
         self.id_prefix = id_prefix
         self.accepted: queue.Queue[AcceptedTask] = queue.Queue()
-        self._cells: dict[str, Coord] = {}
+        self._cells: dict[str, Coord | tuple[Coord, ...]] = {}   # a task's cell, or its errands
         self._numbers = itertools.count()
         self._lock = threading.Lock()
         self._session: zenoh.Session | None = None
@@ -86,10 +87,10 @@ class SubmissionService:
         self._closed = False
 
     # -- the decision ---------------------------------------------------------------------
-    def reserve(self, task_id: str, cell: Coord) -> None:
+    def reserve(self, task_id: str, cell: Coord, errands: tuple[Coord, ...] = ()) -> None:
         """Tell the service about a task the mission has already (e.g. initial tasks), so ids never clash."""
         with self._lock:
-            self._cells[task_id] = cell
+            self._cells[task_id] = errands or cell
 
     def refuse_new(self, reason: str) -> None:
         """From now on, reject every submission with ``reason`` (e.g. the mission is over)."""
@@ -107,28 +108,31 @@ class SubmissionService:
             self.on_reject(reply)
 
     def _decide(self, request: TaskSubmit) -> TaskReply:
-        cell = request.cell
+        cell, errands = request.cell, request.errands
+        key = errands or cell
         with self._lock:
             if self._refusal is not None:
-                return TaskReply.reject(self._refusal, request.task_id, cell)
+                return TaskReply.reject(self._refusal, request.task_id, cell, errands)
             if request.task_id is not None and request.task_id in self._cells:
                 known = self._cells[request.task_id]
-                if known == cell:
-                    return TaskReply.accept(request.task_id, cell)
-                return TaskReply.reject(f"task id {request.task_id} is already used for cell {list(known)}",
-                                        request.task_id, cell)
-            reason = self._problem(cell)
+                if known == key:
+                    return TaskReply.accept(request.task_id, cell, errands)
+                what = f"errands {[list(c) for c in known]}" if isinstance(known[0], tuple) else f"cell {list(known)}"
+                return TaskReply.reject(f"task id {request.task_id} is already used for {what}",
+                                        request.task_id, cell, errands)
+            reason = next((f"errand {k + 1} of {len(errands)}: {why}" if errands else why
+                           for k, why in enumerate(map(self._problem, request.chain)) if why is not None), None)
             if reason is None and self.admission is not None:
                 reason = self.admission()
             if reason is not None:
-                return TaskReply.reject(reason, request.task_id, cell)
+                return TaskReply.reject(reason, request.task_id, cell, errands)
             task_id = request.task_id or self._fresh_id()
-            self._cells[task_id] = cell
-        task = AcceptedTask(task_id, cell)
+            self._cells[task_id] = key
+        task = AcceptedTask(task_id, cell, errands)
         self.accepted.put(task)
         if self.on_accept is not None:
             self.on_accept(task)
-        return TaskReply.accept(task_id, cell)
+        return TaskReply.accept(task_id, cell, errands)
 
     def _problem(self, cell: Coord) -> str | None:
         x, y = cell
@@ -196,7 +200,7 @@ class SubmissionService:
             return   # nothing to say about a submission that had no readable cell
         try:
             event = TaskEvent(reply.status, reply.task_id or "unnamed", reply.cell, self.clock(),
-                              reason=reply.reason)
+                              reason=reply.reason, errands=reply.errands)
             self._entities[2].put(event.encode())
         except Exception:   # noqa: BLE001 - the reply already went out; an event is best effort
             log.exception("could not publish the event for %s", reply)
