@@ -336,7 +336,9 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
 
         def on_task_event(sample: zenoh.Sample) -> None:
             event = decoded(sample, TaskEvent)
-            if event is not None and event.event == "accepted" and robot.prefetch.heard(event.cell):
+            # A task of several errands: every errand's field is read for its chain and its entries.
+            if event is not None and event.event == "accepted" and \
+                    [robot.prefetch.heard(cell) for cell in (event.errands or (event.cell,))][-1]:
                 compute_when_idle()
 
         def on_control(sample: zenoh.Sample) -> None:
