@@ -26,7 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from .coords import Coord, as_coord
-from .errands import chain_times, has_chains
+from .errands import errand_block, has_chains
 from .fields import to_travel_time
 from .graphs import RobotGraph
 
@@ -75,17 +75,8 @@ def _errand_block(graph: RobotGraph, matrix: np.ndarray, fields: list[np.ndarray
                   tails: tuple[tuple[Coord, ...], ...]) -> None:
     """Rows 0..M, columns 1..M of an errand matrix: travel to each task's first errand (row 0 holds it
     already; rows 1..M from each task's last errand) plus the task's own chain."""
-    topology = graph.topology
-    if len(tails) != len(tasks):
-        raise ValueError(f"tails needs one entry per task ({len(tasks)}), got {len(tails)}")
-    lasts = topology.flat_cells([tail[-1] if tail else first for first, tail in zip(tasks, tails)])
-    inside = lasts >= 0
-    at = np.where(inside, lasts, 0)
-    moves = np.empty((len(tasks), len(tasks)), dtype=topology.dtype)
-    for k, field in enumerate(fields):
-        moves[:, k] = np.where(inside, field[at], topology.unreachable)
-    chain = chain_times(topology, graph.speed, tails, tasks)
-    matrix[1:, 1:] = to_travel_time(moves, topology.unreachable, graph.speed) + chain[None, :]
+    block, chain = errand_block(graph.topology, graph.speed, fields, tasks, tails)
+    matrix[1:, 1:] = block
     matrix[0, 1:] += chain
 
 

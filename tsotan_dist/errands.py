@@ -18,6 +18,8 @@ stay proofs on these matrices.
 from __future__ import annotations
 
 import math
+import threading
+import weakref
 from typing import Sequence
 
 import numpy as np
@@ -68,3 +70,36 @@ def walk_time(graph: RobotGraph, start: Coord, cells: Sequence[Coord]) -> float:
 def has_chains(tails: Sequence[tuple[Coord, ...]]) -> bool:
     """Whether any task of a request has more than one errand."""
     return any(tails)
+
+
+# The last errand block of each graph shape, by (tasks, tails, speed): every robot of that shape and
+# speed asked in one cost round reads the same block (as `Topology.travel_block` shares the one-cell one).
+_BLOCKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_BLOCKS_LOCK = threading.Lock()
+
+
+def errand_block(topology: Topology, speed: int, fields: Sequence[np.ndarray], tasks: tuple[Coord, ...],
+                 tails: tuple[tuple[Coord, ...], ...]) -> tuple[np.ndarray, np.ndarray]:
+    """``(block, chain)`` of an errand round: block[j, k] = T(last errand of j -> first errand of k) +
+    chain[k] (read-only, shared), chain[k] the travel along task k's own errands. ``fields[k]`` is the
+    field of task k's first errand."""
+    key = (tasks, tails, speed)
+    with _BLOCKS_LOCK:
+        held = _BLOCKS.get(topology)
+        if held is not None and held[0] == key:
+            return held[1], held[2]
+    if len(tails) != len(tasks):
+        raise ValueError(f"tails needs one entry per task ({len(tasks)}), got {len(tails)}")
+    lasts = topology.flat_cells([tail[-1] if tail else first for first, tail in zip(tasks, tails)])
+    inside = lasts >= 0
+    at = np.where(inside, lasts, 0)
+    moves = np.empty((len(tasks), len(tasks)), dtype=topology.dtype)
+    for k, field in enumerate(fields):
+        moves[:, k] = np.where(inside, field[at], topology.unreachable)
+    chain = chain_times(topology, speed, tails, tasks)
+    block = to_travel_time(moves, topology.unreachable, speed) + chain[None, :]
+    block.setflags(write=False)
+    chain.setflags(write=False)
+    with _BLOCKS_LOCK:
+        _BLOCKS[topology] = (key, block, chain)
+    return block, chain

@@ -4,7 +4,11 @@ Obstacles are black and free cells white; robots are discs of their own
 radius (in cells) in distinct colours, trailing their recent path; tasks are
 stars, grey while pending, in the colour of the robot they are assigned to,
 and hollow once done; rejected tasks are small grey crosses; a failed robot
-gets a black X from the timestep it failed.
+gets a black X from the timestep it failed. A task of several errands is
+drawn as its chain: a dashed line through its errands, the star on the next
+errand to reach, dots on the later ones and rings on those already reached
+(progress as the result records it: after a restart, the last robot's), the
+hollow star on its last errand once done.
 
 One figure is built per picture; the map is drawn once as a background and
 only the moving artists are updated and redrawn frame by frame.
@@ -19,6 +23,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
 from matplotlib.colors import to_rgba
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -77,6 +82,12 @@ class TaskTrack:
     completed_by: str | None
     # (timestep, robot id or None) in time order: who the task is assigned to from then on.
     assignments: tuple[tuple[int, str | None], ...]
+    errands: tuple[Coord, ...] = ()               # a task of several errands: all of them (first one ``cell``)
+    reached: tuple[int | None, ...] = ()          # the timestep each errand was reached, None: not (yet)
+
+    def reached_by(self, t: int) -> int:
+        """How many of its errands were reached by timestep ``t``."""
+        return sum(1 for when in self.reached if when is not None and when <= t)
 
     def state_at(self, t: int) -> tuple[str, str | None]:
         """``("hidden"|"rejected"|"pending"|"assigned"|"done", robot id or None)`` at timestep ``t``."""
@@ -234,8 +245,24 @@ def _read_task(grid: GridMap, robot_ids: set[str], index: int, task,
     for key, robot in (("completed_by", completed_by), ("assigned_to", task.get("assigned_to"))):
         if robot is not None and robot not in robot_ids:
             raise RenderError(f"{where}.{key} names unknown robot {robot!r}")
+    errands, reached = _read_errands(grid, task, where) if "errands" in task and cell is not None else ((), ())
     return TaskTrack(task_id, cell, released_at, status, completed_at, completed_by,
-                     _assignments(task, released_at, completed_by, events.get(task_id)))
+                     _assignments(task, released_at, completed_by, events.get(task_id)), errands, reached)
+
+
+def _read_errands(grid: GridMap, task: dict, where: str) -> tuple[tuple[Coord, ...], tuple[int | None, ...]]:
+    """A task's ``errands``: each ``{"cell": [x, y], "reached_at": t or null}``."""
+    errands = task["errands"]
+    if not isinstance(errands, list) or not errands:
+        raise RenderError(f"{where}.errands must be a non-empty list")
+    cells, reached = [], []
+    for k, errand in enumerate(errands):
+        if not isinstance(errand, dict):
+            raise RenderError(f"{where}.errands[{k}] must be an object")
+        cells.append(_cell(grid, errand.get("cell"), f"{where}.errands[{k}].cell"))
+        when = errand.get("reached_at")
+        reached.append(None if when is None else _timestep(when, f"{where}.errands[{k}].reached_at"))
+    return tuple(cells), tuple(reached)
 
 
 def _assignments(task: dict, released_at: int, completed_by: str | None,
@@ -338,11 +365,20 @@ class _Scene:
                                        linewidths=max(1.0, 0.1 * cell_pt), zorder=4)
         self.rejected_tasks = axes.scatter(empty[:, 0], empty[:, 1], s=(0.4 * cell_pt) ** 2, marker="x",
                                            color=REJECTED_GREY, linewidths=max(1.0, 0.08 * cell_pt), zorder=4)
+        # Tasks of several errands: their chains, their errands still ahead and those reached.
+        self.chains = LineCollection([], linestyles="dashed", linewidths=max(0.8, 0.08 * cell_pt), alpha=0.7,
+                                     zorder=3)
+        axes.add_collection(self.chains)
+        self.ahead = axes.scatter(empty[:, 0], empty[:, 1], s=(0.35 * cell_pt) ** 2, marker="o", edgecolors="black",
+                                  linewidths=max(0.5, 0.04 * cell_pt), zorder=4)
+        self.reached = axes.scatter(empty[:, 0], empty[:, 1], s=(0.45 * cell_pt) ** 2, marker="o", facecolors="none",
+                                    linewidths=max(1.0, 0.08 * cell_pt), zorder=4)
 
         # Blitting: the map is drawn once and kept as a background; only the moving artists are redrawn.
         self.axes = axes
         self.moving = sorted([*self.trails, *self.discs, *self.crosses, self.open_tasks, self.done_tasks,
-                              self.rejected_tasks], key=lambda artist: artist.get_zorder())
+                              self.rejected_tasks, self.chains, self.ahead, self.reached],
+                             key=lambda artist: artist.get_zorder())
         for artist in (*self.moving, self.title):
             artist.set_animated(True)
         self.canvas.draw()
@@ -362,16 +398,35 @@ class _Scene:
                 cross.set_data([], [])
 
         open_cells, open_colours, done_cells, done_colours, rejected_cells = [], [], [], [], []
+        chains, chain_colours, ahead, ahead_colours, reached, reached_colours = [], [], [], [], [], []
         for task in mission.tasks:
             state, robot = task.state_at(t)
+            colour = self.colour.get(robot, to_rgba(PENDING_GREY))
             if state == "rejected" and task.cell is not None:
                 rejected_cells.append(task.cell)
             elif state == "done":
-                done_cells.append(task.cell)
-                done_colours.append(self.colour.get(robot, to_rgba(PENDING_GREY)))
+                done_cells.append(task.errands[-1] if task.errands else task.cell)
+                done_colours.append(colour)
+            elif state in ("pending", "assigned") and task.errands:
+                # The chain, with the star on the next errand to reach: progress moves the star along.
+                progress = min(task.reached_by(t), len(task.errands) - 1)
+                chains.append(task.errands)
+                chain_colours.append(colour)
+                open_cells.append(task.errands[progress])
+                open_colours.append(colour)
+                ahead += task.errands[progress + 1:]
+                ahead_colours += [colour] * (len(task.errands) - progress - 1)
+                reached += task.errands[:progress]
+                reached_colours += [colour] * progress
             elif state in ("pending", "assigned"):
                 open_cells.append(task.cell)
-                open_colours.append(self.colour.get(robot, to_rgba(PENDING_GREY)))
+                open_colours.append(colour)
+        self.chains.set_segments([np.array(chain, dtype=float) for chain in chains])
+        self.chains.set_colors(chain_colours)
+        _place(self.ahead, ahead)
+        self.ahead.set_facecolors(ahead_colours)
+        _place(self.reached, reached)
+        self.reached.set_edgecolors(reached_colours)
         _place(self.open_tasks, open_cells)
         self.open_tasks.set_facecolors(open_colours)
         _place(self.done_tasks, done_cells)
