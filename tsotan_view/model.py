@@ -52,8 +52,14 @@ def robot_json(robot_id: str, cell: Coord | None, radius: float, state: str, pla
             "plan": [list(c) for c in plan]}
 
 
-def task_json(task_id: str, cell: Coord, state: str, robot: str | None) -> dict:
-    return {"id": task_id, "cell": list(cell), "state": state, "robot": robot}
+def task_json(task_id: str, cell: Coord, state: str, robot: str | None, errands: tuple[Coord, ...] = (),
+              reached: int = 0) -> dict:
+    """A task as the page draws it; a task of several errands also has its ``errands`` and how many
+    of them are ``reached``."""
+    out = {"id": task_id, "cell": list(cell), "state": state, "robot": robot}
+    if len(errands) > 1:
+        out.update(errands=[list(c) for c in errands], reached=reached)
+    return out
 
 
 def history_point(t: int, assignment_makespan: float | None, omega: float | None) -> dict:
@@ -73,6 +79,8 @@ class _Task:
     cell: Coord
     state: str = "pending"
     robot: str | None = None
+    errands: tuple[Coord, ...] = ()
+    reached: int = 0
 
 
 @dataclass
@@ -140,9 +148,13 @@ class MissionView:
             task = self.tasks[event.task_id] = _Task(event.cell)
         if task.state == "done":
             return   # events of one task may overtake each other; done is final
-        task.state = {"accepted": "pending", "assigned": "assigned", "completed": "done",
-                      "rejected": "rejected"}[event.event]
-        task.robot = event.robot if event.event in ("assigned", "completed") else None
+        task.errands = event.errands or task.errands
+        task.state = {"accepted": "pending", "assigned": "assigned", "errand": "assigned", "completed": "done",
+                      "reopened": "pending", "rejected": "rejected"}[event.event]
+        task.robot = event.robot if event.event in ("assigned", "errand", "completed") else None
+        # Progress along the errands: an errand event says how many are reached; a handed-back task restarts.
+        task.reached = {"errand": event.errand or 0, "reopened": 0, "completed": len(task.errands)}.get(
+            event.event, task.reached)
 
     def _status(self, status: MissionStatus) -> None:
         self.status = status
@@ -180,7 +192,8 @@ class MissionView:
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
                   for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [task_json(task_id, task.cell, task.state, task.robot) for task_id, task in self.tasks.items()]
+        tasks = [task_json(task_id, task.cell, task.state, task.robot, task.errands, task.reached)
+                 for task_id, task in self.tasks.items()]
         status = None
         if self.status is not None:
             s = self.status

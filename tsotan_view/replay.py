@@ -69,7 +69,8 @@ def replay_document(result: dict) -> dict:
                 occupied.add(cell)
             plan = [] if state == "failed" else _path_ahead(robot, t, info.planning_window)
             robots.append(robot_json(robot.id, cell, robot.radius, state, plan))
-        tasks = [task_json(task.id, task.cell, state, robot) for task, state, robot in task_states if state != "hidden"]
+        tasks = [task_json(task.id, task.cell, state, robot, task.errands, task.reached_by(t))
+                 for task, state, robot in task_states if state != "hidden"]
         frames.append({"t": t, "over": None, "robots": robots, "tasks": tasks,
                        "occupied": [list(c) for c in sorted(occupied)], "status": None})
     if frames and result.get("completed") is not False:

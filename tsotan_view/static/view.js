@@ -13,6 +13,7 @@ const state = {
   robotNodes: new Map(),
   planNodes: new Map(),
   taskNodes: new Map(),
+  chainNodes: new Map(),  // task id -> polyline through its errands (tasks of several errands)
   replay: null,         // {frames} in replay mode
 };
 
@@ -113,6 +114,7 @@ function drawTasks(frame) {
   const indexOf = new Map(frame.robots.map((r, i) => [r.id, i]));
   const ids = new Set();
   const counts = { pending: 0, assigned: 0, done: 0, rejected: 0 };
+  const chains = new Set();
   for (const task of frame.tasks) {
     ids.add(task.id);
     counts[task.state] += 1;
@@ -122,16 +124,30 @@ function drawTasks(frame) {
       svg("title", {}, node);
       state.taskNodes.set(task.id, node);
     }
-    node.setAttribute("x", task.cell[0] + 0.25);
-    node.setAttribute("y", task.cell[1] + 0.25);
+    // A task of several errands: the square on the next errand to reach (the last once done), its chain drawn.
+    const errands = task.errands || [task.cell];
+    const at = errands[Math.min(task.reached || 0, errands.length - 1)];
+    node.setAttribute("x", at[0] + 0.25);
+    node.setAttribute("y", at[1] + 0.25);
     node.setAttribute("class", `task ${task.state}`);
     node.setAttribute("data-state", task.state);
     const colour = task.robot !== null && indexOf.has(task.robot) ? colourOf(task.robot, indexOf.get(task.robot)) : null;
+    if (task.errands && task.state !== "done" && task.state !== "rejected") {
+      let chain = state.chainNodes.get(task.id);
+      if (!chain) {
+        chain = svg("polyline", { class: "chain", "data-id": task.id }, $("chains"));
+        state.chainNodes.set(task.id, chain);
+      }
+      chain.setAttribute("points", task.errands.slice(task.reached).map((c) => `${c[0] + 0.5},${c[1] + 0.5}`).join(" "));
+      chain.setAttribute("stroke", colour || "#666");
+      chains.add(task.id);
+    }
     node.setAttribute("fill", task.state === "assigned" && colour ? colour : "none");
     node.setAttribute("stroke", colour && task.state !== "pending" ? colour : "#666");
     node.firstChild.textContent = `${task.id}: ${task.state}` + (task.robot ? ` (${task.robot})` : "");
   }
   keep(state.taskNodes, ids, (n) => n.remove());
+  keep(state.chainNodes, chains, (n) => n.remove());
   $("tasks-done").textContent = counts.done;
   $("tasks-pending").textContent = counts.pending;
   $("tasks-assigned").textContent = counts.assigned;
