@@ -114,7 +114,8 @@ class ZenohCostSource:
         self.last_report: GatherReport | None = None
 
     def budget_s(self, request: CostRequest) -> float:
-        return self.budget.seconds(len(request.tasks), len(request.starts))
+        # Each errand after a task's first is one search more (its field, for the task's chain).
+        return self.budget.seconds(len(request.tasks) + sum(map(len, request.tails)), len(request.starts))
 
     def expected(self, request: CostRequest) -> frozenset[str]:
         """The robots whose reply ends the gather early: asked, and alive if presence is tracked."""
