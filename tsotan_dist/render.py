@@ -245,7 +245,8 @@ def _read_task(grid: GridMap, robot_ids: set[str], index: int, task,
     for key, robot in (("completed_by", completed_by), ("assigned_to", task.get("assigned_to"))):
         if robot is not None and robot not in robot_ids:
             raise RenderError(f"{where}.{key} names unknown robot {robot!r}")
-    errands, reached = _read_errands(grid, task, where) if "errands" in task and cell is not None else ((), ())
+    # A rejected task is drawn at its cell alone (its errands may be anything a submitter sent).
+    errands, reached = _read_errands(grid, task, where) if "errands" in task and status != "rejected" else ((), ())
     return TaskTrack(task_id, cell, released_at, status, completed_at, completed_by,
                      _assignments(task, released_at, completed_by, events.get(task_id)), errands, reached)
 
