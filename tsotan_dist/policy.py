@@ -67,8 +67,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from .assignment import (AssignmentProblem, AssignmentResult, greedy_assign, partial_assign, reach_bound, read_only,
-                         solve)
+from .assignment import (AssignmentProblem, AssignmentResult, greedy_assign, load_bound, partial_assign, reach_bound,
+                         read_only, solve)
 from .background import BackgroundSolve, late_bound
 from .config import TsotanParams
 from .coords import Coord, as_coord
@@ -602,6 +602,12 @@ class TsotanPolicy:
         problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs), idle)
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
+        # Tasks of several errands: their chains make the makespan a matter of load, which the reach
+        # bound misses; the load bound (proved in assignment/bounds.py) is taken too, then.
+        chained = not missing and any(self.tasks[task_id].chained for task_id in tasks)
+        floor = load_bound(problem) if chained else None
+        if floor is not None:
+            self.omega = max(self.omega, floor)
         position = {task_id: k + 1 for k, task_id in enumerate(tasks)}
         solving = self.clock()
         in_force = [tuple(position[task_id] for task_id in robot.route[robot.id in starts:]) for robot in answered]
@@ -609,7 +615,7 @@ class TsotanPolicy:
         if adopted is None and (not self.unassigned or set(self.unassigned) <= held):
             return None
         previous = adopted[0] if adopted else in_force
-        result, decision, reason = self._decide(problem, previous, initial, missing)
+        result, decision, reason = self._decide(problem, previous, initial, missing, floor)
         if adopted:
             # The background answer is the plan in force now; the window still decides from it (γ test).
             decision, reason = ("background" if decision == "partial" else decision), f"{adopted[1]}; then {reason}"
@@ -732,7 +738,7 @@ class TsotanPolicy:
         return held
 
     def _decide(self, problem: AssignmentProblem, previous: list[tuple[int, ...]], initial: bool,
-                missing: list[str]) -> tuple[AssignmentResult, str, str]:
+                missing: list[str], floor: float | None = None) -> tuple[AssignmentResult, str, str]:
         """The assignment of `problem` (the robots that answered), and why.
 
         With robots `missing`, the problem is only part of the team's: its bounds prove nothing
@@ -745,9 +751,11 @@ class TsotanPolicy:
             result = greedy_assign(problem, None if initial else previous)
             return result, "greedy", "greedy baseline appends each new task to the robot finishing first"
         if initial or params.method == "complete":
-            result = solve(problem, mu=params.mu, time_limit_s=budget, lower=None if initial or missing else self.omega)
+            lower = None if missing else (floor if initial else self.omega)
+            result = solve(problem, mu=params.mu, time_limit_s=budget, lower=lower)
             if not missing:
-                self.omega = max(self.omega, result.lower_bound) if not initial else result.lower_bound
+                self.omega = max(self.omega, result.lower_bound) if not initial else \
+                    max(result.lower_bound, floor or 0.0)
             if not initial:
                 self.counts["complete"] += 1
             return result, "initial" if initial else "complete", (

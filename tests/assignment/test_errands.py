@@ -5,10 +5,13 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from errand_brute import Walker, errand_optimum
-from tsotan_dist.assignment import AssignmentProblem, evaluate, solve
+from tsotan_dist.assignment import AssignmentProblem, evaluate, load_bound, solve
 from tsotan_dist.costs import complete_matrix
 from tsotan_dist.generators import generate
 from tsotan_dist.graphs import RobotGraph
+
+from .brute import optimum
+from .strategies import arbitrary_problem
 
 ORACLES = ("set-partitioning", "minmax", "bisection")
 
@@ -51,3 +54,26 @@ def test_mu_bound_holds_on_errand_matrices(instance, mu):
     result = solve(problem, mu=mu, time_limit_s=20)
     assert best <= result.makespan <= mu * best + 1e-9
     assert result.lower_bound <= best + 1e-9
+
+
+@settings(max_examples=30, deadline=None)
+@given(errand_instance())
+def test_the_load_bound_is_below_the_brute_force_optimum_on_errand_matrices(instance):
+    graphs, starts, tasks = instance
+    problem = AssignmentProblem(tuple(complete_matrix(g, s, [t[0] for t in tasks], [t[1:] for t in tasks])
+                                      for g, s in zip(graphs, starts)))
+    assert load_bound(problem) <= errand_optimum([Walker(g) for g in graphs], starts, tasks)
+
+
+@settings(max_examples=40, deadline=None)
+@given(arbitrary_problem(max_robots=3, max_tasks=5, with_idle=True))
+def test_the_load_bound_holds_without_the_triangle_inequality(problem):
+    best, _ = optimum(problem.costs, problem.idle_cost)
+    assert load_bound(problem) <= best + 1e-9
+
+
+def test_the_load_bound_hand_case():
+    # Two robots, two tasks whose cheapest entering arcs cost 6 and 4: J* >= 10 / 2.
+    problem = AssignmentProblem.from_lists([[[0, 6, 9], [0, 0, 4], [0, 8, 0]],
+                                            [[0, 7, 5], [0, 0, 6], [0, 9, 0]]])
+    assert load_bound(problem) == 5

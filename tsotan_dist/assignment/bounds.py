@@ -8,6 +8,10 @@ route's start to k), which no route can beat. docs/assignment.md has the proofs.
 - ``reach_bound``: some robot must get to every task, and every robot either
   idles (``idle_cost``) or travels at least to its nearest task.
 - ``omega_bound``: the paper's ω, the M-th cheapest entering cost.
+- ``load_bound``: every task is entered by one arc of some route, so the
+  routes' costs sum to at least the tasks' cheapest entering arcs, and the
+  longest of N routes is at least 1/N of that sum (strong for tasks of
+  several errands, whose entering arcs carry their own chains).
 - ``lp_bound``: the smallest integer J for which the arc-flow LP relaxation,
   with every arc pruned that no route of cost <= J can use, is feasible
   (bisection over J; each probe is one small HiGHS LP).
@@ -43,6 +47,24 @@ def reach_bound(problem: AssignmentProblem, reach: np.ndarray | None = None) -> 
     for idle, travel in zip(problem.idle_cost, least_travel):
         bound = max(bound, min(idle, float(travel)))
     return round_up_bound(problem, bound)
+
+
+def load_bound(problem: AssignmentProblem) -> float:
+    """(sum over tasks of the cheapest arc entering it, over every robot) / N.
+
+    Valid for any non-negative matrices: task k is entered by exactly one arc (from its route's start
+    or from another task) of the route serving it, that arc costs at least e_k, route costs are
+    non-negative and a robot finishes no earlier than its route's cost, so N·J >= sum of the N routes'
+    costs >= sum_k e_k."""
+    if not problem.n_tasks:
+        return 0.0
+    entering = np.full(problem.n_tasks, np.inf)
+    for matrix in problem.costs:
+        arcs = np.array(matrix[:, 1:], dtype=float)
+        np.fill_diagonal(arcs[1:], np.inf)            # j -> j is no arc
+        entering = np.minimum(entering, arcs.min(axis=0))
+    total = float(np.sum(entering[np.isfinite(entering)]))
+    return round_up_bound(problem, total / problem.n_robots)
 
 
 def omega_bound(problem: AssignmentProblem) -> float:
