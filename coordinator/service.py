@@ -253,12 +253,12 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
                                         on_accept=journal.record_submission if journal is not None else None,
                                         rate=None if options.submit_rate is None else RateLimit(options.submit_rate))
         for release in setup.releases:
-            submissions.reserve(release.id, release.cell)
+            submissions.reserve(release.id, release.cell, release.errands)
         if restored is not None:
             for task in policy.tasks.values():
-                submissions.reserve(task.id, task.cell)
+                submissions.reserve(task.id, task.cell, task.errands if task.chained else ())
         for task in (restored.pending if restored is not None else carried):
-            submissions.reserve(task.task_id, task.cell)
+            submissions.reserve(task.task_id, task.cell, task.errands)
             submissions.accepted.put(task)
         submissions.serve(session, keys)
         cancels = CancelService().serve(session, keys)

@@ -90,7 +90,8 @@ LATE_TICK_MIN_S = 0.005
 
 # Policy event types that are task events on the bus, with their names there.
 TASK_EVENTS = {"task_accepted": "accepted", "assigned": "assigned", "task_completed": "completed",
-               "task_rejected": "rejected", "task_cancelled": "cancelled"}
+               "task_rejected": "rejected", "task_cancelled": "cancelled",
+               "errand_reached": "errand", "task_reopened": "reopened"}
 
 
 LATE_TICK_EVENTS_S = 1.0   # at most one late-tick event a second on the bus (each is counted all the same)
@@ -183,7 +184,7 @@ class ZenohWorld:
                 self._open_tasks += 1
             while not self.submissions.accepted.empty():
                 task = self.submissions.accepted.get_nowait()
-                due.append(TaskRelease(task.task_id, task.cell, t))
+                due.append(TaskRelease(task.task_id, task.cell, t, task.errands))
                 self._open_tasks += 1
         return due
 
@@ -402,7 +403,9 @@ class ZenohWorld:
                 continue
             task = policy.tasks[event.detail["task"]]
             self.bus.publish_event(TaskEvent(name, task.id, task.cell, event.t, robot=event.detail.get("robot"),
-                                             reason=event.detail.get("reason")))
+                                             reason=event.detail.get("reason"),
+                                             errands=task.errands if task.chained and name == "accepted" else (),
+                                             errand=event.detail.get("errand")))
         self._events_sent = len(events)
         if self.cancels is not None:
             self.cancels.answer(lambda task_id: cancel_outcome(policy, task_id))
@@ -450,8 +453,11 @@ class ZenohWorld:
 
         def entry(number: int) -> dict:
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
-            return {"id": task_id, "cell": list(reply.cell) if reply.cell is not None else None,
-                    "released_at": t, "status": "rejected", "reason": reply.reason or "rejected"}
+            entry = {"id": task_id, "cell": list(reply.cell) if reply.cell is not None else None,
+                     "released_at": t, "status": "rejected", "reason": reply.reason or "rejected"}
+            if reply.errands:
+                entry["errands"] = [{"cell": list(cell), "reached_at": None} for cell in reply.errands]
+            return entry
 
         self.rejected.add(entry)
 

@@ -10,6 +10,7 @@ join, what failures do — happens here and in the policy, identically for both.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -97,7 +98,7 @@ def apply_step(policy: TsotanPolicy, step: StepInputs) -> None:
     t is done before a cancellation taken in at t can cancel it)."""
     policy.observe(step.t, step.cells)
     for release in step.released:
-        policy.add_task(release.id, release.cell, step.t)
+        policy.add_task(release.id, release.cell, step.t, release.errands)
     for task_id in step.cancelled:
         policy.cancel(task_id, step.t)
     for robot_id in step.lost:
@@ -286,6 +287,12 @@ def mission_result(outcome: MissionOutcome) -> dict:
             # Still open (pending or assigned) when the mission stopped: nobody refused it (docs/result.md).
             entry["status"] = "unfinished"
             entry["reason"] = f"not completed: the mission stopped ({outcome.stopped})"
+        if task.chained:
+            # Each errand, with the timestep its robot reached it (the last robot to hold the task).
+            entry["errands"] = [{"cell": list(cell), "reached_at": reached}
+                                for cell, reached in itertools.zip_longest(task.errands, task.reached)]
+        if task.restarts:
+            entry["restarted_at"] = list(task.restarts)
         tasks.append(entry)
     completed = [task.completed_at for task in policy.tasks.values() if task.status == "completed"]
     # A mission that stopped before its end has no makespan: the last completion would understate it.

@@ -36,8 +36,8 @@ from tsotan_dist.protocol import (ClockTick, Message, MissionEvent, MissionInfo,
 
 ROBOT_STATES = ("moving", "parked", "deadlocked", "failed")
 TASK_STATES = ("pending", "assigned", "done", "rejected", "cancelled")
-EVENT_STATES = {"accepted": "pending", "assigned": "assigned", "completed": "done", "rejected": "rejected",
-                "cancelled": "cancelled"}
+EVENT_STATES = {"accepted": "pending", "assigned": "assigned", "errand": "assigned", "completed": "done",
+                "reopened": "pending", "rejected": "rejected", "cancelled": "cancelled"}
 FINAL_STATES = ("done", "cancelled")   # events of one task may overtake each other; these never change
 DEFAULT_RADIUS = 0.3
 EVENTS_KEPT = 1000   # the events panel and the API's event stream keep the last ones
@@ -65,8 +65,14 @@ def robot_json(robot_id: str, cell: Coord | None, radius: float, state: str, pla
             "plan": [list(c) for c in plan]}
 
 
-def task_json(task_id: str, cell: Coord | None, state: str, robot: str | None, **more) -> dict:
-    return {"id": task_id, "cell": list(cell) if cell is not None else None, "state": state, "robot": robot, **more}
+def task_json(task_id: str, cell: Coord | None, state: str, robot: str | None, errands: tuple[Coord, ...] = (),
+              reached: int = 0, **more) -> dict:
+    """A task as the page draws it and the API lists it; a task of several errands also has its
+    ``errands`` and how many of them are ``reached``."""
+    out = {"id": task_id, "cell": list(cell) if cell is not None else None, "state": state, "robot": robot, **more}
+    if len(errands) > 1:
+        out.update(errands=[list(c) for c in errands], reached=reached)
+    return out
 
 
 def history_point(t: int, assignment_makespan: float | None, omega: float | None) -> dict:
@@ -93,6 +99,8 @@ class _Task:
     released_at: int | None = None
     ended_at: int | None = None       # done or cancelled at
     reason: str | None = None
+    errands: tuple[Coord, ...] = ()
+    reached: int = 0
 
 
 @dataclass
@@ -180,14 +188,18 @@ class MissionView:
             task = self.tasks[event.task_id] = _Task(event.cell, released_at=event.t)
         if task.state in FINAL_STATES:
             return
+        task.errands = event.errands or task.errands
         task.state = EVENT_STATES[event.event]
-        task.robot = event.robot if event.event in ("assigned", "completed") else None
+        task.robot = event.robot if event.event in ("assigned", "errand", "completed") else None
         task.event_t = max(task.event_t, event.t)
+        # Progress along the errands: an errand event says how many are reached; a handed-back task restarts.
+        task.reached = {"errand": event.errand or 0, "reopened": 0, "completed": len(task.errands)}.get(
+            event.event, task.reached)
         if task.state in FINAL_STATES:
             task.ended_at = event.t
         if event.event == "rejected":
             task.reason = event.reason
-        if event.event != "assigned":
+        if event.event not in ("assigned", "errand"):
             self._log(f"task_{event.event}", task=event.task_id, cell=list(event.cell), robot=event.robot,
                       reason=event.reason, t=event.t)
 
@@ -269,8 +281,9 @@ class MissionView:
 
     def task_rows(self) -> list[dict]:
         """Every task, as the task table and ``GET /api/tasks`` list it."""
-        return [task_json(task_id, task.cell, task.state, task.robot, released_at=task.released_at,
-                          ended_at=task.ended_at, reason=task.reason) for task_id, task in self.tasks.items()]
+        return [task_json(task_id, task.cell, task.state, task.robot, task.errands, task.reached,
+                          released_at=task.released_at, ended_at=task.ended_at, reason=task.reason)
+                for task_id, task in self.tasks.items()]
 
     def robot_rows(self) -> list[dict]:
         """Every robot, as the robot table and ``GET /api/robots`` list it."""
