@@ -175,6 +175,9 @@ def _run(args: argparse.Namespace, stops) -> int:
         if credentials is not None and credentials.tls and any(not e.startswith("tls/") for e in listen):
             raise ValueError("these credentials are for a TLS hub: listen on tls/... endpoints only")
         journal = None if args.no_journal else (args.journal or default_journal_path(setup.name, args.out))
+        if args.resume and not Path(journal).exists():     # said before any warning: one line, exit 2
+            raise ValueError(f"no journal at {journal} to resume from (without --resume, the mission starts "
+                             f"afresh)")
         options = CoordinatorOptions(listen=listen, agent_wait_s=args.agent_wait, progress=not args.quiet,
                                      session=SessionOptions(lease_ms=args.lease_ms, config_file=args.zenoh_config,
                                                             credentials=args.credentials),

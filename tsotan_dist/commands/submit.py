@@ -35,14 +35,15 @@ def run(args: argparse.Namespace) -> int:
     from ..transport.diagnosis import HubError, mission_answers, open_client
     from ..transport.sessions import client_config, close_session, zenoh_reason
 
+    if len(args.cells) % 2:
+        raise UserError(f"cells come as X Y pairs: {len(args.cells)} numbers given")
+    errands = tuple(zip(args.cells[::2], args.cells[1::2]))
     # The protocol's range check would speak of fields, not of the map (which the coordinator checks).
-    if min(args.x, args.y) < 0 or max(args.x, args.y) > MAX_COORD:
-        raise UserError(f"cell ({args.x}, {args.y}) is outside the map: cell coordinates are in [0, {MAX_COORD}]")
+    for x, y in errands:
+        if min(x, y) < 0 or max(x, y) > MAX_COORD:
+            raise UserError(f"cell ({x}, {y}) is outside the map: cell coordinates are in [0, {MAX_COORD}]")
     try:
         keys = MissionKeys(args.mission)
-        if len(args.cells) % 2:
-            raise UserError(f"cells come as X Y pairs: {len(args.cells)} numbers given")
-        errands = tuple(zip(args.cells[::2], args.cells[1::2]))
         request = TaskSubmit(*errands[0], args.id, errands if len(errands) > 1 else ())
     except (KeyNameError, ProtocolError) as error:
         raise UserError(str(error)) from None
