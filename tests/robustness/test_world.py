@@ -43,6 +43,9 @@ class FakeBus:
     def publish_event(self, event):
         pass
 
+    def publish_mission_event(self, event):
+        pass
+
 
 @dataclass
 class FakeRobot:

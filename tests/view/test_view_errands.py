@@ -24,9 +24,10 @@ def test_live_errand_events_move_the_task_along_its_chain():
     view.set_alive("r0", True)
     view.apply(TaskEvent("accepted", "t0", ERRANDS[0], 0, errands=ERRANDS))
     view.apply(TaskEvent("accepted", "plain", (1, 1), 0))
+    listed = {"released_at": 0, "ended_at": None, "reason": None}     # what the task table lists too
     assert _tasks(view)["t0"] == {"id": "t0", "cell": [3, 1], "state": "pending", "robot": None,
-                                  "errands": [list(c) for c in ERRANDS], "reached": 0}
-    assert _tasks(view)["plain"] == {"id": "plain", "cell": [1, 1], "state": "pending", "robot": None}
+                                  "errands": [list(c) for c in ERRANDS], "reached": 0, **listed}
+    assert _tasks(view)["plain"] == {"id": "plain", "cell": [1, 1], "state": "pending", "robot": None, **listed}
     view.apply(TaskEvent("assigned", "t0", ERRANDS[0], 1, robot="r0"))
     view.apply(TaskEvent("errand", "t0", ERRANDS[0], 4, robot="r0", errand=1))
     assert (_tasks(view)["t0"]["state"], _tasks(view)["t0"]["reached"]) == ("assigned", 1)

@@ -50,7 +50,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     driver.add_argument("--delay-probability", type=float, default=0.0, help="per tick, the chance a delay starts")
     driver.add_argument("--delay-ticks", type=int, nargs=2, default=(1, 5), metavar=("MIN", "MAX"),
                         help="a delay's length in ticks (default 1 5)")
-    driver.add_argument("--delay-model", default="bernoulli", choices=("bernoulli", "poisson"))
+    driver.add_argument("--delay-model", default="bernoulli", choices=("bernoulli", "poisson"),
+                        help="how delays start: a Bernoulli chance per tick or a Poisson process (default bernoulli)")
     driver.add_argument("--delay-seed", type=int, default=0, help="the mission's delay seed (default 0)")
     driver.add_argument("--team-size", type=int, default=1, help="the mission's number of robots (default 1)")
     driver.add_argument("--team-index", type=int, default=0,
