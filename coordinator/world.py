@@ -137,10 +137,10 @@ class ZenohWorld:
                 self._open_tasks += 1
         return due
 
-    def _conflicted(self) -> set[str]:
+    def _conflicts(self) -> dict[str, tuple[int, str]]:
+        """Robots two streams report for (the bus's report check sees them; a bus without one: none)."""
         check = getattr(self.bus, "check", None)
-        conflicts = getattr(check, "conflicts", None)
-        return set(conflicts) if conflicts else set()
+        return getattr(check, "conflicts", None) or {}
 
     def _alert(self, t: int, robot_id: str, alert: str, reason: str) -> None:
         self.alerts.append({"t": t, "robot": robot_id, "alert": alert, "reason": reason})
@@ -148,7 +148,7 @@ class ZenohWorld:
 
     def failures(self, t: int) -> list[str]:
         alive = self.presence.alive
-        conflicts = getattr(getattr(self.bus, "check", None), "conflicts", None) or {}
+        conflicts = self._conflicts()
         for robot_id in sorted(set(conflicts) - set(self._out)):
             self._out[robot_id] = conflicts[robot_id][1]
             self._alert(t, robot_id, "taken out", conflicts[robot_id][1])
@@ -211,7 +211,7 @@ class ZenohWorld:
             if lateness > max(LATE_TICK_MIN_S, LATE_TICK_TOLERANCE * self.tick_s):
                 self._late_ticks += 1
         self.bus.tick(t)
-        out = self._conflicted()
+        out = set(self._conflicts())
         reported = self._wait_reports(t, set(planned) - out)
         alive = self.presence.alive
         cells = {}

@@ -60,7 +60,7 @@ class CredentialsError(ValueError):
     """A credentials file that is missing, unreadable or lacks a role."""
 
 
-def _private_write(path: Path, text: str) -> Path:
+def write_private(path: Path, text: str) -> Path:
     """Write `text` to `path`, readable and writable by its owner only (created so, never widened)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     path.unlink(missing_ok=True)
@@ -129,14 +129,14 @@ class MissionCredentials:
         """The secrets (JSON) at `path` and the hub's dictionary beside it (``.users.txt``), both 0600."""
         path = Path(path)
         dictionary = path.with_name(path.name.removesuffix("secrets.json") + "users.txt")
-        _private_write(dictionary, "".join(f"{user}:{secret}\n" for user, secret in self.passwords.items()))
+        write_private(dictionary, "".join(f"{user}:{secret}\n" for user, secret in self.passwords.items()))
         written = dataclasses.replace(self, dictionary=dictionary.resolve())
-        _private_write(path, json.dumps(written.to_json(path.parent), indent=1))
+        write_private(path, json.dumps(written.to_json(path.parent), indent=1))
         return written
 
     def write_alone(self, path: Path) -> Path:
         """This file as it is (e.g. one robot's secret alone), 0600."""
-        return _private_write(Path(path), json.dumps(self.to_json(Path(path).parent), indent=1))
+        return write_private(Path(path), json.dumps(self.to_json(Path(path).parent), indent=1))
 
     @classmethod
     def read(cls, path: str | Path) -> MissionCredentials:
@@ -239,7 +239,7 @@ def write_client_config(path: Path, endpoint: str, user: str, password: str, lea
         "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}},
         "transport": {"link": link, "auth": {"usrpwd": {"user": user, "password": password}}},
     }
-    return _private_write(Path(path), json.dumps(config, indent=2) + "\n")
+    return write_private(Path(path), json.dumps(config, indent=2) + "\n")
 
 
 def pem_base64(pem: str) -> str:

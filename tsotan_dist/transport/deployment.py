@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from .access import (SUBMITTER, VIEWER, CredentialsError, MissionCredentials, _private_write, robot_user,
+from .access import (SUBMITTER, VIEWER, CredentialsError, MissionCredentials, write_private, robot_user,
                      write_client_config)
 from .sessions import check_endpoints
 
@@ -133,9 +133,9 @@ def write_credentials(files: CredentialFiles, mission: str, robot_ids: Sequence[
     if tls:
         from .certificates import make_hub_certificates
         made = make_hub_certificates([endpoint_host(hub), *tls_names], mission)
-        _private_write(files.ca, made.ca)
-        _private_write(files.hub_certificate, made.certificate)
-        _private_write(files.hub_key, made.private_key)
+        write_private(files.ca, made.ca)
+        write_private(files.hub_certificate, made.certificate)
+        write_private(files.hub_key, made.private_key)
         credentials = MissionCredentials(mission, credentials.passwords, hub=hub, ca_pem=made.ca,
                                          certificate=files.hub_certificate.resolve(),
                                          private_key=files.hub_key.resolve())
