@@ -263,12 +263,13 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
             bus.shutdown("mission over" if outcome.stopped is None else outcome.stopped)
             result = {**mission_result(outcome), "transport": "zenoh"}
             # Refused submissions: all counted, the last ones listed as rejected tasks.
-            kept = rejected.entries
-            result["tasks"] += kept
-            result["events"] = sorted(result["events"] + [
-                {"t": entry["released_at"], "type": "task_rejected", "task": entry["id"], "reason": entry["reason"]}
-                for entry in kept], key=lambda event: event["t"])
-            result["rejected_submissions"] = rejected.to_json()
+            if rejected.count:
+                kept = rejected.entries
+                result["tasks"] += kept
+                result["events"] = sorted(result["events"] + [
+                    {"t": entry["released_at"], "type": "task_rejected", "task": entry["id"],
+                     "reason": entry["reason"]} for entry in kept], key=lambda event: event["t"])
+                result["rejected_submissions"] = rejected.to_json()
             if world.alerts:
                 result["alerts"] = list(world.alerts)
                 result["events"] = sorted(result["events"] + [{"type": "alert", **alert} for alert in world.alerts],
