@@ -41,7 +41,7 @@ from tsotan_dist.mission import MissionSetup
 from tsotan_dist.policy import TsotanPolicy
 from tsotan_dist.protocol import MissionInfo, Plan
 from tsotan_dist.realtime import ThreadedDecisions
-from tsotan_dist.runner import MissionOutcome, ResumePoint, mission_result, progress_line, run_mission
+from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_mission, unstarted_outcome
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorBus, GatherBudget, Presence,
                                    SessionOptions, SnapshotService, SubmissionService, ZenohCostSource, close_session,
                                    hub_config, open_guarded)
@@ -416,7 +416,7 @@ def _not_started(setup: MissionSetup, policy: TsotanPolicy, world: ZenohWorld, b
     """The result of a mission stopped before it started: every robot at its start, the tasks known at
     timestep 0 listed as not done, and the agents that came up told to shut down."""
     for release in world.releases(0):
-        policy.add_task(release.id, release.cell, 0)
+        policy.add_task(release.id, release.cell, 0, release.errands)
     bus.shutdown(reason)
-    outcome = MissionOutcome(policy, setup, 0, f"{reason} before the mission started", 0.0)
+    outcome = unstarted_outcome(policy, setup, f"{reason} before the mission started")
     return {**mission_result(outcome), "transport": "zenoh"}

@@ -129,6 +129,16 @@ class MissionOutcome:
     execution: dict = field(default_factory=dict)  # driver, dependency_graph, per robot delay and waited ticks
 
 
+def unstarted_outcome(policy: TsotanPolicy, setup: MissionSetup, stopped: str) -> MissionOutcome:
+    """The outcome of a mission stopped before its first timestep (e.g. a signal while the robots come
+    up): every robot at its start, no tick sent, nothing executed."""
+    clock = {"tick_s": setup.mission.tick_s, "ticks": 0, "late_ticks": 0, "late_ticks_strayed": 0,
+             "max_tick_lateness_s": 0.0, "background": {"started": 0, "adopted": 0, "discarded": 0, "gained": 0.0}}
+    executed = {"driver": setup.execution.driver, "dependency_graph": setup.execution.dependency_graph,
+                **Execution(setup.execution, [robot.id for robot in setup.robots]).to_json()}
+    return MissionOutcome(policy, setup, 0, stopped, 0.0, clock=clock, execution=executed)
+
+
 ProgressHook = Callable[[dict], None]
 
 

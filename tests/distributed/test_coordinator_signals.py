@@ -17,7 +17,7 @@ def test_a_signal_while_waiting_for_the_robots_writes_a_valid_empty_result(launc
     out = tmp_path / "stopped.json"
     # No agent ever comes: the coordinator would wait 120 s for them and then fail without a result.
     process = launcher("coordinator", str(small_config()), "--listen", endpoint, "--mission", mission,
-                       "--agent-wait", "120", "--no-journal", "--out", str(out))
+                       "--agent-wait", "120", "--no-journal", "--out", str(out), "--insecure")
     wait_for_line(process.stdout, "waiting for")
     process.send_signal(signum)
     stdout, stderr = process.communicate(timeout=30)
@@ -25,7 +25,7 @@ def test_a_signal_while_waiting_for_the_robots_writes_a_valid_empty_result(launc
     result = json.loads(out.read_text())
     assert not result["completed"] and signal.Signals(signum).name in result["stopped_reason"]
     assert "before the mission started" in result["stopped_reason"]
-    assert result["tasks"] and all(task["status"] == "rejected" for task in result["tasks"])
+    assert result["tasks"] and all(task["status"] == "unfinished" for task in result["tasks"])
     assert all(len(robot["path"]) == 1 for robot in result["robots"])
     assert executed_path_violations(result) == []
 
@@ -43,6 +43,6 @@ def test_a_sigterm_during_the_mission_writes_a_valid_partial_result(launcher, en
     result = json.loads(out.read_text())
     assert not result["completed"] and "SIGTERM" in result["stopped_reason"]
     assert max(len(robot["path"]) for robot in result["robots"]) > 1
-    assert all(task["status"] in ("completed", "rejected") for task in result["tasks"])
+    assert all(task["status"] in ("completed", "unfinished") for task in result["tasks"])
     assert result["incidents"]["count"] == 0
     assert executed_path_violations(result) == []

@@ -36,7 +36,7 @@ def test_a_robot_that_never_comes_gives_up_at_the_deadline():
 
 
 def test_a_stop_ends_the_wait_at_once():
-    import pytest
-    stops = iter([None, None, "interrupted by SIGINT"])
-    with pytest.raises(service.CoordinatorError, match="interrupted by SIGINT while waiting for robots \\(b not up\\)"):
-        service._wait_for_robots(ArrivingPresence(["a"]), ["a", "b"], 3600.0, None, lambda: next(stops))
+    stops = iter([False, False, True])
+    # The stop (Ctrl-C, SIGTERM) is seen at the third look: the wait gives up at once, long before its
+    # hour, and the caller writes the result of a mission that did not start (coordinator/service.py).
+    assert service._wait_for_robots(ArrivingPresence(["a"]), ["a", "b"], 3600.0, None, lambda: next(stops)) is False

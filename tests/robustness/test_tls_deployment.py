@@ -71,7 +71,8 @@ def test_ctrl_c_stops_a_coordinator_waiting_for_robots(launcher, mission, endpoi
                            "--agent-wait", "3600")
     wait_for_line(coordinator.stdout, "waiting for")
     coordinator.send_signal(signal.SIGINT)
-    _, stderr = coordinator.communicate(timeout=30)    # a guard against a hang: it used to wait out --agent-wait
+    stdout, stderr = coordinator.communicate(timeout=30)    # a guard against a hang: it used to wait out --agent-wait
     lines = [line for line in stderr.strip().splitlines() if "warning: --insecure" not in line]
-    assert coordinator.returncode == 2 and len(lines) == 1
-    assert "interrupted by SIGINT while waiting for robots" in lines[0]
+    # The mission did not start: its (empty) result is the answer, no error line and no traceback.
+    assert coordinator.returncode == 1 and lines == [], stderr
+    assert "interrupted by SIGINT (Ctrl-C) before the mission started" in stdout
