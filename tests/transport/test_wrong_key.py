@@ -8,9 +8,12 @@ ticks, occupied cells and task events, six client processes subscribed through
 and again, so that links expire and sessions re-declare everything. Every
 payload a handler was given is then compared with what the hub sent on that key.
 
-Before the fix (no key tags) it failed in 2 of 3 runs of this length (10-14
-payloads of other keys at one reconnect); the verdict after it does not depend
-on timing: a message with another key's tag never reaches a handler.
+Before the fix (no key tags, 63a73cc) it failed in 1 of 3 runs (9 payloads of
+other keys at one reconnect), and in 2 of 6 runs counting an earlier version in
+which every receiver took every plan (stopping only the hub, or only the
+receivers, reproduced nothing in 6 runs). It is probabilistic before the fix;
+after it the verdict does not depend on timing: a message with another key's
+tag never reaches a handler.
 """
 
 from __future__ import annotations
