@@ -63,12 +63,13 @@ from tsotan_dist.protocol import (COST_REPLY_VERSION, MAX_ROBOTS, MSGPACK, Clock
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.delivery import Delivery, Request, tag_options
 from tsotan_dist.transport.liveliness import declare_presence
-from tsotan_dist.transport.diagnosis import HubUnreachable, open_client
+from tsotan_dist.transport.diagnosis import HubUnreachable, LoginRefused, open_client
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session
 
 log = logging.getLogger("agents.robot")
 
 OPEN_RETRY_S = 0.5
+REFUSALS_FATAL = 3   # refused logins in a row before an agent gives up (see _open)
 MAX_CLOCK_JUMP = 10          # ticks the clock may skip at once without being confirmed by the next tick
 # The coordinator publishes at most one plan per robot per timestep (plus one or two per robot on a
 # resume), and a fleet has at most MAX_ROBOTS robots: rounds cannot grow faster than this.
@@ -235,13 +236,21 @@ class AgentConfig:
 
 async def _open(config: AgentConfig, stop: asyncio.Event) -> zenoh.Session | None:
     """The agent's session; an unreachable hub is tried again (it may be starting), a refused login is
-    fatal (`LoginRefused`: a hub that turned this credential away once will do so again)."""
+    fatal once it is seen `REFUSALS_FATAL` times in a row (`LoginRefused`: a hub that turned this
+    credential away will do so again; a single one may be a hub that began listening between the
+    failed open and the diagnosis' probe, or a handshake that timed out on a starved machine)."""
     zenoh_config = client_config(config.connect, config.options)
+    refused = 0
     while not stop.is_set():
         try:
             return await asyncio.to_thread(open_client, zenoh_config)
         except HubUnreachable as error:
+            refused = 0
             log.warning("robot %s: %s; retrying", config.spec.id, error)
+        except LoginRefused:
+            refused += 1
+            if refused >= REFUSALS_FATAL:
+                raise
         try:
             await asyncio.wait_for(stop.wait(), OPEN_RETRY_S)
         except asyncio.TimeoutError:

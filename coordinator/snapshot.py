@@ -28,10 +28,17 @@ def robot_state(policy: TsotanPolicy, robot) -> str:
 
 
 def mission_snapshot(policy: TsotanPolicy, t: int, history: Sequence[tuple[int, float, float]],
-                     notice: str | None = None) -> MissionSnapshot:
+                     notice: str | None = None, refused: tuple[int, Sequence[dict]] = (0, ())) -> MissionSnapshot:
+    """`refused`: the refused submissions the world counts beside the policy (coordinator/rejected.py),
+    their number and the entries it keeps, listed as rejected tasks as the result lists them."""
     counts = progress_snapshot(policy, t)
-    status = MissionStatus(t, counts["done"], counts["pending"], counts["rejected"], counts["J"], counts["omega"],
-                           len(policy.live_robots()), notice)
+    refused_count, refused_entries = refused
+    # Refusals of a later timestep (they came in while this one was answered) are not part of t yet.
+    later = [entry for entry in refused_entries if entry["released_at"] > t]
+    refused_entries = [entry for entry in refused_entries if entry["released_at"] <= t]
+    refused_count -= len(later)
+    status = MissionStatus(t, counts["done"], counts["pending"], counts["rejected"] + refused_count, counts["J"],
+                           counts["omega"], len(policy.live_robots()), notice)
     robots = [SnapshotRobot(robot.id, robot.cell, robot_state(policy, robot), tuple(robot.route), robot.failed_at,
                             robot.plan_t if robot.alive else 0, tuple(robot.plan) if robot.alive else ())
               for robot in policy.robots.values()]
@@ -41,5 +48,8 @@ def mission_snapshot(policy: TsotanPolicy, t: int, history: Sequence[tuple[int, 
         robot = task.completed_by if task.status == "completed" else task.robot
         tasks.append(SnapshotTask(task.id, task.cell, TASK_STATE[task.status], task.released_at, robot, ended,
                                   task.reason if task.status == "rejected" else None))
+    for entry in refused_entries:
+        cell = tuple(entry["cell"]) if entry.get("cell") is not None else None
+        tasks.append(SnapshotTask(entry["id"], cell, "rejected", entry["released_at"], None, None, entry["reason"]))
     return MissionSnapshot(t, status, tuple(robots), tuple(tasks), policy.occupied, tuple(history),
                            counts["cancelled"])

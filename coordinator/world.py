@@ -161,6 +161,7 @@ class ZenohWorld:
         self.rejected = rejected if rejected is not None else RejectedLog()
         self.save_rejected = None                   # journal hook: save_rejected(count, [(n, entry), ...])
         self._late_ticks = 0
+        self._synced_t = -1                         # the timestep of the last `sync` (what refusals follow)
         submissions.on_reject = self._on_refused
         self._open_tasks = 0                        # as of the last step, plus those taken in since
         self._admit_lock = threading.Lock()
@@ -373,6 +374,9 @@ class ZenohWorld:
 
         Refused submissions are recorded first, so that the last call (at the
         mission's end) also puts the latest ones in the result."""
+        # From now on a refusal belongs to timestep t + 1: what this call answers (a snapshot of t) holds
+        # every refusal of t and none after it.
+        self._synced_t = max(self._synced_t, t)
         self._record_refused(policy, t)
         if policy.occupied != self._occupied:
             self._occupied = policy.occupied
@@ -414,7 +418,8 @@ class ZenohWorld:
 
     def snapshot(self, policy: TsotanPolicy, t: int):
         """The mission after timestep t, for a display joining now (coordinator/snapshot.py)."""
-        return mission_snapshot(policy, max(t, 0), self.history, self._notice(policy))
+        return mission_snapshot(policy, max(t, 0), self.history, self._notice(policy),
+                                (self.rejected.count, self.rejected.entries))
 
     def _notice(self, policy: TsotanPolicy) -> str | None:
         if not policy.live_robots():
@@ -448,8 +453,10 @@ class ZenohWorld:
         return None
 
     def _on_refused(self, reply: TaskReply) -> None:
-        """A refused submission (on a Zenoh thread): counted; the last ones kept."""
-        t = max(self.submissions.clock(), 0)
+        """A refused submission (on a Zenoh thread): counted; the last ones kept. It belongs to the next
+        timestep after the last `sync`, as an accepted submission is taken in at the next one (so a
+        display's snapshot of timestep t and the result agree on what was refused by t)."""
+        t = max(self._synced_t, -1) + 1
 
         def entry(number: int) -> dict:
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
