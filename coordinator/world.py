@@ -276,7 +276,8 @@ class ZenohWorld:
                 return
             number = next(self._refused_numbers)
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
-            policy.record_rejected(task_id, reply.cell, max(t, 0), reply.reason or "rejected", reply.errands)
+            errands = {"errands": reply.errands} if reply.errands else {}
+            policy.record_rejected(task_id, reply.cell, max(t, 0), reply.reason or "rejected", **errands)
             self._refused_ids.add(task_id)
 
     def _wait_reports(self, t: int, robot_ids: set[str]):
