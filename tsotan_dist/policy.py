@@ -561,6 +561,7 @@ class TsotanPolicy:
         for robot in self.live_robots():
             if robot not in robots and robot.route:
                 self._release_route(robot, t)
+        # A robot in `starts` keeps its opened task first: `route[robot.id in starts:]` is what is reassigned.
         starts = self._route_starts(t, robots)
         order = [task_id for robot in robots for task_id in robot.route[robot.id in starts:]] + list(self.unassigned)
         if not robots or not order:
