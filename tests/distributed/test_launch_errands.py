@@ -11,21 +11,21 @@ from tsotan_dist.result_validation import executed_path_violations
 from tsotan_dist.runner import mission_result
 from tsotan_dist.simulator import simulate
 
-from conftest import SMALL_MISSION
 from launching import mission_processes, wait_for_line
 from test_launch import comparable
 
 pytestmark = pytest.mark.zenoh
 
 
-def _errand_config(tmp_path, tick_s=0.0, errands="2"):
-    path = tmp_path / f"errands-{tick_s}.toml"
-    path.write_text(SMALL_MISSION.format(tick_s=tick_s).replace("probability = 0.3", f"probability = 0.3\nerrands = {errands}"))
+def _errand_config(small_config, tick_s=0.0, errands="2"):
+    """The small launch mission (tests/distributed/conftest.py) with tasks of ``errands`` errands."""
+    path = small_config(tick_s=tick_s)
+    path.write_text(path.read_text().replace("probability = 0.3", f"probability = 0.3\nerrands = {errands}"))
     return path
 
 
-def test_a_launched_errand_mission_gives_the_simulators_result(launcher, endpoint, mission, tmp_path):
-    config = _errand_config(tmp_path)
+def test_a_launched_errand_mission_gives_the_simulators_result(launcher, endpoint, mission, small_config, tmp_path):
+    config = _errand_config(small_config)
     out = tmp_path / "launched.json"
     process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out))
     stdout, stderr = process.communicate(timeout=180)
@@ -37,8 +37,8 @@ def test_a_launched_errand_mission_gives_the_simulators_result(launcher, endpoin
     assert mission_processes(mission) == []
 
 
-def test_a_submitted_task_of_three_errands_is_done_in_order(launcher, endpoint, mission, tmp_path):
-    config = _errand_config(tmp_path, tick_s=0.3, errands="1")
+def test_a_submitted_task_of_three_errands_is_done_in_order(launcher, endpoint, mission, small_config, tmp_path):
+    config = _errand_config(small_config, tick_s=0.3, errands="1")
     out = tmp_path / "submitted.json"
     process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out))
     wait_for_line(process.stdout, "robots are up")
