@@ -24,7 +24,8 @@ def _errors(*codes: int) -> dict:
     words = {400: "a malformed request", 401: "no valid token", 403: "not allowed (the write token is needed, "
              "or the request came from another origin)", 404: "no such task", 409: "the task was done already",
              413: "body too large", 421: "the Host is not one this view serves",
-             422: "the coordinator rejected the task", 502: "the coordinator's reply could not be read", 503: "the console cannot write (no submitter credential)",
+             422: "the coordinator rejected the task", 502: "the coordinator's reply could not be read",
+             503: "the console cannot write (no submitter credential)",
              504: "no coordinator answered"}
     return {str(code): _json_body(_ref("Error"), words[code]) for code in codes}
 

@@ -94,7 +94,8 @@ def test_the_api_runs_a_mission(launcher, endpoint, mission, tmp_path):
     status, reply = call(base, "POST", "/api/tasks", write, {"cell": list(blocked)})
     assert status == 422 and reply["status"] == "rejected" and "obstacle" in reply["reason"]
     status, batch = call(base, "POST", "/api/tasks", write,
-                         {"tasks": [{"cell": list(free[-2]), "id": "b1"}, {"errands": [list(free[-3])]}, {"x": 99, "y": 0}]})
+                         {"tasks": [{"cell": list(free[-2]), "id": "b1"}, {"errands": [list(free[-3])]},
+                                    {"x": 99, "y": 0}]})
     assert status == 200 and [r["status"] for r in batch["replies"]] == ["accepted", "accepted", "rejected"]
     assert "outside" in batch["replies"][2]["reason"]
     assert call(base, "POST", "/api/tasks", write, b"{not json")[0] == 400

@@ -51,7 +51,8 @@ decisions = "lockstep"
 EVIL_PAGE = """<!doctype html><html><body><pre id="out">running</pre><script>
 const view = "http://127.0.0.1:{port}";
 const out = [];
-const done = () => {{ document.getElementById("out").textContent = JSON.stringify(out); document.body.dataset.done = 1; }};
+const done = () => {{ document.getElementById("out").textContent = JSON.stringify(out);
+                     document.body.dataset.done = 1; }};
 (async () => {{
   for (const path of ["/api/state", "/api/mission", "/api/tasks", "/"]) {{
     try {{
