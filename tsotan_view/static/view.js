@@ -231,7 +231,13 @@ function follow() {
       state.history.length = Math.min(state.history.length, message.history_from || 0);
       state.history.push(...message.history);
     }
-    if (message.frame) show(message.frame);
+    if (message.frame) {
+      // Only the newest frame is drawn, once per animation frame: a page slower than the mission
+      // skips frames instead of falling behind it.
+      const drawing = state.latest !== undefined && state.latest !== null;
+      state.latest = message.frame;
+      if (!drawing) requestAnimationFrame(() => { const frame = state.latest; state.latest = null; show(frame); });
+    }
   };
   socket.onclose = () => {
     if (state.frame && state.frame.over) {
