@@ -212,6 +212,8 @@ def attack_racing_reports(session, keys, sniffer):
     for _ in range(10):
         now = sniffer.wait_ticks(1)
         first = now.t if first is None else first
+        # r1's report of this tick may come just after the tick itself (the sniffer may have heard none yet).
+        sniffer.wait_reports(now.t - 1, robots=3)
         last = next(s for s in reversed(sniffer.states) if s.robot_id == "r1")
         x, y = last.cell
         off = (x + 1, y) if x < 13 else (x - 1, y)
