@@ -456,7 +456,8 @@ class ZenohWorld:
         """A refused submission (on a Zenoh thread): counted; the last ones kept. It belongs to the next
         timestep after the last `sync`, as an accepted submission is taken in at the next one (so a
         display's snapshot of timestep t and the result agree on what was refused by t)."""
-        t = max(self._synced_t, -1) + 1
+        # (The submissions' clock covers a resumed mission before its first sync.)
+        t = max(self._synced_t, self.submissions.clock(), -1) + 1
 
         def entry(number: int) -> dict:
             task_id = f"{reply.task_id}.rejected{number}" if reply.task_id else f"rejected.{number}"
