@@ -7,7 +7,6 @@ import asyncio
 import dataclasses
 import json
 import signal
-import sys
 from pathlib import Path
 
 from tsotan_dist.errors import UserError
