@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from launching import REPO, python_env, wait_for_line
+from launching import REPO, mission_toml, python_env, wait_for_line
 from tsotan_dist.result_validation import executed_path_violations
 
 sys.path.insert(0, str(REPO / "scripts"))
@@ -23,28 +23,6 @@ from netbed import NetBed  # noqa: E402
 WHY = NetBed.available()
 pytestmark = [pytest.mark.zenoh, pytest.mark.slow,
               pytest.mark.skipif(WHY is not None, reason=f"no network test bed here: {WHY}")]
-
-MISSION = """seed = 3
-[map]
-generator = "random"
-width = 14
-height = 14
-obstacle_density = 0.15
-seed = 2
-[robots]
-count = 2
-[tasks]
-initial = 4
-queued = 4
-probability = {probability}
-[mission]
-name = "unused"
-tick_s = 0.1
-[tsotan]
-method = "tsotan"
-execution_horizon = 5
-planning_window = 10
-"""
 
 
 @pytest.fixture
@@ -86,7 +64,7 @@ def tsotan(*args: str) -> list[str]:
 def deploy(bed, processes, tmp_path: Path, *, relay_ms: tuple[float, float] | None, probability: float):
     """The documented deployment: credentials, the coordinator on them, every robot's printed line."""
     config = tmp_path / "mission.toml"
-    config.write_text(MISSION.format(probability=probability))
+    config.write_text(mission_toml(robots=2, initial=4, queued=4, probability=probability, tick_s=0.1))
     mission = f"net-{uuid.uuid4().hex[:8]}"
     hub = bed.address("hub")
     public = f"tcp/{hub}:7448" if relay_ms is not None else f"tcp/{hub}:7447"

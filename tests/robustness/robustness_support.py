@@ -12,23 +12,8 @@ from tsotan_dist.keys import MissionKeys
 from tsotan_dist.maps import GridMap
 from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
 
-from launching import client_file, wait_for_line
+from launching import client_file, mission_toml, wait_for_line  # noqa: F401 - mission_toml is shared from here too
 
-
-
-def mission_toml(*, robots: int = 4, initial: int = 6, queued: int = 8, probability: float = 0.2,
-                 tick_s: float = 0.05, size: int = 14, seed: int = 3, faults: list[tuple[str, int, str]] = (),
-                 method: str = "tsotan", map_file: str | None = None) -> str:
-    """A small mission: a random map (or `map_file`), random robots and tasks, optional [[faults]]."""
-    where = [f'file = "{map_file}"'] if map_file else ['generator = "random"', f"width = {size}", f"height = {size}",
-                                                        "obstacle_density = 0.15", "seed = 2"]
-    lines = [f"seed = {seed}", "[map]", *where, "[robots]", f"count = {robots}", "[tasks]",
-             f"initial = {initial}", f"queued = {queued}", f"probability = {probability}", "[mission]",
-             'name = "unused"', f"tick_s = {tick_s}", "[tsotan]", f'method = "{method}"',
-             "execution_horizon = 5", "planning_window = 10"]
-    for robot, t, kind in faults:
-        lines += ["[[faults]]", f'robot = "{robot}"', f"t = {t}", f'kind = "{kind}"']
-    return "\n".join(lines) + "\n"
 
 
 # -- the validator ------------------------------------------------------------------------------------

@@ -14,31 +14,11 @@ from tsotan_dist.config import load_config
 from tsotan_dist.mission import build_mission
 from tsotan_view.doors import derived_token, credential_secret
 
-from launching import client_file, mission_processes, wait_for_line
+from launching import client_file, mission_processes, mission_toml, wait_for_line
 
 pytestmark = [pytest.mark.zenoh, pytest.mark.timeout(240)]
 
-MISSION = """
-seed = 3
-[map]
-generator = "random"
-width = 14
-height = 14
-obstacle_density = 0.15
-seed = 2
-[robots]
-count = 3
-[tasks]
-initial = 3
-queued = 3
-probability = 0.3
-[mission]
-name = "unused"
-tick_s = 0.2
-[tsotan]
-execution_horizon = 5
-planning_window = 10
-"""
+MISSION = mission_toml(robots=3, initial=3, queued=3, probability=0.3, tick_s=0.2)
 
 
 def call(base: str, method: str, path: str, token: str, body=None) -> tuple[int, dict]:
