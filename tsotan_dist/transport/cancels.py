@@ -29,6 +29,7 @@ import zenoh
 
 from ..keys import MissionKeys
 from ..protocol import ProtocolError, TaskCancel, TaskCancelReply, wire_format
+from .sessions import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -131,11 +132,7 @@ class CancelService:
 
     def close(self) -> None:
         self._closed = True
-        for entity in self._entities:
-            try:
-                entity.undeclare()
-            except Exception:   # noqa: BLE001
-                pass
+        undeclare_all(self._entities)
         self._entities = []
         # Queries still held would keep their queriers waiting for their whole timeout.
         with self._lock:

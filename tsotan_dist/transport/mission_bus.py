@@ -32,6 +32,7 @@ from ..keys import MissionKeys
 from ..protocol import (MSGPACK, ClockTick, Message, MissionInfo, MissionStatus, OccupiedCells, Plan,
                         ProtocolError, RobotHello, RobotState, Shutdown, TaskEvent)
 from .delivery import MisdeliveryLog, misdelivered, tag_options
+from .sessions import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -195,9 +196,5 @@ class CoordinatorBus:
 
     def close(self) -> None:
         self._closed = True
-        for entity in [*self._subscribers, *self._publishers.values()]:
-            try:
-                entity.undeclare()
-            except Exception:   # noqa: BLE001
-                pass
+        undeclare_all([*self._subscribers, *self._publishers.values()])
         self._publishers.clear()

@@ -234,3 +234,13 @@ def open_session(config: zenoh.Config) -> Iterator[zenoh.Session]:
 
 def close_session(session: zenoh.Session) -> None:
     _close_quietly(session)
+
+
+def undeclare_all(entities) -> None:
+    """Undeclare subscribers, publishers and queryables, in order, whatever each one raises (its
+    session may be closed already)."""
+    for entity in entities:
+        try:
+            entity.undeclare()
+        except Exception:   # noqa: BLE001
+            pass

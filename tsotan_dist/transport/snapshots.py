@@ -20,6 +20,7 @@ import zenoh
 
 from ..keys import MissionKeys
 from ..protocol import MSGPACK, Message
+from .sessions import undeclare_all
 
 log = logging.getLogger(__name__)
 
@@ -78,11 +79,7 @@ class SnapshotService:
             query.drop()
 
     def close(self) -> None:
-        for entity in self._entities:
-            try:
-                entity.undeclare()
-            except Exception:   # noqa: BLE001
-                pass
+        undeclare_all(self._entities)
         self._entities = []
         with self._lock:
             held, self._held = self._held, []

@@ -49,6 +49,7 @@ from ..keys import MissionKeys
 from ..maps import TERRAIN, GridMap
 from ..protocol import MSGPACK, ProtocolError, TaskEvent, TaskReply, TaskSubmit, wire_format
 from .delivery import tag_options
+from .sessions import undeclare_all
 
 log = logging.getLogger(__name__)
 DEFAULT_RATE = 200.0     # submissions per second
@@ -263,9 +264,5 @@ class SubmissionService:
 
     def close(self) -> None:
         self._closed = True
-        for entity in self._entities:
-            try:
-                entity.undeclare()
-            except Exception:   # noqa: BLE001
-                pass
+        undeclare_all(self._entities)
         self._entities = []
