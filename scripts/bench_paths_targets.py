@@ -44,7 +44,10 @@ from tsotan_dist.maps import largest_component, read_map, to_movingai  # noqa: E
 from tsotan_dist.paths import lower_bound, validate_paths  # noqa: E402
 from tsotan_dist.paths.instance import parse_instance  # noqa: E402
 
-MOVINGAI = Path("/work/shared/benchmarks/movingai")
+sys.path.insert(0, str(REPO / "scripts"))
+# The maps' folder and the .scen reader are bench_paths.py's (this script is its --targets mode).
+from bench_paths import MOVINGAI, scenario_pairs  # noqa: E402
+
 # (label, map, K, target seconds): the issue's targets.
 TARGETS = (
     ("r32", "random-32-32-20", 100, 0.5), ("r32", "random-32-32-20", 200, 1.5),
@@ -52,21 +55,6 @@ TARGETS = (
     ("r32", "random-32-32-20", 500, 30.0), ("r32", "random-32-32-20", 600, 30.0),
     ("large", "den520d", 500, None), ("large", "warehouse-200-120", 1000, None), ("large", "ost003d", 300, None),
 )
-SCENARIOS = {"random-32-32-20": "random-32-32-20-random-1.scen", "ost003d": "ost003d-random-1.scen"}
-
-
-def scen_pairs(name: str) -> list:
-    scen = SCENARIOS.get(name)
-    if scen is None or not (MOVINGAI / scen).exists():
-        return []
-    pairs = []
-    for line in (MOVINGAI / scen).read_text().splitlines()[1:]:
-        fields = line.split("\t")
-        if len(fields) >= 8:
-            pairs.append(((int(fields[4]), int(fields[5])), (int(fields[6]), int(fields[7]))))
-    return pairs
-
-
 def instance(name: str, count: int):
     """(grid, pairs): the .scen file's first K pairs when it has enough, else K distinct random starts and
     goals on the largest component (seeded by K), or a warehouse scenario; None if the map is missing."""
@@ -77,7 +65,7 @@ def instance(name: str, count: int):
     if not path.exists():
         return None
     grid = read_map(path)
-    pairs = scen_pairs(name)
+    pairs = scenario_pairs(name)
     if len(pairs) >= count:
         return grid, pairs[:count]
     component = largest_component(grid.passable())
