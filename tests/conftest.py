@@ -12,7 +12,7 @@ import uuid
 
 import pytest
 
-from launching import REPO, TSOTAN, mission_processes, python_env
+from launching import REPO, TSOTAN, end_processes, mission_processes, python_env
 from result_schema import install_result_validation, validate_written_results
 
 install_result_validation()      # before any test module imports mission_result
@@ -60,14 +60,6 @@ def launcher(mission, tmp_path):
     try:
         yield start
     finally:
-        for process in started:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in started:
-            try:
-                process.communicate(timeout=20)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.communicate()
+        end_processes(started, signal.SIGINT)
         for line in mission_processes(mission):
             os.kill(int(line.split()[0]), signal.SIGKILL)

@@ -57,6 +57,20 @@ def view_url(printed: str, path: str) -> str:
     return f"{parts.scheme}://{parts.netloc}/{path.lstrip('/')}{'&' if '?' in path else '?'}token={token}"
 
 
+def end_processes(processes: list[subprocess.Popen], signum: int | None = None, timeout: float = 20.0) -> None:
+    """End every process a test started: `signum` to those still running (None: they end by themselves),
+    then up to `timeout` seconds each before it is killed."""
+    if signum is not None:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signum)
+    for process in processes:
+        try:
+            process.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.communicate()
+
 def mission_toml(*, robots: int = 4, initial: int = 6, queued: int = 8, probability: float = 0.2,
                  tick_s: float = 0.05, size: int = 14, seed: int = 3, faults: list[tuple[str, int, str]] = (),
                  method: str = "tsotan", map_file: str | None = None) -> str:

@@ -6,7 +6,7 @@ import subprocess
 
 from agents.robot import agent_command
 from coordinator.service import HUB_READY, CoordinatorOptions, run_coordinator, with_mission_name
-from launching import REPO, python_env
+from launching import REPO, end_processes, python_env
 from tsotan_dist import policy as policy_module
 from tsotan_dist.commands.coordinator import agent_map_source
 from tsotan_dist.config import load_config
@@ -47,12 +47,7 @@ def test_an_unreachable_goal_in_the_coordinator_hands_the_task_back(endpoint, mi
         result = run_coordinator(setup, CoordinatorOptions(listen=(endpoint,), progress=False, agent_wait_s=60),
                                  announce=announce)
     finally:
-        for process in agents:
-            try:
-                process.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        end_processes(agents)
     assert result["completed"], result["stopped_reason"]
     assert all(task["status"] == "completed" for task in result["tasks"])
     assert result["incidents"]["count"] >= 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shlex
+import signal
 import subprocess
 import sys
 import time
@@ -14,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from launching import REPO, mission_toml, python_env, wait_for_line
+from launching import REPO, end_processes, mission_toml, python_env, wait_for_line
 from tsotan_dist.result_validation import executed_path_violations
 
 sys.path.insert(0, str(REPO / "scripts"))
@@ -46,15 +47,7 @@ def processes(bed, tmp_path):
     try:
         yield start
     finally:
-        for process in started:
-            if process.poll() is None:
-                process.terminate()
-        for process in started:
-            try:
-                process.communicate(timeout=15)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.communicate()
+        end_processes(started, signal.SIGTERM, timeout=15)
 
 
 def tsotan(*args: str) -> list[str]:
