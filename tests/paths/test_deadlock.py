@@ -1,3 +1,5 @@
+import math
+
 import pytest
 
 from tsotan_dist.paths import DeadlockDetector, make_planner, run_windowed, validate_paths
@@ -40,7 +42,7 @@ def test_patience_must_be_positive():
 def test_swap_in_a_dead_end_corridor_is_detected(name):
     graph = ascii_graph("......")
     agents = [agent("a", graph, (0, 0), (5, 0)), agent("b", graph, (5, 0), (0, 0))]
-    result = run_windowed(agents, make_planner(name, time_limit_s=0.2), window=10, horizon=5,
+    result = run_windowed(agents, make_planner(name, time_limit_s=math.inf, node_limit=200), window=10, horizon=5,
                           deadlock=DeadlockDetector(patience_windows=2))
     assert not result.completed
     assert sorted(result.deadlocked) == ["a", "b"]

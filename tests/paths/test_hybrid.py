@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 
 from tsotan_dist.paths import hybrid, make_planner, run_windowed, validate_paths
@@ -34,7 +36,7 @@ def test_where_pbs_fails_the_lacam_solution_is_followed_and_pbs_backs_off(monkey
 """)
     # PBS is incomplete on this corridor swap (see test_planners); LaCAM solves it.
     agents = [agent("a", graph, (0, 0), (6, 0)), agent("b", graph, (6, 0), (0, 0))]
-    planner = LaCAMPBSPlanner(time_limit_s=1.0, rng=np.random.default_rng(0))
+    planner = LaCAMPBSPlanner(time_limit_s=math.inf, rng=np.random.default_rng(0), lacam_time_limit_s=math.inf)
     result = run_windowed(agents, planner, window=4, horizon=2)
     assert result.completed and validate_paths(agents, result.paths) == []
     assert result.methods["lacam"] >= 1 and result.methods["pbs"] == sum(attempts)

@@ -1,4 +1,4 @@
-import time
+import math
 
 import numpy as np
 import pytest
@@ -11,10 +11,10 @@ from tsotan_dist.paths.pibt import Crowd
 from .helpers import agent, ascii_graph, crowd_on, movingai_map
 
 
-def solve(agents, seed=0, limit=10.0):
+def solve(agents, seed=0):
     crowd = Crowd(agents)
     starts = [crowd.tables[i].index(a.start) for i, a in enumerate(agents)]
-    found = lacam_search(crowd, starts, np.random.default_rng(seed), time.perf_counter() + limit, 10**6)
+    found = lacam_search(crowd, starts, np.random.default_rng(seed), math.inf, 10**6)   # a node limit, no wall clock
     if found is None:
         return None
     return [[crowd.tables[i].cell(c[i]) for c in found] for i in range(len(agents))]
@@ -39,7 +39,7 @@ def test_unsolvable_swap_is_exhausted_and_the_planner_falls_back_to_pibt():
     graph = ascii_graph("....")
     agents = [agent("a", graph, (0, 0), (3, 0)), agent("b", graph, (3, 0), (0, 0))]
     assert solve(agents) is None   # the whole configuration space is explored well within the budget
-    planner = LaCAMPlanner(time_limit_s=5.0)
+    planner = LaCAMPlanner(time_limit_s=math.inf)
     paths = planner.plan(agents, 6)
     assert planner.last_method == "pibt"
     assert validate_paths(agents, paths, upto=6) == []
@@ -48,7 +48,7 @@ def test_unsolvable_swap_is_exhausted_and_the_planner_falls_back_to_pibt():
 def test_windowed_run_follows_the_one_shot_solution_to_the_classic_goal():
     grid = movingai_map("random-32-32-20.map")
     agents = crowd_on(grid, 150, np.random.default_rng(2), [RobotGraph(grid)], [0.3])
-    planner = make_planner("lacam", time_limit_s=30.0, rng=np.random.default_rng(1))
+    planner = make_planner("lacam", time_limit_s=math.inf, rng=np.random.default_rng(1))
     result = run_windowed(agents, planner, window=10, horizon=5)
     assert result.completed and validate_paths(agents, result.paths) == []
     assert set(result.methods) == {"lacam"}   # one search, its continuation reused every window
@@ -72,7 +72,7 @@ def test_mixed_robots_and_goal_sequences_reach_their_last_goals():
             finals.add(extra)
             a = PlanningAgent(a.id, a.graph, a.start, a.goals + (extra,), a.radius)
         agents.append(a)
-    paths = solve(agents, seed=3, limit=30.0)
+    paths = solve(agents, seed=3)
     assert paths is not None and validate_paths(agents, paths) == []
 
 

@@ -1,5 +1,3 @@
-import time
-
 import numpy as np
 import pytest
 
@@ -23,7 +21,7 @@ def test_a_robot_pushed_off_its_goal_stays_when_the_passer_can_go_around():
     paths = [[(2, 0), (3, 0), (3, 1), (2, 1), (2, 0)], [(0, 0), (1, 0), (2, 0), (3, 0), (4, 0)]]
     assert validate_paths([home, passer], paths) == []
     assert classic_cost(home, paths[0]) == (4, 0)
-    better = refine([home, passer], paths, time.perf_counter() + 5)
+    better = refine([home, passer], paths)
     assert validate_paths([home, passer], better) == []
     assert set(better[0]) == {(2, 0)}
     assert better[1][-1] == (4, 0) and classic_cost(passer, better[1])[0] == 6   # around "home": +2
@@ -41,7 +39,7 @@ def test_a_robot_delayed_on_its_way_gets_its_shortest_path_and_the_one_in_its_wa
     paths = [[(0, 0)] * 4 + [(1, 0), (2, 0), (3, 0), (4, 0)], [(1, 1), (1, 0), (2, 0), (3, 0), (3, 1)]]
     assert validate_paths([late, crosser], paths) == []
     assert [classic_cost(a, p) for a, p in zip([late, crosser], paths)] == [(7, 7), (4, 4)]
-    better = refine([late, crosser], paths, time.perf_counter() + 5)
+    better = refine([late, crosser], paths)
     assert validate_paths([late, crosser], better) == []
     assert [classic_cost(a, p)[0] for a, p in zip([late, crosser], better)] == [lower_bound(late), lower_bound(crosser)]
 

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -41,7 +43,7 @@ def test_horizon_must_not_exceed_window():
 def test_movingai_random_32_32_20_with_20_agents(name):
     grid = movingai_map("random-32-32-20.map")
     agents = random_agents(grid, 20, seed=5)
-    result = run_windowed(agents, make_planner(name, time_limit_s=2.0), window=10, horizon=5,
+    result = run_windowed(agents, make_planner(name, time_limit_s=math.inf), window=10, horizon=5,
                           deadlock=DeadlockDetector())
     assert result.completed
     assert validate_paths(agents, result.paths) == []
@@ -65,7 +67,7 @@ def test_mixed_speeds_connectivities_and_radii_on_movingai(name):
     # Random cells of a MovingAI map may lie in small islands; keep agents whose goals are reachable.
     agents = [a for a in agents if all(a.graph.moves_between(a.start, g) < float("inf") for g in a.goals)]
     assert len(agents) >= 12
-    result = run_windowed(agents, make_planner(name, time_limit_s=2.0), window=10, horizon=5,
+    result = run_windowed(agents, make_planner(name, time_limit_s=math.inf, node_limit=500), window=10, horizon=5,
                           deadlock=DeadlockDetector(patience_windows=3))
     assert validate_paths(agents, result.paths, check_goals=result.completed) == []
     assert result.completed
