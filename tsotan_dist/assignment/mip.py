@@ -29,7 +29,8 @@ def _probe(problem: AssignmentProblem, cap: float, time_limit_s: float, backend:
     solver = pywraplp.Solver.CreateSolver(backend)
     if solver is None:
         raise RuntimeError(f"MIP backend {backend} is not available in this OR-Tools build")
-    solver.SetTimeLimit(max(10, int(1000 * time_limit_s)))
+    if math.isfinite(time_limit_s):     # math.inf: no wall-clock cap (a verdict that no load can change)
+        solver.SetTimeLimit(max(10, int(1000 * time_limit_s)))
     x = {}
     for i, matrix in enumerate(problem.costs):
         for j in range(m + 1):
