@@ -9,6 +9,7 @@ is the real one, with the full `solve_time_limit_s`.
 import contextlib
 import dataclasses
 import io
+import math
 import time
 
 import numpy as np
@@ -56,13 +57,14 @@ def test_late_bound_subtracts_the_elapsed_timesteps_and_never_lowers_omega():
 
 def started(seed: int):
     """A mission (method complete: every window is a complete reassignment) after its initial
-    assignment, deciding like a fork made ahead: solves get 0.1 s, a background solve 5 s."""
+    assignment, deciding like a fork made ahead: solves get 0.1 s (`needing_longer` leaves them unproven), a
+    background solve as long as it needs (no wall-clock cap: its answer does not depend on the machine's load)."""
     setup, graphs = tiny_mission(seed, "complete", robots=3, queued=0)
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs))
     world = SimulatedWorld(setup)
     apply_step(policy, StepInputs(0, {}, tuple(world.releases(0))))
     policy.begin(0)
-    policy.background_limit_s = 5.0
+    policy.background_limit_s = math.inf
     policy.params = dataclasses.replace(policy.params, solve_time_limit_s=0.1)
     return setup, policy, world
 
@@ -100,8 +102,10 @@ def test_an_unproven_complete_reassignment_asks_for_a_background_solve_and_a_pro
     policy.background_request = None
     walk(policy, world, 3, 6)
     add_far_task(policy, "n6", 6)
+    # The real solver, with a budget no busy machine exhausts (still below the background's): it proves it.
+    policy.params = dataclasses.replace(policy.params, solve_time_limit_s=1e6)
     policy.end_window(6)
-    assert policy.bounds[-1]["t"] == 6 and policy.bounds[-1]["decision"] == "complete"                             # the real solver proves it within the budget
+    assert policy.bounds[-1]["t"] == 6 and policy.bounds[-1]["decision"] == "complete"
     assert policy.background_request is None
 
 
@@ -177,10 +181,17 @@ def test_the_solver_process_solves_and_reports_failures():
 
 
 def test_simulate_adopts_a_background_answer_and_stays_sound():
+    """`simulate` deciding ahead, with its wall clocks replaced by ticking ones (the policy's and the one
+    that charges a background solve its ticks), so that when an answer comes back does not depend on the
+    machine's load."""
     spec = spec_from_dict({**SMALL, "tsotan": {**SMALL["tsotan"], "gamma": 1.0},
                            "mission": {"decisions": "ahead", "step_s": 0.05}})
+    setup = build_mission(spec, 0)
+    graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
+    policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs), clock=TickingClock(1e-3))
     with needing_longer():
-        result = mission_result(simulate(spec, seed=0))
+        result = mission_result(run_mission(setup, policy, SimulatedWorld(setup),
+                                            ahead=ChargedDecisions(setup.mission.step_s, clock=TickingClock(0.01))))
     assert_sound(result)
     background = result["clock"]["background"]
     assert background["started"] >= 1 and background["adopted"] >= 1 and background["gained"] > 0, background
@@ -234,17 +245,32 @@ class PacedWorld(SimulatedWorld):
         return super().step(t, planned, policy)
 
 
+class AnsweredWithinAWindow(ThreadedDecisions):
+    """The real process, but an answer not back one window (execution horizon) after its solve started is
+    awaited then: on a busy machine the child's start-up alone can outlast a short mission, and the test
+    would judge the load, not the weighing."""
+
+    def start_solve(self, t, job):
+        self.asked_at = t
+        super().start_solve(t, job)
+
+    def solved(self, t):
+        if self._solver.busy and t >= self.asked_at + SMALL["tsotan"]["execution_horizon"]:
+            self._solver._thread.join()
+        return super().solved(t)
+
+
 def test_on_a_wall_clock_the_background_solve_runs_in_its_process_and_is_weighed():
-    spec = spec_from_dict({**SMALL, "tasks": {"initial": 5, "queued": 40, "probability": 0.4},
+    spec = spec_from_dict({**SMALL, "tasks": {"initial": 5, "queued": 15, "probability": 0.4},
                            "tsotan": {**SMALL["tsotan"], "gamma": 1.0}})
     setup = build_mission(spec, 0)
     graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
     policy = TsotanPolicy(setup.params, setup.grid, setup.robots, LocalCostSource(graphs))
     with needing_longer():
-        result = mission_result(run_mission(setup, policy, PacedWorld(setup, 0.05), ahead=ThreadedDecisions(0.05)))
+        result = mission_result(run_mission(setup, policy, PacedWorld(setup, 0.05), ahead=AnsweredWithinAWindow(0.05)))
     assert_sound(result)
     background = result["clock"]["background"]
-    # The child process starts at the first solve (about a second); the mission lasts several.
+    # The child process starts at the first solve; its answer is back within a window (awaited if late).
     assert background["started"] >= 1 and background["adopted"] + background["discarded"] >= 1, background
 
 
