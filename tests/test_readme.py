@@ -51,6 +51,7 @@ def test_a_readme_command_parses_and_its_files_are_in_a_bare_clone(line, clone):
     assert argv[0] in COMMANDS, line
     build_parser(argv[0]).parse_args(argv)          # exits (a failed test) on an option it does not take
     for word in argv:
+        assert not word.startswith("../"), f"{line}: names a file outside a bare clone"
         if word.startswith("configs/"):
             build_mission(load_config(clone / word))     # the map too: a file it names must be in the clone
         elif word.startswith("examples/"):
