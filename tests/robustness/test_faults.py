@@ -7,6 +7,7 @@ import time
 import numpy as np
 import pytest
 
+from tsotan_dist.cli import main
 from tsotan_dist.protocol import MissionStatus
 from tsotan_dist.transport.load import submit_concurrently
 from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
@@ -79,6 +80,16 @@ def test_hung_robot_rejoins_after_sigcont_and_gets_plans_again(launcher, tmp_pat
     assert mission_processes(mission) == []
 
 
+def launch_refused(capsys, tmp_path, *argv: str) -> str:
+    """`tsotan launch ...` run in this process (these inputs are refused before a hub or robot starts, so a
+    subprocess would only add its start-up): exit 2, nothing written; its one stderr line."""
+    assert main(["launch", *argv, "--out", str(tmp_path / "never" / "r.json")]) == 2
+    captured = capsys.readouterr()
+    assert "Traceback" not in captured.err + captured.out and not (tmp_path / "never").exists()
+    assert len(captured.err.strip().splitlines()) == 1, captured.err
+    return captured.err
+
+
 @pytest.mark.parametrize("flags, words", [
     (["--kill", "r9@3"], "unknown robot 'r9'"),
     (["--hang", "r1"], "expected ROBOT@T"),
@@ -86,21 +97,17 @@ def test_hung_robot_rejoins_after_sigcont_and_gets_plans_again(launcher, tmp_pat
     (["--cont", "r1@5"], "not hung"),
     (["--kill", "r1@5", "--hang", "r1@9"], "already killed"),
 ])
-def test_bad_fault_specs_are_one_line_errors(launcher, tmp_path, endpoint, mission, flags, words):
+def test_bad_fault_specs_are_one_line_errors(capsys, tmp_path, endpoint, mission, flags, words):
     path = tmp_path / "mission.toml"
     path.write_text(mission_toml(robots=2))
-    process = launcher("launch", str(path), "--listen", endpoint, "--mission", mission, *flags)
-    _, stderr = finish(process, 30)
-    assert process.returncode == 2
-    assert words in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    stderr = launch_refused(capsys, tmp_path, str(path), "--listen", endpoint, "--mission", mission, *flags)
+    assert words in stderr, stderr
 
 
-def test_unknown_robot_in_config_faults_is_a_one_line_error(launcher, tmp_path, endpoint, mission):
+def test_unknown_robot_in_config_faults_is_a_one_line_error(capsys, tmp_path, endpoint, mission):
     path = tmp_path / "mission.toml"
     path.write_text(mission_toml(robots=2, faults=[("r7", 4, "kill")]))
-    process = launcher("launch", str(path), "--listen", endpoint, "--mission", mission)
-    _, stderr = finish(process, 30)
-    assert process.returncode == 2 and "r7" in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    assert "r7" in launch_refused(capsys, tmp_path, str(path), "--listen", endpoint, "--mission", mission)
 
 
 def test_with_every_robot_failed_the_mission_says_so_refuses_tasks_and_ends_after_the_grace(
@@ -145,12 +152,10 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
-def test_an_unusable_endpoint_is_a_one_line_error(launcher, mission, tmp_path):
+def test_an_unusable_endpoint_is_a_one_line_error(capsys, mission, tmp_path):
     config = tmp_path / "mission.toml"
     config.write_text(mission_toml(robots=2))
-    process = launcher("launch", str(config), "--listen", "tcp/127.0.0.1:99999", "--mission", mission)
-    _, stderr = process.communicate(timeout=30)
-    assert process.returncode == 2 and len(stderr.strip().splitlines()) == 1 and "99999" in stderr, stderr
+    assert "99999" in launch_refused(capsys, tmp_path, str(config), "--listen", "tcp/127.0.0.1:99999", "--mission", mission)
     assert mission_processes(mission) == []
 
 
