@@ -7,12 +7,9 @@ import urllib.request
 
 import pytest
 
+from tsotan_dist.cli import main
+
 from launching import REPO, TSOTAN, python_env, view_url, wait_for_line
-
-
-def _view(*args: str, timeout: float = 30) -> subprocess.CompletedProcess:
-    return subprocess.run([*TSOTAN, "view", *args], capture_output=True, text=True, timeout=timeout, cwd=REPO,
-                          env=python_env())
 
 
 def _get(url: str) -> dict:
@@ -25,16 +22,18 @@ def _get(url: str) -> dict:
                                          (("x.json", "--mission", "m"), "not both"),
                                          (("--mission", "a/b"), "may only contain"),
                                          (("--mission", "m", "--port", "70000"), "--port must be in")])
-def test_bad_input_is_one_line_and_exit_code_2(args, words):
-    result = _view(*args)
-    assert result.returncode == 2 and result.stderr.count("\n") == 1 and words in result.stderr, result.stderr
+def test_bad_input_is_one_line_and_exit_code_2(args, words, capsys, monkeypatch):
+    monkeypatch.chdir(REPO)       # refused before a session or a server starts: run in this process
+    assert main(["view", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and words in err and "Traceback" not in err, err
 
 
-def test_an_unreadable_result_is_refused_with_the_reason(tmp_path):
+def test_an_unreadable_result_is_refused_with_the_reason(tmp_path, capsys):
     path = tmp_path / "bad.json"
     path.write_text(json.dumps({"schema": "other"}))
-    result = _view(str(path))
-    assert result.returncode == 2 and "schema" in result.stderr
+    assert main(["view", str(path)]) == 2
+    assert "schema" in capsys.readouterr().err
 
 
 def test_a_replay_serves_every_timestep_of_the_result(tmp_path):
