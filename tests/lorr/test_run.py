@@ -77,12 +77,15 @@ def test_cli_writes_a_checked_output(tmp_path, problem):
     assert checked.returncode == 0 and f"recounted {summary['tasks_finished']}" in checked.stdout
 
 
-def test_cli_errors_are_one_line(tmp_path):
+def test_cli_errors_are_one_line(tmp_path, capsys):
+    from tsotan_dist.cli import main
+
     path = write_problem(tmp_path)                    # no simulation_time.json
     for args, message in (((path,), "give --steps"), ((path, "--steps", "0"), "steps must be a positive"),
                           ((tmp_path / "none.json",), "cannot read")):
-        done = tsotan("lorr", *args)
-        assert done.returncode == 2 and message in done.stderr and done.stderr.count("\n") == 1, done.stderr
+        assert main(["lorr", *map(str, args)]) == 2     # refused before a step runs: in this process
+        err = capsys.readouterr().err
+        assert message in err and err.count("\n") == 1 and "Traceback" not in err, err
 
 
 @needs_lorr
