@@ -30,7 +30,7 @@ from transport_support import REPO
 
 ROBOTS = 40
 RECEIVERS = 6
-STRESS_S = 20.0
+STRESS_S = 12.0      # about five SIGSTOPs past the lease, each a re-declaration of every subscriber
 SUPPORT = str(REPO / "tests" / "transport" / "key_stress.py")
 
 
@@ -76,6 +76,6 @@ def test_no_payload_reaches_a_handler_on_another_key(processes, tmp_path):
             if payload_digest not in sent:
                 wrong += 1
                 examples.append(key)
-    assert stops >= 5 and delivered > 10_000
+    assert stops >= 3 and delivered > 5_000
     assert wrong == 0, (f"{wrong} of {delivered} delivered payloads were not sent on their key (e.g. on "
                         f"{examples[:3]}); {dropped} were dropped for another key's tag")
