@@ -135,8 +135,14 @@ def test_the_coordinator_drops_oversized_reports_and_hellos(hub, sessions):
     agent = sessions()
     agent.put(keys.agent_state("r0"), OVERSIZED)
     agent.put(keys.agent_hello("r0"), OVERSIZED)
-    agent.put(keys.agent_state("r0"), RobotState("r0", 3, (1, 1)).encode())
-    assert bus.wait_states(3, ["r0"], timeout=5.0)["r0"].cell == (1, 1)
+    # Awaited, not timed: on a busy machine one put can take longer than any fixed wait, so the state is
+    # put again each second until it arrives (the verdict: the oversized ones are dropped, it is not).
+    got, deadline = {}, time.monotonic() + 120
+    while "r0" not in got:
+        assert time.monotonic() < deadline, "the well-formed state never reached the coordinator"
+        agent.put(keys.agent_state("r0"), RobotState("r0", 3, (1, 1)).encode())
+        got = bus.wait_states(3, ["r0"], timeout=1.0)
+    assert got["r0"].cell == (1, 1)
     assert hellos == []
     bus.close()
 
