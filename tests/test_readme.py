@@ -65,3 +65,9 @@ def test_the_task_generator_example_submits_free_reachable_cells_of_the_built_in
     graph_cells = set(setup.grid.free_cells())
     for cell in eval(cells.group(1)):          # a literal list of pairs, taken from the README
         assert cell in graph_cells, f"{cell} is not a free cell of the built-in mission's map"
+
+
+def test_the_readme_runs_the_suite_exactly_as_ci_does():
+    ci = [line.split("#")[0].strip() for line in (REPO / ".ci" / "run").read_text().splitlines()]
+    (suite,) = [line for line in ci if line.startswith("python3 -m pytest")]
+    assert f"pip install '.[test]' && {suite}\n" in README
