@@ -1,11 +1,13 @@
 """The TSOTAN policy on tiny missions whose decisions can be checked by hand."""
 
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from tsotan_dist.config import spec_from_dict
 from tsotan_dist.simulator import simulate
 from tsotan_dist.runner import mission_result
+from tsotan_dist.shared_block import SharedBlockMatrix
 
 from policy_support import RecordingSource, brute_force_makespan, tiny_mission
 
@@ -118,7 +120,19 @@ def test_omega_restarts_when_a_robot_rejoins(tmp_path):
     assert policy.omega <= 10                        # with r1 back, the optimum is about 9, not 20
 
 
-def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copying_them(tmp_path, monkeypatch):
+class DenseSource:
+    """The local source's answers as dense arrays, as a robot process sends them."""
+
+    def __init__(self, inner):
+        self.inner = inner
+
+    def gather(self, request):
+        return {robot_id: np.asarray(m) for robot_id, m in self.inner.gather(request).items()}
+
+
+@pytest.mark.parametrize("dense", [False, True], ids=["shared", "dense"])
+def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copying_them(tmp_path, monkeypatch,
+                                                                                         dense):
     from tsotan_dist import policy as policy_module
     from tsotan_dist import simulator
     from tsotan_dist.cost_source import LocalCostSource
@@ -127,7 +141,7 @@ def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copy
 
     setup = build_mission(corridor_mission(tmp_path, 12))
     graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}
-    source = RecordingSource(LocalCostSource(graphs))
+    source = RecordingSource(DenseSource(LocalCostSource(graphs)) if dense else LocalCostSource(graphs))
     decided = []
     for name in ("solve", "partial_assign"):
         def recording(problem, *args, _inner=getattr(policy_module, name), **kwargs):
@@ -140,9 +154,14 @@ def test_a_round_with_nothing_held_decides_on_the_gathered_matrices_without_copy
     for rounds, problem in decided:
         request, matrices = source.rounds[rounds - 1]
         gathered = [matrices[r] for r in request.starts]
-        for mine, theirs in zip(problem.costs, gathered):
-            assert np.shares_memory(mine, theirs) and np.array_equal(mine, theirs)
-        assert all(m.flags.writeable for m in gathered)        # the views are read-only, not the replies
+        if dense:
+            for mine, theirs in zip(problem.costs, gathered):
+                assert np.shares_memory(mine, theirs) and np.array_equal(mine, theirs)
+            assert all(m.flags.writeable for m in gathered)        # the views are read-only, not the replies
+        else:
+            # The local source's matrices share their task rows (read-only already): decided on as they are.
+            assert all(isinstance(m, SharedBlockMatrix) for m in gathered)
+            assert all(mine is theirs for mine, theirs in zip(problem.costs, gathered))
 
 
 def test_initial_and_complete_decisions_say_whether_mu_is_proven(tmp_path, monkeypatch):

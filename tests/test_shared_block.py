@@ -124,3 +124,12 @@ def test_the_local_source_shares_and_the_robot_process_answers_dense():
     for robot_id, matrix in gathered.items():
         dense = robot_matrix(graphs[robot_id], request, robot_id)
         assert isinstance(dense, np.ndarray) and np.array_equal(np.asarray(matrix), dense)
+
+
+def test_greedy_reads_one_shared_block_as_it_reads_dense_matrices():
+    from tsotan_dist.assignment.greedy import greedy_routes
+    _, shared, dense = _warehouse_costs(7, robots=5, tasks=12)
+    assert greedy_routes(AssignmentProblem(tuple(shared))) == greedy_routes(AssignmentProblem(tuple(dense)))
+    previous = [[3], [], [1, 2], [], []]
+    assert greedy_routes(AssignmentProblem(tuple(shared)), previous) == \
+        greedy_routes(AssignmentProblem(tuple(dense)), previous)

@@ -15,8 +15,9 @@ from typing import Mapping, Protocol
 import numpy as np
 
 from .coords import Coord, as_coord
-from .costs import complete_matrix, modified_matrix
+from .costs import complete_costs, modified_costs
 from .graphs import RobotGraph
+from .shared_block import SharedBlockMatrix
 
 
 @dataclass(frozen=True)
@@ -87,19 +88,26 @@ def occupy(graph: RobotGraph, request: CostRequest, robot_id: str) -> RouteStart
 
 
 def robot_matrix(graph: RobotGraph, request: CostRequest, robot_id: str) -> np.ndarray:
-    """One robot's answer to `request`, computed on its own graph (occupied cells applied first, `occupy`)."""
+    """One robot's answer to `request`, computed on its own graph (occupied cells applied first, `occupy`):
+    the dense matrix a robot process sends."""
+    return np.asarray(robot_costs(graph, request, robot_id))
+
+
+def robot_costs(graph: RobotGraph, request: CostRequest, robot_id: str) -> SharedBlockMatrix:
+    """`robot_matrix` with its task rows shared by every robot of the same graph shape in this process."""
     start = occupy(graph, request, robot_id)
     if start.modified:
-        return modified_matrix(graph, start.cell, start.remaining_cost, request.tasks, request.tails)
-    return complete_matrix(graph, start.cell, request.tasks, request.tails)
+        return modified_costs(graph, start.cell, start.remaining_cost, request.tasks, request.tails)
+    return complete_costs(graph, start.cell, request.tasks, request.tails)
 
 
 class LocalCostSource:
-    """Every robot's graph in this process: the simulator's cost source."""
+    """Every robot's graph in this process: the simulator's cost source. Its matrices share their task
+    rows per graph shape (tsotan_dist/shared_block.py): one block a round, not one per robot."""
 
     def __init__(self, graphs: Mapping[str, RobotGraph]) -> None:
         self.graphs = dict(graphs)
 
     def gather(self, request: CostRequest) -> dict[str, np.ndarray]:
-        return {robot_id: robot_matrix(self.graphs[robot_id], request, robot_id)
+        return {robot_id: robot_costs(self.graphs[robot_id], request, robot_id)
                 for robot_id in request.starts if robot_id in self.graphs}

@@ -20,11 +20,13 @@ the chain).
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
+from .shared_block import SharedBlockMatrix
 from .coords import Coord, as_coord
 from .errands import errand_block, has_chains
 from .fields import to_travel_time
@@ -48,36 +50,61 @@ def complete_matrix(graph: RobotGraph, start: Coord, tasks: Sequence[Coord],
 
     ``tasks`` are the tasks' first errands; ``tails[k]``, when given, task k's
     errands after its first (tsotan_dist/errands.py): entry [j, k] is then the
-    travel from j's last errand to k's first plus k's own chain."""
+    travel from j's last errand to k's first plus k's own chain. Dense: the
+    matrix `complete_costs` shares."""
+    return np.asarray(complete_costs(graph, start, tasks, tails))
+
+
+def complete_costs(graph: RobotGraph, start: Coord, tasks: Sequence[Coord],
+                   tails: Sequence[tuple[Coord, ...]] = (), remaining_cost: float = 0.0) -> SharedBlockMatrix:
+    """`complete_matrix` as the robot's own row 0 and the task rows its graph shape shares
+    (tsotan_dist/shared_block.py): the rows are built once per cost round and graph shape, not per robot.
+    ``remaining_cost`` is added to row 0's task entries (a modified matrix)."""
     topology = graph.topology
     tasks = tuple(tasks)
     fields, _ = topology.moves_block(tasks)
     here = topology.flat(as_coord(start))
     if here < 0:
         raise outside_map_error(graph, start)
-    matrix = np.empty((len(tasks) + 1, len(tasks) + 1))
+    row0 = np.zeros(len(tasks) + 1)
     row = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
-    matrix[0, 1:] = to_travel_time(row, topology.unreachable, graph.speed)
-    if has_chains(tails):
-        _errand_block(graph, matrix, fields, tasks, tuple(tails))
+    row0[1:] = to_travel_time(row, topology.unreachable, graph.speed)
+    chained = has_chains(tails)
+    if chained:
+        block, chain = errand_block(topology, graph.speed, fields, tasks, tuple(tails))
+        row0[1:] += chain
     else:
-        matrix[1:, 1:] = topology.travel_block(tasks, graph.speed)
-    matrix[:, 0] = 0.0
+        block = topology.travel_block(tasks, graph.speed)
     # A robot standing on a blocked cell (e.g. marked occupied) can still leave it only
     # if it is traversable; otherwise nothing is reachable from it.
     if not graph.is_traversable(start):
-        matrix[0, 1:] = np.inf
-    np.fill_diagonal(matrix, 0.0)
-    return matrix
+        row0[1:] = np.inf
+    if remaining_cost:
+        row0[1:] += remaining_cost
+    return SharedBlockMatrix(row0, _task_rows(block), metric=True)
 
 
-def _errand_block(graph: RobotGraph, matrix: np.ndarray, fields: list[np.ndarray], tasks: tuple[Coord, ...],
-                  tails: tuple[tuple[Coord, ...], ...]) -> None:
-    """Rows 0..M, columns 1..M of an errand matrix: travel to each task's first errand (row 0 holds it
-    already; rows 1..M from each task's last errand) plus the task's own chain."""
-    block, chain = errand_block(graph.topology, graph.speed, fields, tasks, tails)
-    matrix[1:, 1:] = block
-    matrix[0, 1:] += chain
+# The task rows (rows 1..M with column 0 and the diagonal zero) of the last few task blocks, by the
+# block's identity: every robot of a graph shape gets the same rows object in one cost round.
+_ROWS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+_ROWS_KEPT = 8
+_ROWS_LOCK = threading.Lock()
+
+
+def _task_rows(block: np.ndarray) -> np.ndarray:
+    with _ROWS_LOCK:
+        held = _ROWS.get(id(block))
+        if held is not None and held[0] is block:
+            return held[1]
+    rows = np.zeros((block.shape[0], block.shape[0] + 1))
+    rows[:, 1:] = block
+    rows[:, 1:][np.diag_indices(block.shape[0])] = 0.0
+    rows.setflags(write=False)
+    with _ROWS_LOCK:
+        while len(_ROWS) >= _ROWS_KEPT:
+            _ROWS.pop(next(iter(_ROWS)))
+        _ROWS[id(block)] = (block, rows)
+    return rows
 
 
 def modified_matrix(graph: RobotGraph, last_task: Coord, remaining_cost: float,
@@ -88,10 +115,14 @@ def modified_matrix(graph: RobotGraph, last_task: Coord, remaining_cost: float,
     path it still has to travel to get there, so a route's cost is the robot's
     whole finishing time.
     """
+    return np.asarray(modified_costs(graph, last_task, remaining_cost, tasks, tails))
+
+
+def modified_costs(graph: RobotGraph, last_task: Coord, remaining_cost: float,
+                   tasks: Sequence[Coord], tails: Sequence[tuple[Coord, ...]] = ()) -> SharedBlockMatrix:
+    """`modified_matrix` with its task rows shared (see `complete_costs`)."""
     check_remaining_cost(remaining_cost)
-    matrix = complete_matrix(graph, last_task, tasks, tails)
-    matrix[0, 1:] += remaining_cost
-    return matrix
+    return complete_costs(graph, last_task, tasks, tails, remaining_cost)
 
 
 @dataclass(frozen=True)

@@ -83,6 +83,7 @@ from .graphs import RobotGraph, RobotSpec
 from .incidents import IncidentLog
 from .maps import GridMap
 from .paths import DeadlockDetector, PlanningAgent, Planner, UnreachableGoal, make_planner
+from .shared_block import as_costs, select
 
 log = logging.getLogger("tsotan.policy")
 
@@ -640,7 +641,7 @@ class TsotanPolicy:
         if not answered:
             self._log(t, "no_costs", round=self.round)
             return None
-        costs = [np.asarray(matrices[r.id], dtype=float) for r in answered]
+        costs = [as_costs(matrices[r.id]) for r in answered]
         column = {task_id: k + 1 for k, task_id in enumerate(order)}
         held = self._drop_unreachable(t, answered, costs, column, starts)
         # A robot that did not answer keeps its tasks: they are not in this round's problem.
@@ -654,7 +655,7 @@ class TsotanPolicy:
         index = [0] + [column[task_id] for task_id in tasks]
         # A robot with an opened task finishes it before anything else, even given no task this round.
         idle = tuple(starts[r.id].remaining_cost if r.id in starts else 0.0 for r in answered) if starts else ()
-        problem = AssignmentProblem(tuple(read_only(m if whole else m[np.ix_(index, index)]) for m in costs), idle)
+        problem = AssignmentProblem(tuple(read_only(m) for m in (costs if whole else select(costs, index))), idle)
         if not missing:
             self.omega = max(self.omega, reach_bound(problem))
         # Tasks of several errands: their chains make the makespan a matter of load, which the reach

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
+from ..shared_block import SharedBlockMatrix
 from .problem import AssignmentProblem, is_integral, reach_costs, round_up_bound
 
 _TOL = 1e-7
@@ -59,7 +60,13 @@ def load_bound(problem: AssignmentProblem) -> float:
     if not problem.n_tasks:
         return 0.0
     entering = np.full(problem.n_tasks, np.inf)
+    blocks: dict[int, np.ndarray] = {}     # a shared block's cheapest entering arcs, once per block
     for matrix in problem.costs:
+        if isinstance(matrix, SharedBlockMatrix):
+            if id(matrix.rows) not in blocks:
+                blocks[id(matrix.rows)] = _without_loops(matrix.rows).min(axis=0)
+            entering = np.minimum(entering, np.minimum(matrix.row0[1:], blocks[id(matrix.rows)]))
+            continue
         arcs = np.array(matrix[:, 1:], dtype=float)
         np.fill_diagonal(arcs[1:], np.inf)            # j -> j is no arc
         entering = np.minimum(entering, arcs.min(axis=0))
@@ -79,7 +86,15 @@ def omega_bound(problem: AssignmentProblem) -> float:
     if m == 0:
         return 0.0
     cheapest = []
+    blocks: dict[int, np.ndarray] = {}
     for matrix in problem.costs:
+        if isinstance(matrix, SharedBlockMatrix):
+            # A robot's m cheapest entries are the m cheapest of its row 0 and of its block's m cheapest
+            # (found once per shared block): the same values as from its dense matrix.
+            if id(matrix.rows) not in blocks:
+                blocks[id(matrix.rows)] = _cheapest(_without_loops(matrix.rows).ravel(), m)
+            cheapest.append(_cheapest(np.concatenate([matrix.row0[1:], blocks[id(matrix.rows)]]), m))
+            continue
         block = np.array(matrix[:, 1:], dtype=float)
         block[np.arange(1, m + 1), np.arange(m)] = np.inf  # j -> j is not an arc
         finite = block[np.isfinite(block)]
@@ -88,6 +103,19 @@ def omega_bound(problem: AssignmentProblem) -> float:
         cheapest.append(np.partition(finite, m - 1)[:m] if len(finite) > m else finite)
     values = np.concatenate(cheapest)
     return float(np.partition(values, m - 1)[m - 1]) if len(values) >= m else math.inf
+
+
+def _without_loops(rows: np.ndarray) -> np.ndarray:
+    """A shared matrix's task rows without column 0, ``inf`` where j -> j (no arc): a copy."""
+    arcs = np.array(rows[:, 1:], dtype=float)
+    np.fill_diagonal(arcs, np.inf)
+    return arcs
+
+
+def _cheapest(values: np.ndarray, m: int) -> np.ndarray:
+    """The m cheapest finite values (all of them when there are no more than m)."""
+    finite = values[np.isfinite(values)]
+    return np.partition(finite, m - 1)[:m] if len(finite) > m else finite
 
 
 class ArcFlowLP:

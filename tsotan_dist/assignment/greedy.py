@@ -8,6 +8,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..shared_block import SharedBlockMatrix
 from .bounds import reach_bound
 from .problem import AssignmentProblem, AssignmentResult, make_result
 
@@ -46,14 +47,29 @@ def greedy_routes(problem: AssignmentProblem, previous: Sequence[Sequence[int]] 
     cost = np.array([problem.finishing_time(i, r) if r else 0.0 for i, r in enumerate(routes)])
     last = [r[-1] if r else 0 for r in routes]
     taken = {t for r in routes for t in r}
+    entries = _entries(problem)
     for task in range(1, problem.n_tasks + 1):
         if task in taken:
             continue
         # Vectorised over robots: at 100 robots × 400 tasks the per-robot Python loop took 2 s.
-        finish = cost + np.array([m[j, task] for m, j in zip(problem.costs, last)])
+        finish = cost + entries(last, task)
         best = int(np.argmin(finish))      # the first minimum: ties go to the lowest robot index
         if not math.isfinite(finish[best]):
             raise ValueError(f"task {task} cannot be appended to any robot's route (unreachable)")
         routes[best].append(task)
         cost[best], last[best] = finish[best], task
     return routes
+
+
+def _entries(problem: AssignmentProblem):
+    """``entries(last, task)``: every robot's cost from its task ``last[i]`` to ``task``. Shared matrices
+    (tsotan_dist/shared_block.py) of one block are read in one gather per call; others entry by entry."""
+    costs = problem.costs
+    if not all(isinstance(m, SharedBlockMatrix) and m.rows is costs[0].rows for m in costs):
+        return lambda last, task: np.array([m[j, task] for m, j in zip(costs, last)])
+    starts, rows = np.vstack([m.row0 for m in costs]), costs[0].rows
+
+    def entries(last, task):
+        at = np.asarray(last, dtype=np.intp)
+        return np.where(at == 0, starts[:, task], rows[np.maximum(at - 1, 0), task])
+    return entries

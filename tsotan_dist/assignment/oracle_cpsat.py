@@ -25,6 +25,7 @@ import numpy as np
 from ortools.sat.python import cp_model
 
 from .bounds import reach_costs
+from ..shared_block import distinct_parts
 from .problem import AssignmentProblem
 
 NUM_WORKERS = 2
@@ -70,7 +71,7 @@ class ScaledCosts:
 def cost_scale(problem: AssignmentProblem) -> tuple[int, bool]:
     """(10^k, exact): the smallest k <= 6 that makes every finite cost an integer, else (10^6, False)."""
     for k in range(7):
-        if all(_integral(m[np.isfinite(m)] * 10**k) for m in problem.costs) and \
+        if all(_integral(m[np.isfinite(m)] * 10**k) for m in distinct_parts(problem.costs)) and \
                 _integral(np.array(problem.idle_cost) * 10**k):
             return 10**k, True
     return 10**6, False

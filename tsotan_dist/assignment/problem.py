@@ -18,6 +18,8 @@ from typing import Sequence
 
 import numpy as np
 
+from ..shared_block import SharedBlockMatrix, distinct_parts, same_block
+
 Routes = tuple[tuple[int, ...], ...]
 
 # Relative slack when comparing float makespans with float bounds.
@@ -38,7 +40,15 @@ class AssignmentProblem:
 
     def __post_init__(self) -> None:
         matrices = []
+        checked: set[int] = set()     # shared task rows already checked (one check per graph shape)
         for i, raw in enumerate(self.costs):
+            if isinstance(raw, SharedBlockMatrix):
+                parts = [raw.row0] if id(raw.rows) in checked else [raw.row0, raw.rows]
+                checked.add(id(raw.rows))
+                for part in parts:
+                    _check_signs(i, part)
+                matrices.append(raw)
+                continue
             kept = isinstance(raw, np.ndarray) and raw.dtype == np.float64 and not raw.flags.writeable
             try:
                 matrix = raw if kept else np.array(raw, dtype=float)
@@ -46,10 +56,7 @@ class AssignmentProblem:
                 raise ValueError(f"robot {i}: costs must be a numeric matrix") from None
             if matrix.ndim != 2 or matrix.shape[0] != matrix.shape[1] or matrix.shape[0] < 1:
                 raise ValueError(f"robot {i}: costs must be a square (M+1)x(M+1) matrix, got shape {matrix.shape}")
-            if not (matrix >= 0).all():       # one pass; NaN fails it too
-                if np.isnan(matrix).any():
-                    raise ValueError(f"robot {i}: costs contain NaN")
-                raise ValueError(f"robot {i}: costs must be >= 0")
+            _check_signs(i, matrix)
             matrix.setflags(write=False)
             matrices.append(matrix)
         if not matrices:
@@ -75,10 +82,12 @@ class AssignmentProblem:
         """Every finite cost and idle cost is a whole number; computed once (see ``is_integral``)."""
         # inf rounds to itself, and NaN is rejected above, so no finiteness mask is needed. One scratch
         # buffer for every matrix: at 50 robots × 300 tasks a fresh rounded copy of each cost 5 ms.
-        scratch = np.empty_like(self.costs[0])
-        for matrix in self.costs:
-            np.round(matrix, out=scratch)
-            if not np.equal(scratch, matrix, out=scratch).all():
+        parts = distinct_parts(self.costs)
+        scratch = np.empty(max(p.size for p in parts))
+        for part in parts:
+            rounded = scratch[:part.size].reshape(part.shape)
+            np.round(part, out=rounded)
+            if not np.equal(rounded, part, out=rounded).all():
                 return False
         return all(float(v).is_integer() for v in self.idle_cost)
 
@@ -125,9 +134,19 @@ class AssignmentProblem:
         return tuple(tuple(int(t) for t in r) for r in routes)
 
 
+def _check_signs(robot: int, values: np.ndarray) -> None:
+    if not (values >= 0).all():       # one pass; NaN fails it too
+        if np.isnan(values).any():
+            raise ValueError(f"robot {robot}: costs contain NaN")
+        raise ValueError(f"robot {robot}: costs must be >= 0")
+
+
 def read_only(matrix: np.ndarray) -> np.ndarray:
     """A read-only float64 view of ``matrix`` (a copy only if it is not float64): ``AssignmentProblem`` keeps
-    it without copying, so the caller must not change ``matrix`` while the problem is in use."""
+    it without copying, so the caller must not change ``matrix`` while the problem is in use. A shared
+    matrix (tsotan_dist/shared_block.py) is read-only already and is returned as it is."""
+    if isinstance(matrix, SharedBlockMatrix):
+        return matrix
     view = np.asarray(matrix, dtype=np.float64).view()
     view.setflags(write=False)
     return view
@@ -152,8 +171,10 @@ def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
     buffer per call, reused for every source, instead of a copy of the matrix
     and an (S, M+1, M+1) temporary.
     """
-    matrix = np.asarray(matrix, dtype=float)
     sources = np.asarray(sources, dtype=np.int64)
+    if isinstance(matrix, SharedBlockMatrix):
+        return _shared_chain_costs(matrix, sources)
+    matrix = np.asarray(matrix, dtype=float)
     reach = matrix[sources]                   # a copy (fancy indexing)
     reach[:, 0] = np.inf
     reach[np.arange(len(sources)), sources] = 0.0
@@ -171,6 +192,51 @@ def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
     return reach
 
 
+def _shared_chain_costs(matrix: SharedBlockMatrix, sources: np.ndarray) -> np.ndarray:
+    """`chain_costs` of a shared matrix. Built from one graph's travel times (``metric``) with whole
+    costs, it obeys the triangle inequality exactly, so the relaxation's first round would change
+    nothing: the direct entries are the answer. Otherwise the same relaxation, row 0 and the shared
+    rows taken apart (no dense copy)."""
+    reach = matrix[sources[:, None], np.arange(matrix.shape[0])[None, :]]
+    reach[:, 0] = np.inf
+    reach[np.arange(len(sources)), sources] = 0.0
+    whole = matrix.metric and _whole(matrix.row0) and _whole_rows(matrix.rows)
+    if whole:
+        return reach
+    rows = matrix.rows
+    scratch = np.empty_like(rows)
+    relaxed = np.empty_like(reach)
+    for _ in range(matrix.shape[0]):
+        for k, row in enumerate(reach):
+            np.add(row[1:, None], rows, out=scratch)
+            np.minimum(np.min(scratch, axis=0), row[0] + matrix.row0, out=relaxed[k])
+        np.minimum(relaxed, reach, out=relaxed)
+        relaxed[:, 0] = reach[:, 0]
+        if np.array_equal(relaxed, reach):
+            break
+        reach, relaxed = relaxed, reach
+    return reach
+
+
+def _whole(values: np.ndarray) -> bool:
+    finite = values[np.isfinite(values)]
+    return bool(np.all(finite == np.round(finite)) and (finite.size == 0 or finite.max() < 2.0**52))
+
+
+_WHOLE_ROWS: dict[int, tuple[np.ndarray, bool]] = {}
+
+
+def _whole_rows(rows: np.ndarray) -> bool:
+    """`_whole` of shared rows, remembered for the last block (every robot of a shape asks)."""
+    held = _WHOLE_ROWS.get(id(rows))
+    if held is not None and held[0] is rows:
+        return held[1]
+    answer = _whole(rows)
+    _WHOLE_ROWS.clear()
+    _WHOLE_ROWS[id(rows)] = (rows, answer)
+    return answer
+
+
 def task_block_groups(problem: AssignmentProblem) -> list[list[int]]:
     """Robots grouped by identical task-to-task costs (rows/columns 1..M), first-seen order.
 
@@ -181,7 +247,8 @@ def task_block_groups(problem: AssignmentProblem) -> list[list[int]]:
     for i, matrix in enumerate(problem.costs):
         block = matrix[1:, 1:]
         for group in groups:
-            if np.array_equal(problem.costs[group[0]][1:, 1:], block):
+            first = problem.costs[group[0]]
+            if same_block(first, matrix) or np.array_equal(first[1:, 1:], block):
                 group.append(i)
                 break
         else:
@@ -201,7 +268,8 @@ def route_cost(matrix: np.ndarray, route: Sequence[int]) -> float:
     if not route:
         return 0.0
     nodes = np.fromiter((0, *route), dtype=np.int64)
-    return float(np.asarray(matrix)[nodes[:-1], nodes[1:]].sum())
+    matrix = matrix if isinstance(matrix, SharedBlockMatrix) else np.asarray(matrix)
+    return float(matrix[nodes[:-1], nodes[1:]].sum())
 
 
 def evaluate(problem: AssignmentProblem, routes: Sequence[Sequence[int]]) -> tuple[float, float]:

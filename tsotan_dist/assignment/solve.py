@@ -27,6 +27,7 @@ from typing import Sequence
 
 import numpy as np
 
+from ..shared_block import select
 from .bisection import bisection
 from .bounds import lp_bound, omega_bound, reach_bound
 from .fleet import fleet_solve
@@ -78,7 +79,7 @@ def upper_bound_routes(problem: AssignmentProblem, time_limit_s: float, hint: Se
         starts.append(problem.check_routes(hint))
     if rng is not None:
         order = rng.permutation(np.arange(1, problem.n_tasks + 1))
-        reordered = AssignmentProblem(tuple(m[np.ix_([0, *order], [0, *order])] for m in problem.costs),
+        reordered = AssignmentProblem(tuple(select(problem.costs, [0, *order])),
                                       problem.idle_cost)
         try:
             starts.append(tuple(tuple(int(order[t - 1]) for t in r) for r in greedy_assign(reordered).routes))

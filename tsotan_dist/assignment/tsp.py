@@ -14,6 +14,7 @@ from typing import Sequence
 import numpy as np
 from ortools.sat.python import cp_model
 
+from ..shared_block import as_costs
 from .oracle_cpsat import NUM_WORKERS, RANDOM_SEED
 from .problem import route_cost
 
@@ -31,8 +32,8 @@ def best_order(matrix: np.ndarray, tasks: Sequence[int], time_limit_s: float = 5
     if len(tasks) <= 1:
         return tuple(tasks), True
     if len(tasks) <= HELD_KARP_MAX:
-        return _held_karp(np.asarray(matrix, dtype=float), tasks), True
-    order, proven = _circuit(np.asarray(matrix, dtype=float), tasks, time_limit_s, fallback)
+        return _held_karp(as_costs(matrix), tasks), True
+    order, proven = _circuit(as_costs(matrix), tasks, time_limit_s, fallback)
     if fallback is not None and route_cost(matrix, fallback) < route_cost(matrix, order):
         return tuple(fallback), False
     return order, proven
