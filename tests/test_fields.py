@@ -175,6 +175,26 @@ def test_local_cost_source_searches_each_task_once_for_a_team_of_one_shape(monke
     assert len(searched) == 4   # a new task costs one search; the others are read from the cache
 
 
+def test_tasks_beyond_the_cache_budget_are_searched_once_a_round_and_once_a_mission(monkeypatch, small_budget):
+    """More task fields than the budget holds (1,000 robots × 2,000 tasks): each field is searched once in
+    the round that first needs it, and a later round with one new task searches that one only."""
+    grid = GridMap.from_ascii("\n".join(["." * 30] * 30))
+    graphs = {f"r{i}": RobotGraph(grid) for i in range(3)}
+    fields.set_budget(900 * 2 * 10 / 2**20)   # room for ten uint16 fields of 900 cells
+    searched = count_searches(monkeypatch)
+    tasks = tuple(grid.free_cells()[100:140])
+    starts = {robot_id: RouteStart((i, 0)) for i, robot_id in enumerate(graphs)}
+    first = LocalCostSource(graphs).gather(CostRequest(1, tasks, starts))
+    assert len(searched) == 40
+    second = LocalCostSource(graphs).gather(CostRequest(2, (*tasks, (29, 29)), starts))
+    assert len(searched) == 41
+    for robot_id in graphs:
+        assert np.array_equal(np.asarray(second[robot_id])[:41, :41], np.asarray(first[robot_id]))
+        assert np.array_equal(np.asarray(second[robot_id]),
+                              previous_complete_matrix(grid, 4, 1, frozenset(), frozenset(), starts[robot_id].cell,
+                                                       [*tasks, (29, 29)]))
+
+
 @pytest.mark.parametrize("cells, dtype", [(1, np.uint8), (255, np.uint8), (256, np.uint16), (65535, np.uint16),
                                           (65536, np.uint32)])
 def test_compact_dtype_holds_every_distance_and_the_unreachable_mark(cells, dtype):

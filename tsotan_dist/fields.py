@@ -183,17 +183,24 @@ class Topology:
                 return found
             missing = list(dict.fromkeys(s for s, field in zip(sources, found) if field is None))
             step = max(1, BATCH_CELLS // max(1, self.width * self.height))
+            # This call's fields are kept for its answer even when the budget evicts them from the cache
+            # (more tasks than the budget holds: at 1,000 robots × 2,000 tasks three in four were searched
+            # twice); the cache still keeps only what its budget allows.
+            searched = {}
             for begin in range(0, len(missing), step):
                 for source, field in zip(missing[begin:begin + step], self._search(missing[begin:begin + step])):
                     field.setflags(write=False)
                     self._fields[source] = field
+                    searched[source] = field
                     CACHE.added(self, source, field.nbytes)
             found = []
             for source in sources:
                 field = self._fields.get(source)
-                if field is None:   # evicted by a later field of this same call (a tiny budget)
-                    field = self._search([source])[0]
-                    field.setflags(write=False)
+                if field is None:   # evicted by a later field of this same call (a small budget)
+                    field = searched.get(source)
+                    if field is None:
+                        field = self._search([source])[0]
+                        field.setflags(write=False)
                 else:
                     CACHE.touch(self, source)
                 found.append(field)
@@ -350,12 +357,16 @@ class Topology:
             if memo is not None and memo[0] == tasks:
                 return memo[1], memo[2]
             index = np.array([self.flat(c) for c in tasks], dtype=np.int64)
-            fields = self.fields(index.tolist())
+            before = {cell: k for k, cell in enumerate(memo[0])} if memo is not None else {}
+            old = np.array([before.get(cell, -1) for cell in tasks], dtype=np.int64)
+            # The last tuple's fields are held by its memo: only the new cells' fields are asked for
+            # (the cache may have evicted the others when the tasks outgrow its budget).
+            asked = [int(index[k]) for k in np.flatnonzero(old < 0)]
+            new_fields = iter(self.fields(asked))
+            fields = [memo[1][o] if o >= 0 else next(new_fields) for o in old.tolist()]
             inside = index >= 0
             at = np.where(inside, index, 0)
             block = np.empty((len(tasks), len(tasks)), dtype=self.dtype)
-            before = {cell: k for k, cell in enumerate(memo[0])} if memo is not None else {}
-            old = np.array([before.get(cell, -1) for cell in tasks], dtype=np.int64)
             kept = np.flatnonzero(old >= 0)
             block[np.ix_(kept, kept)] = memo[2][np.ix_(old[kept], old[kept])] if len(kept) else 0
             for k in np.flatnonzero(old < 0):
