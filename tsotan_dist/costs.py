@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 import threading
+import weakref
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -84,26 +85,30 @@ def complete_costs(graph: RobotGraph, start: Coord, tasks: Sequence[Coord],
     return SharedBlockMatrix(row0, _task_rows(block), metric=True)
 
 
-# The task rows (rows 1..M with column 0 and the diagonal zero) of the last few task blocks, by the
-# block's identity: every robot of a graph shape gets the same rows object in one cost round.
-_ROWS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
-_ROWS_KEPT = 8
+# The task rows (rows 1..M with column 0 and the diagonal zero) of each live task block, by the block's
+# identity: every robot of a graph shape gets the same rows object in one cost round. An entry lives as
+# long as its block (the topology's memo holds it for the round's task tuple), not longer.
+_ROWS: dict[int, tuple[weakref.ref, np.ndarray]] = {}
 _ROWS_LOCK = threading.Lock()
 
 
 def _task_rows(block: np.ndarray) -> np.ndarray:
+    key = id(block)
     with _ROWS_LOCK:
-        held = _ROWS.get(id(block))
-        if held is not None and held[0] is block:
+        held = _ROWS.get(key)
+        if held is not None and held[0]() is block:
             return held[1]
     rows = np.zeros((block.shape[0], block.shape[0] + 1))
     rows[:, 1:] = block
     rows[:, 1:][np.diag_indices(block.shape[0])] = 0.0
     rows.setflags(write=False)
+
+    def forget(ref: weakref.ref) -> None:
+        if _ROWS.get(key, (None,))[0] is ref:   # one dict operation each: safe without the lock
+            _ROWS.pop(key, None)
+
     with _ROWS_LOCK:
-        while len(_ROWS) >= _ROWS_KEPT:
-            _ROWS.pop(next(iter(_ROWS)))
-        _ROWS[id(block)] = (block, rows)
+        _ROWS[key] = (weakref.ref(block, forget), rows)
     return rows
 
 
