@@ -179,11 +179,16 @@ def chain_costs(matrix: np.ndarray, sources: Sequence[int]) -> np.ndarray:
     reach[:, 0] = np.inf
     reach[np.arange(len(sources)), sources] = 0.0
     scratch = np.empty_like(matrix)
+    return _relaxed(reach, lambda row, out: np.min(np.add(row[:, None], matrix, out=scratch), axis=0, out=out))
+
+
+def _relaxed(reach: np.ndarray, relax_row) -> np.ndarray:
+    """Rounds of ``relax_row(row, out)`` (out = the cheapest one-entry extension of each chain in ``row``)
+    over every source's row until nothing changes; column 0 stays as it is."""
     relaxed = np.empty_like(reach)
-    for _ in range(matrix.shape[0]):
+    for _ in range(reach.shape[1]):
         for k, row in enumerate(reach):
-            np.add(row[:, None], matrix, out=scratch)
-            np.min(scratch, axis=0, out=relaxed[k])
+            relax_row(row, relaxed[k])
         np.minimum(relaxed, reach, out=relaxed)
         relaxed[:, 0] = reach[:, 0]
         if np.array_equal(relaxed, reach):
@@ -203,19 +208,9 @@ def _shared_chain_costs(matrix: SharedBlockMatrix, sources: np.ndarray) -> np.nd
     whole = matrix.metric and _whole(matrix.row0) and _whole_rows(matrix.rows)
     if whole:
         return reach
-    rows = matrix.rows
-    scratch = np.empty_like(rows)
-    relaxed = np.empty_like(reach)
-    for _ in range(matrix.shape[0]):
-        for k, row in enumerate(reach):
-            np.add(row[1:, None], rows, out=scratch)
-            np.minimum(np.min(scratch, axis=0), row[0] + matrix.row0, out=relaxed[k])
-        np.minimum(relaxed, reach, out=relaxed)
-        relaxed[:, 0] = reach[:, 0]
-        if np.array_equal(relaxed, reach):
-            break
-        reach, relaxed = relaxed, reach
-    return reach
+    rows, scratch = matrix.rows, np.empty_like(matrix.rows)
+    return _relaxed(reach, lambda row, out: np.minimum(np.min(np.add(row[1:, None], rows, out=scratch), axis=0),
+                                                      row[0] + matrix.row0, out=out))
 
 
 def _whole(values: np.ndarray) -> bool:
