@@ -70,6 +70,8 @@ class ScaledCosts:
 
 def cost_scale(problem: AssignmentProblem) -> tuple[int, bool]:
     """(10^k, exact): the smallest k <= 6 that makes every finite cost an integer, else (10^6, False)."""
+    if problem.integral:     # exactly whole (computed once per problem): k = 0 without a second pass
+        return 1, True
     for k in range(7):
         if all(_integral(m[np.isfinite(m)] * 10**k) for m in distinct_parts(problem.costs)) and \
                 _integral(np.array(problem.idle_cost) * 10**k):
