@@ -27,11 +27,11 @@ from typing import Sequence
 
 import numpy as np
 
-from .shared_block import SharedBlockMatrix
 from .coords import Coord, as_coord
 from .errands import errand_block, has_chains
 from .fields import to_travel_time
 from .graphs import RobotGraph
+from .shared_block import SharedBlockMatrix
 
 
 def outside_map_error(graph: RobotGraph, start: Coord) -> ValueError:
@@ -70,8 +70,7 @@ def complete_costs(graph: RobotGraph, start: Coord, tasks: Sequence[Coord],
     row0 = np.zeros(len(tasks) + 1)
     row = np.fromiter((field[here] for field in fields), dtype=topology.dtype, count=len(fields))
     row0[1:] = to_travel_time(row, topology.unreachable, graph.speed)
-    chained = has_chains(tails)
-    if chained:
+    if has_chains(tails):
         block, chain = errand_block(topology, graph.speed, fields, tasks, tuple(tails))
         row0[1:] += chain
     else:
