@@ -14,7 +14,9 @@ class PlanningAgent:
     """One robot for one planning call.
 
     ``goals`` are visited in order; ``()`` means parked: the agent prefers to
-    stay on ``start`` but may step aside and come back.
+    stay on ``start`` but may step aside and come back. ``heading`` (0 E, 1 S, 2 W, 3 N) is set for
+    motion ``"rotate"`` (it must turn before it moves off in another direction) and None for
+    ``"grid"``.
     """
 
     id: str
@@ -22,12 +24,15 @@ class PlanningAgent:
     start: Coord
     goals: tuple[Coord, ...]
     radius: float
+    heading: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "start", as_coord(self.start))
         object.__setattr__(self, "goals", tuple(as_coord(g) for g in self.goals))
         if not (isinstance(self.radius, (int, float)) and math.isfinite(self.radius) and self.radius > 0):
             raise ValueError(f"agent {self.id}: radius must be a positive number, got {self.radius!r}")
+        if self.heading is not None and (isinstance(self.heading, bool) or self.heading not in (0, 1, 2, 3)):
+            raise ValueError(f"agent {self.id}: heading must be 0 (E), 1 (S), 2 (W) or 3 (N), got {self.heading!r}")
 
     @property
     def speed(self) -> int:

@@ -20,6 +20,7 @@ import numpy as np
 from . import flatcore as core
 from .agent import PlanningAgent
 from .jit import compiled, mark_ready
+from .states import state_graph
 
 # Two discs on a 4-connected grid moving one cell per step come within 1/sqrt(2) of each other
 # when one follows the other round a corner; closer than that they only meet in vertex or swap
@@ -56,53 +57,37 @@ def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
 class FlatSearch:
     """One LaCAM search from ``starts`` (cell indices ``y * width + x``) to every agent's last target."""
 
-    def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int) -> None:
-        graph = agents[0].graph
-        width = graph.grid.width
-        mask = graph.mask.ravel()
-        cells = np.flatnonzero(mask)
-        self.cells = cells                           # state -> cell index
-        compact = np.full(mask.size, -1, dtype=np.int64)
-        compact[cells] = np.arange(len(cells))
-        height = mask.size // width
-        xs, ys = cells % width, cells // width
-        moves = graph.moves()
-        nbr = np.full((len(cells), len(moves)), -1, dtype=np.int32)
-        deg = np.zeros(len(cells), dtype=np.int32)
-        for dx, dy in moves:   # neighbours in the graph's move order, packed to the front
-            nx, ny = xs + dx, ys + dy
-            inside = (nx >= 0) & (nx < width) & (ny >= 0) & (ny < height)
-            target = np.where(inside, compact[np.where(inside, ny * width + nx, 0)], -1)
-            ok = target >= 0
-            nbr[ok, deg[ok]] = target[ok]
-            deg[ok] += 1
+    def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int, motion: str = "grid",
+                 headings: Sequence[int] | None = None) -> None:
+        """``motion`` picks the state graph (`states`); with ``"rotate"``, ``headings`` are the
+        agents' start headings (0 E, 1 S, 2 W, 3 N) and `run` also fills `heading_configs`."""
+        states = state_graph(agents[0].graph, motion)
+        self.states = states
+        self.cells = states.cells                    # compact cell -> cell index
+        nbr, deg, cell_of = states.nbr, states.deg, states.cell_of
         n = len(agents)
         targets = [agent.targets for agent in agents]
         longest = max(len(t) for t in targets)
         distinct = sorted({cell for t in targets for cell in t})
         row_of = {cell: r for r, cell in enumerate(distinct)}
-        fields = graph.compact_fields(distinct)
-        unreachable = graph.unreachable
-        dist = np.empty((len(distinct), len(cells)), dtype=np.int32)
-        for r, field in enumerate(fields):
-            row = field[cells].astype(np.int32)
-            row[field[cells] == unreachable] = 1 << 30
-            dist[r] = row
+        dist = states.rows(distinct)
         trow = np.zeros((n, longest), dtype=np.int32)
-        tstate = np.full((n, longest), -1, dtype=np.int32)
+        tstate = np.full((n, longest), -1, dtype=np.int32)   # the target cells (compact)
         ntg = np.zeros(n, dtype=np.int32)
         for i, t in enumerate(targets):
             ntg[i] = len(t)
             for k, cell in enumerate(t):
                 trow[i, k] = row_of[cell]
-                tstate[i, k] = compact[cell[1] * width + cell[0]]
+                tstate[i, k] = states.target(cell)
         has_goals = np.array([bool(agent.goals) for agent in agents], dtype=np.bool_)
-        start_states = compact[np.asarray(starts, dtype=np.int64)].astype(np.int32)
+        if headings is None:
+            headings = [0] * n
+        start_states = np.array([states.state(int(c), int(h)) for c, h in zip(starts, headings)], dtype=np.int32)
         # PIBT's tie-breaking fractions: the longer way to the first target, the higher.
         first = dist[trow[:, 0], start_states].astype(np.float64)
         first[first >= 1 << 30] = 0.0
         fraction = (first / (first.max(initial=0.0) + 1.0)).astype(np.float32)
-        self.graph = (nbr, deg, np.arange(len(cells), dtype=np.int32), dist, trow, tstate, ntg, has_goals, fraction)
+        self.graph = (nbr, deg, cell_of, dist, trow, tstate, ntg, has_goals, fraction)
         self.n = n
         per_node = n * (4 + 2 + 4 + 4) + 32
         self.max_nodes = max(1, NODE_MEMORY_BYTES // per_node)
@@ -117,7 +102,7 @@ class FlatSearch:
         self.stack = np.zeros(2 * capacity, dtype=np.int32)
         width_moves = nbr.shape[1] + 1
         self.scratch = [np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int32),
-                        np.full(len(cells), -1, dtype=np.int32), np.full(len(cells), -1, dtype=np.int32),
+                        np.full(len(self.cells), -1, dtype=np.int32), np.full(len(self.cells), -1, dtype=np.int32),
                         np.zeros((n, width_moves), dtype=np.int32), np.zeros(width_moves, dtype=np.float64),
                         np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int16), np.zeros(n, dtype=np.float32),
                         np.zeros(width_moves, dtype=np.int32)]
@@ -125,9 +110,9 @@ class FlatSearch:
         self.ctr[core.C_FOUND] = -1
         self.ctr[core.C_BEST] = n + 1
         self.ctr[core.C_RNG] = (int(seed) & core.MASK32) or 1
-        vis = np.array([core._advance(i, 0, int(s), tstate, ntg) for i, s in enumerate(start_states)], dtype=np.int16)
+        vis = np.array([core._advance(i, 0, int(s), tstate, ntg, cell_of) for i, s in enumerate(start_states)], dtype=np.int16)
         core.add_node(start_states, vis, fraction.copy(), -1, *self.nodes[:4], self.nodes[4], self.nodes[5],
-                      self.nodes[6], self.nodes[7], self.table, *self.cons, self.stack, tstate, ntg, has_goals, self.ctr)
+                      self.nodes[6], self.nodes[7], self.table, *self.cons, self.stack, tstate, ntg, has_goals, cell_of, self.ctr)
 
     @property
     def configurations(self) -> int:
@@ -192,10 +177,14 @@ class FlatSearch:
 
     def _backtrack(self, node: int) -> list[tuple[int, ...]]:
         cfg, parent = self.nodes[0], self.nodes[4]
-        out = []
+        out, headings = [], []
         while node != -1:
-            out.append(tuple(self.cells[cfg[node]].tolist()))
+            cells, heads = self.states.decode(cfg[node])
+            out.append(tuple(cells))
+            headings.append(heads)
             node = int(parent[node])
+        # With headings, the heading of each agent at each timestep beside the cells.
+        self.heading_configs = [tuple(h) for h in headings[::-1]] if self.states.heading else None
         return out[::-1]
 
 

@@ -227,8 +227,14 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
             if not _pibt(ak, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
                 continue
         if k == 0 and partner != -1 and nxt[partner] == -1 and occ_next[here] == -1:
-            nxt[partner] = v
-            occ_next[here] = partner
+            # The partner's move onto i's cell (state v itself on cells; with headings, its forward
+            # move, when it faces that cell).
+            w = cur[partner]
+            for m in range(deg[w]):
+                if cell_of[nbr[w, m]] == here:
+                    nxt[partner] = nbr[w, m]
+                    occ_next[here] = partner
+                    break
         return True
     nxt[i] = v
     occ_next[here] = i
@@ -293,17 +299,18 @@ def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, de
     return ok
 
 
-def _advance(agent, visited, state, tstate, ntg):
-    while visited < ntg[agent] and tstate[agent, visited] == state:
+def _advance(agent, visited, state, tstate, ntg, cell_of):
+    """Targets are cells (``tstate``): reached on that cell with any state of it."""
+    while visited < ntg[agent] and tstate[agent, visited] == cell_of[state]:
         visited += 1
     return visited
 
 
-def _off_goal(cfg, vis, tstate, ntg, has_goals):
+def _off_goal(cfg, vis, tstate, ntg, has_goals, cell_of):
     """How many agents with goals have not visited them all or stand off their last one."""
     off = 0
     for i in range(cfg.shape[0]):
-        if has_goals[i] and (vis[i] < ntg[i] or cfg[i] != tstate[i, ntg[i] - 1]):
+        if has_goals[i] and (vis[i] < ntg[i] or cell_of[cfg[i]] != tstate[i, ntg[i] - 1]):
             off += 1
     return off
 
@@ -317,7 +324,7 @@ def _set_rows(node, vis_pool, trow, ntg, rows):
 
 
 def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
-             nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr):
+             nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, cell_of, ctr):
     """Store a new node (its root constraint queued), push it; returns its id."""
     node = ctr[C_NODES]
     ctr[C_NODES] += 1
@@ -343,7 +350,7 @@ def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, pa
     qtail[node] = c
     stack[ctr[C_SP]] = node
     ctr[C_SP] += 1
-    off = _off_goal(cfg, vis, tstate, ntg, has_goals)
+    off = _off_goal(cfg, vis, tstate, ntg, has_goals, cell_of)
     if off < ctr[C_BEST]:
         ctr[C_BEST] = off
     if off == 0:
@@ -414,8 +421,8 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
             continue
         for i in range(n_agents):
             old = vis_pool[node, i]
-            new_vis[i] = _advance(i, old, nxt[i], tstate, ntg)
-            arrived = new_vis[i] > old or (new_vis[i] == ntg[i] and nxt[i] == tstate[i, ntg[i] - 1])
+            new_vis[i] = _advance(i, old, nxt[i], tstate, ntg, cell_of)
+            arrived = new_vis[i] > old or (new_vis[i] == ntg[i] and cell_of[nxt[i]] == tstate[i, ntg[i] - 1])
             new_pri[i] = fraction[i] if arrived else pri_pool[node, i] + 1.0
         h = _hash(nxt, new_vis)
         known = _lookup(table, nhash, cfg_pool, vis_pool, h, nxt, new_vis)
@@ -424,7 +431,7 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
             ctr[C_SP] += 1
             continue
         add_node(nxt, new_vis, new_pri, node, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
-                 nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr)
+                 nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, cell_of, ctr)
     return RUNNING if ctr[C_FOUND] == -1 else SOLVED
 
 

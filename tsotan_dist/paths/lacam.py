@@ -168,10 +168,15 @@ class LaCAMPlanner:
         self._offset = 0     # where the latest continuation started
         # Called with the running `flat.FlatSearch` between chunks of a long search (None: silent).
         self.progress = None
+        # Motion "rotate": the headings of the latest plan's paths (None for "grid").
+        self.last_headings: list[list[int]] | None = None
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        if any(agent.heading is not None for agent in agents):
+            return self._plan_rotate(agents, window)
+        self.last_headings = None
         paths = self._continuation(agents, window)
         if paths is None:
             crowd = Crowd(agents)
@@ -196,6 +201,32 @@ class LaCAMPlanner:
             self._remember(agents, paths)
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)
+
+    def _plan_rotate(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
+        """Motion ``"rotate"`` (agents with a heading): the flat core over (cell, heading) states
+        (`states.HeadingStates`); `last_headings` holds the returned paths' headings. Neither the
+        refinement nor PIBT's fallback knows headings yet: a search that ends without a solution
+        returns "everybody waits, facing as they do" (collision-free, since the starts are)."""
+        if any(agent.heading is None for agent in agents) or not fits_classic(agents):
+            raise ValueError("motion 'rotate' needs a heading for every agent, one 4-connected graph of speed 1 "
+                             "and radii in the classic model")
+        width = agents[0].graph.grid.width
+        starts = [agent.start[1] * width + agent.start[0] for agent in agents]
+        with _without_cyclic_gc():
+            search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)), "rotate",
+                                [agent.heading for agent in agents])
+            found = search.run(self.node_limit, time.perf_counter() + self.time_limit_s, self.progress)
+        self._solution = None
+        if found is None:
+            paths = [[agent.start] for agent in agents]
+            headings = [[agent.heading] for agent in agents]
+            method = "wait"
+        else:
+            paths = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
+            headings = [[config[i] for config in search.heading_configs] for i in range(len(agents))]
+            method = "lacam"
+        self.last_headings = [h + [h[-1]] * (window + 1 - len(h)) for h in headings]
+        return self._record(method, self._pad(paths, 0, window))
 
     @property
     def plan_is_complete(self) -> bool:

@@ -6,6 +6,10 @@ checks: a step from a to b at speed s is the canonical chain of d = dist(a, b)
 <= s moves (from each cell, the first neighbour in ``graph.moves()`` order one
 move closer to b), each move taking 1/d of the timestep; a finished path waits
 at its last cell forever.
+
+With headings (motion ``"rotate"``, `validate_headings`), each step is also one action of the MAPF_T
+model: forward one cell in the heading, a 90-degree turn on the spot, or a wait; a turn sweeps no new
+space (the disc stays where it is), so collisions are the cells' swept discs as above.
 """
 
 from __future__ import annotations
@@ -20,7 +24,9 @@ from ..coords import Coord
 from .agent import PlanningAgent
 from .geometry import swept_conflict
 
-KINDS = ("empty", "start", "obstacle", "move", "collision", "goal_order")
+KINDS = ("empty", "start", "obstacle", "move", "collision", "goal_order", "heading")
+# Motion "rotate": the cell one forward move reaches, per heading (0 E, 1 S, 2 W, 3 N; y grows southwards).
+FORWARD = ((1, 0), (0, 1), (-1, 0), (0, -1))
 
 
 @dataclass(frozen=True)
@@ -143,3 +149,37 @@ def _collisions(agents, paths, chains, upto) -> list[Violation]:
                 found.append(Violation("collision", (agents[i].id, agents[j].id), t,
                                        f"during step {t}->{t + 1}: {step_i} vs {step_j}"))
     return found
+
+
+def validate_headings(agents: Sequence[PlanningAgent], paths, headings, start_headings: Sequence[int], *,
+                      upto: int | None = None, check_goals: bool = True) -> list[Violation]:
+    """`validate_paths` on the cells, plus the rotate motion: ``headings[i][t]`` (0..3) is agent i's
+    heading at timestep t, it starts at ``start_headings[i]``, and every step moves one cell forward
+    in the heading it keeps, or turns 90 degrees on the spot, or waits."""
+    violations = validate_paths(agents, paths, upto=upto, check_goals=check_goals)
+    if len(paths) != len(agents) or len(headings) != len(agents):
+        return violations + [Violation("empty", (), 0, f"{len(headings)} heading lists for {len(agents)} agents")]
+    for agent, path, heads, first in zip(agents, paths, headings, start_headings):
+        heads = [int(h) for h in heads]
+        if len(heads) != len(path):
+            violations.append(Violation("heading", (agent.id,), 0, f"{len(heads)} headings for {len(path)} cells"))
+            continue
+        if any(h not in (0, 1, 2, 3) for h in heads):
+            violations.append(Violation("heading", (agent.id,), 0, f"headings must be 0..3, got {sorted(set(heads))}"))
+            continue
+        if heads and heads[0] != first:
+            violations.append(Violation("start", (agent.id,), 0, f"starts facing {heads[0]}, not {first}"))
+        for t in range(len(path) - 1):
+            (x, y), (nx, ny) = path[t], path[t + 1]
+            h, nh = heads[t], heads[t + 1]
+            if (x, y) == (nx, ny):
+                ok = (nh - h) % 4 in (0, 1, 3)
+                what = f"turns from {h} to {nh} in one step"
+            else:
+                dx, dy = FORWARD[h]
+                ok = nh == h and (nx, ny) == (x + dx, y + dy)
+                what = f"{(x, y)} facing {h} -> {(nx, ny)} facing {nh} is not a forward move"
+            if not ok:
+                violations.append(Violation("heading", (agent.id,), t, what))
+                break
+    return violations
