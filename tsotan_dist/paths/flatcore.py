@@ -193,8 +193,11 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
         cand[i, k] = nbr[v, k]
     cand[i, n - 1] = v
     for k in range(n):
-        # Nearest to the target first, ties by a coin.
-        keys[k] = dist[rows[i], cand[i, k]] + _random(ctr) / 4294967296.0
+        # Nearest to the target first, ties by a coin; waiting (the last candidate) wins its ties:
+        # with headings a robot on its goal would otherwise turn round at random for ever, and on
+        # a grid of cells no neighbour is as near as the cell itself (the coin is drawn all the same).
+        coin = _random(ctr) / 4294967296.0
+        keys[k] = dist[rows[i], cand[i, k]] + (0.0 if k == n - 1 else coin)
     # Insertion sort of at most five candidates, nearest to the target first.
     for k in range(1, n):
         key = keys[k]
@@ -207,6 +210,14 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
         keys[m + 1] = key
         cand[i, m + 1] = c
     partner = _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of)
+    pull = -1   # the partner's move onto i's cell (v itself on cells; with headings, only facing it)
+    if partner != -1:
+        w = cur[partner]
+        for m in range(deg[w]):
+            if cell_of[nbr[w, m]] == cell_of[v]:
+                pull = nbr[w, m]
+        if pull == -1:
+            partner = -1
     if partner != -1:
         for k in range(n // 2):
             c = cand[i, k]
@@ -227,14 +238,8 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
             if not _pibt(ak, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
                 continue
         if k == 0 and partner != -1 and nxt[partner] == -1 and occ_next[here] == -1:
-            # The partner's move onto i's cell (state v itself on cells; with headings, its forward
-            # move, when it faces that cell).
-            w = cur[partner]
-            for m in range(deg[w]):
-                if cell_of[nbr[w, m]] == here:
-                    nxt[partner] = nbr[w, m]
-                    occ_next[here] = partner
-                    break
+            nxt[partner] = pull
+            occ_next[here] = partner
         return True
     nxt[i] = v
     occ_next[here] = i
