@@ -90,3 +90,35 @@ def test_goal_order():
     assert validate_paths([a], [[(0, 0), (1, 0), (2, 0)]], check_goals=False) == []
     # A goal equal to the start counts at t = 0.
     assert validate_paths([agent("b", OPEN, (0, 0), (0, 0), (1, 0))], [[(0, 0), (1, 0)]]) == []
+
+
+# -- motion "rotate" (validate_headings): 0 E, 1 S, 2 W, 3 N ------------------------------------------
+
+def test_heading_moves_and_turns_pass():
+    from tsotan_dist.paths.validator import validate_headings
+    agents = [agent("a", OPEN, (0, 0), (0, 2))]
+    paths = [[(0, 0), (0, 0), (0, 1), (0, 2), (0, 2)]]
+    headings = [[0, 1, 1, 1, 2]]             # turn to S, forward twice, turn to W on the goal
+    assert validate_headings(agents, paths, headings, [0]) == []
+
+
+def test_heading_violations():
+    from tsotan_dist.paths.validator import validate_headings
+    one = [agent("a", OPEN, (0, 0), (1, 0))]
+    # Moving east while facing south.
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[1, 1]], [1])) == ["heading"]
+    # Turning while moving.
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[0, 1]], [0])) == ["heading"]
+    # A half turn in one timestep.
+    violations = validate_headings(one, [[(0, 0), (0, 0), (1, 0)]], [[2, 0, 0]], [2])
+    assert kinds(violations) == ["heading"] and violations[0].t == 0
+    # Moving backwards (facing west, ending one cell east).
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[2, 2]], [2])) == ["heading"]
+    # The wrong start heading, a heading list of the wrong length, a heading out of range.
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[0, 0]], [1])) == ["start"]
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[0]], [0])) == ["heading"]
+    assert kinds(validate_headings(one, [[(0, 0), (1, 0)]], [[0, 4]], [0])) == ["heading"]
+    # The cell checks still run: a vertex collision between two robots that only turn and move.
+    two = [agent("a", OPEN, (0, 0), (1, 0)), agent("b", OPEN, (2, 0), (1, 0))]
+    assert "collision" in kinds(validate_headings(two, [[(0, 0), (1, 0)], [(2, 0), (1, 0)]], [[0, 0], [2, 2]],
+                                                  [0, 2]))
