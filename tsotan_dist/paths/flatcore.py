@@ -241,7 +241,19 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
             nxt[partner] = pull
             occ_next[here] = partner
         return True
-    nxt[i] = v
+    # No move: stay on the cell. With headings, turned towards a neighbouring cell no robot holds
+    # now or next, if a turn does that, so that it can make way next step (on cells: v itself).
+    stay = v
+    for k in range(n):
+        u = cand[i, k]
+        if u != v and cell_of[u] == here:
+            for m in range(deg[u]):
+                ahead = cell_of[nbr[u, m]]
+                if ahead != here and occ_now[ahead] == -1 and occ_next[ahead] == -1:
+                    stay = u
+            if stay != v:
+                break
+    nxt[i] = stay
     occ_next[here] = i
     return False
 
