@@ -32,6 +32,7 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .flat import FlatSearch, fits_classic
+from .rotation import add_turns
 from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorities, priority_order
 from .refine import refine
 
@@ -44,6 +45,11 @@ REFINE_TRIALS_PER_AGENT = 0.5
 # scans every agent's whole path, so on a large map with a long solution (warehouse 200x120
 # K = 1000: 290 steps) half a trial per agent would cost more than the search.
 REFINE_WORK = 30_000_000
+# Motion "rotate": agent-configurations (configurations times agents) for the search over
+# (cell, heading) states before the search on cells with the turns added afterwards takes over
+# (random-32-32-20 K 50: solved in 1,147 configurations; K 100 and more: none in 45,000, the
+# search gets lost among headings).
+ROTATE_STATE_WORK = 100_000
 
 
 @contextmanager
@@ -204,27 +210,39 @@ class LaCAMPlanner:
 
     def _plan_rotate(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         """Motion ``"rotate"`` (agents with a heading): the flat core over (cell, heading) states
-        (`states.HeadingStates`); `last_headings` holds the returned paths' headings. Neither the
-        refinement nor PIBT's fallback knows headings yet: a search that ends without a solution
-        returns "everybody waits, facing as they do" (collision-free, since the starts are)."""
+        (`states.HeadingStates`) within `ROTATE_STATE_WORK` agent-configurations, then (``"lacam+turns"``)
+        the core on cells with the turns added by `rotation.add_turns`; `last_headings` holds the
+        returned paths' headings. Neither the refinement nor PIBT's fallback knows headings yet: when
+        both searches end without a solution, "everybody waits, facing as they do" (``"wait"``,
+        collision-free since the starts are)."""
         if any(agent.heading is None for agent in agents) or not fits_classic(agents):
             raise ValueError("motion 'rotate' needs a heading for every agent, one 4-connected graph of speed 1 "
                              "and radii in the classic model")
         width = agents[0].graph.grid.width
         starts = [agent.start[1] * width + agent.start[0] for agent in agents]
+        start_headings = [agent.heading for agent in agents]
+        deadline = time.perf_counter() + self.time_limit_s
+        method = "lacam"
         with _without_cyclic_gc():
-            search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)), "rotate",
-                                [agent.heading for agent in agents])
-            found = search.run(self.node_limit, time.perf_counter() + self.time_limit_s, self.progress)
+            search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)), "rotate", start_headings)
+            found = search.run(min(self.node_limit, max(1, ROTATE_STATE_WORK // len(agents))), deadline,
+                               self.progress)
+            if found is not None:
+                paths = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
+                headings = [[config[i] for config in search.heading_configs] for i in range(len(agents))]
+            else:
+                # Past its budget: a plan on cells, its turns added by executing it (`rotation`).
+                search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)))
+                found = search.run(self.node_limit, deadline, self.progress)
+                if found is not None:
+                    cells = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
+                    paths, headings = add_turns(cells, start_headings)
+                    method = "lacam+turns"
         self._solution = None
         if found is None:
             paths = [[agent.start] for agent in agents]
             headings = [[agent.heading] for agent in agents]
             method = "wait"
-        else:
-            paths = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
-            headings = [[config[i] for config in search.heading_configs] for i in range(len(agents))]
-            method = "lacam"
         self.last_headings = [h + [h[-1]] * (window + 1 - len(h)) for h in headings]
         return self._record(method, self._pad(paths, 0, window))
 
