@@ -1,6 +1,7 @@
 """The state graphs of the flat core (`states`): cells, and cells x headings for motion "rotate";
 LaCAM over headings: a single robot's path as short as a search over (cell, heading), crowds valid."""
 
+import re
 from collections import deque
 
 import numpy as np
@@ -124,3 +125,15 @@ def test_rotate_needs_every_heading():
         LaCAMPlanner().plan(agents, 2)
     with pytest.raises(ValueError, match="heading must be"):
         PlanningAgent("c", ROOM, (0, 0), (), 0.3, 4)
+
+
+def test_planners_without_headings_refuse_rotate_robots_and_auto_picks_lacam():
+    from tsotan_dist.paths import make_planner
+    agents = [PlanningAgent("a", ROOM, (0, 0), ((4, 0),), 0.3, 0), PlanningAgent("b", ROOM, (0, 2), ((4, 2),), 0.3, 2)]
+    for name in ("pbs", "cbs", "pibt", "lacam+pbs"):
+        with pytest.raises(ValueError, match=re.escape(f"planner '{name}' does not plan headings")):
+            make_planner(name, time_limit_s=1.0).plan(agents, 3)
+    auto = make_planner("auto", time_limit_s=5.0)
+    paths = auto.plan(agents, 3)
+    assert auto.name == "lacam"
+    assert validate_headings(agents, paths, auto.chosen.last_headings, [0, 2]) == []

@@ -42,3 +42,10 @@ class PlanningAgent:
     def targets(self) -> tuple[Coord, ...]:
         """The goal sequence the search works with: a parked agent's only target is its own cell."""
         return self.goals if self.goals else (self.start,)
+
+
+def refuse_headings(agents, planner: str) -> None:
+    """What a planner that does not plan headings yet does with robots that have one: a one-line
+    error, rather than grid moves a rotate robot cannot make."""
+    if any(agent.heading is not None for agent in agents):
+        raise ValueError(f"planner {planner!r} does not plan headings (motion 'rotate') yet: use 'lacam' or 'auto'")

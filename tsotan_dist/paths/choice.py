@@ -43,7 +43,8 @@ class AutoPlanner:
         if not agents:
             return []
         if self.chosen is None:
-            self.name = choose_planner(agents)
+            # Only LaCAM plans headings (motion "rotate") so far.
+            self.name = "lacam" if any(agent.heading is not None for agent in agents) else choose_planner(agents)
             params = dict(self.params)
             if self.name != "lacam":
                 params.pop("node_limit", None)

@@ -27,7 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from ..coords import Coord
-from .agent import PlanningAgent
+from .agent import PlanningAgent, refuse_headings
 from .lacam import LaCAMPlanner
 from .lowlevel import lower_bound
 from .pbs import priority_search
@@ -55,6 +55,7 @@ class LaCAMPBSPlanner:
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        refuse_headings(agents, "lacam+pbs")
         work = {agent.id: (agent.goals, lower_bound(agent)) for agent in agents}
         if self.last_method == "pbs" and not self._progressed(work):
             self._backoff.skip = 4 * self.max_skip    # PBS stalled: follow LaCAM for a while

@@ -28,7 +28,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..coords import Coord
-from .agent import PlanningAgent
+from .agent import PlanningAgent, refuse_headings
 from .geometry import step_conflict
 from .lowlevel import complete_path, lower_bound
 from .motion import move_table
@@ -287,6 +287,7 @@ class PIBTPlanner:
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        refuse_headings(agents, "pibt")
         crowd = Crowd(agents)
         here = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
         visited = [crowd.advance(i, 0, cell) for i, cell in enumerate(here)]

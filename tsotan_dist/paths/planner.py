@@ -21,7 +21,7 @@ from typing import Callable, Protocol, Sequence
 import numpy as np
 
 from ..coords import Coord
-from .agent import PlanningAgent
+from .agent import PlanningAgent, refuse_headings
 from .conflicts import ConflictFinder
 from .lowlevel import Reservations, lower_bound, plan_single
 from .motion import move_table
@@ -107,6 +107,7 @@ class FallbackChain:
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        refuse_headings(agents, type(self).__name__.removesuffix("Planner").lower())
         for name, search in self.searches():
             backoff = self.backoff.setdefault(name, BackOff())
             if not backoff.ready():
