@@ -137,3 +137,13 @@ def test_planners_without_headings_refuse_rotate_robots_and_auto_picks_lacam():
     paths = auto.plan(agents, 3)
     assert auto.name == "lacam"
     assert validate_headings(agents, paths, auto.chosen.last_headings, [0, 2]) == []
+
+
+def test_windowed_run_executes_headings():
+    from tsotan_dist.paths import run_windowed
+    agents = [PlanningAgent("a", ROOM, (0, 0), ((4, 3), (0, 2)), 0.3, 2),
+              PlanningAgent("b", ROOM, (4, 3), ((0, 0),), 0.3, 1)]
+    result = run_windowed(agents, LaCAMPlanner(time_limit_s=30.0), window=6, horizon=3)
+    assert result.completed
+    assert validate_headings(agents, result.paths, result.headings, [2, 1]) == []
+    assert [len(h) for h in result.headings] == [len(p) for p in result.paths]

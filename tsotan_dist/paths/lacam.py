@@ -249,7 +249,7 @@ class LaCAMPlanner:
     @property
     def plan_is_complete(self) -> bool:
         """Whether the latest plan is a LaCAM solution: collision-free all the way to every last target."""
-        return self.last_method == "lacam"
+        return self.last_method in ("lacam", "lacam+turns")
 
     def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
         self.counts[method] = self.counts.get(method, 0) + 1

@@ -39,6 +39,7 @@ class PathsResult:
     methods: dict[str, int] = field(default_factory=dict)   # plans per method (fallbacks show here)
     first_visit_makespan: int = 0     # the timestep of the last first visit of a last goal
     first_visit_sum_of_costs: int = 0  # per agent: when it first completed its goal sequence (0 if it did not)
+    headings: list[list[int]] | None = None   # motion "rotate": the heading at each timestep of ``paths``
 
 
 def _visit(goals: list[Coord], cell: Coord) -> bool:
@@ -67,6 +68,9 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
     settled: list[int | None] = [0 if final is not None and not goals and agent.start == final else None
                                  for agent, goals, final in zip(agents, remaining, finals)]
     executed = [[agent.start] for agent in agents]
+    # Motion "rotate" (agents with a heading): the planner's `last_headings` are executed beside the cells.
+    rotate = any(agent.heading is not None for agent in agents)
+    facing = [[agent.heading] for agent in agents] if rotate else None
     window_times: list[float] = []
     now = 0
 
@@ -75,8 +79,8 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
 
     while unsettled() and now < max_timesteps:
         current = [PlanningAgent(a.id, a.graph, path[-1], tuple(goals) if goals or final is None else (final,),
-                                 a.radius)
-                   for a, path, goals, final in zip(agents, executed, remaining, finals)]
+                                 a.radius, facing[i][-1] if rotate else None)
+                   for i, (a, path, goals, final) in enumerate(zip(agents, executed, remaining, finals))]
         tic = time.perf_counter()
         plan = planner.plan(current, window)
         window_times.append(time.perf_counter() - tic)
@@ -85,6 +89,9 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
             for i, path in enumerate(plan):
                 cell = path[min(t, len(path) - 1)]
                 executed[i].append(cell)
+                if rotate:
+                    heads = planner.last_headings[i]
+                    facing[i].append(heads[min(t, len(heads) - 1)])
                 if _visit(remaining[i], cell) and not remaining[i]:
                     first_finish[i] = now + t
                 if finals[i] is not None:
@@ -108,9 +115,11 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
             # A planner following a complete solution (LaCAM) gets there even through long waits.
             if progress and set(progress) <= deadlock.deadlocked and not getattr(planner, "plan_is_complete", False):
                 break
-    for path in executed:
-        while len(path) > 1 and path[-1] == path[-2]:
+    for i, path in enumerate(executed):
+        while len(path) > 1 and path[-1] == path[-2] and (not rotate or facing[i][-1] == facing[i][-2]):
             path.pop()
+            if rotate:
+                facing[i].pop()
     methods = dict(getattr(planner, "counts", {}))
     costs = [now if settled[i] is None else settled[i] for i, final in enumerate(finals) if final is not None]
     # Judged agents that got going again (or home) are no longer deadlocked: what is left names the
@@ -119,4 +128,4 @@ def run_windowed(agents: Sequence[PlanningAgent], planner: Planner, window: int 
         sorted(agents[i].id for i in unsettled() if agents[i].id in deadlock.deadlocked))
     return PathsResult(executed, max(costs, default=0), sum(costs), time.perf_counter() - began,
                        window_times, stuck, not unsettled(), methods,
-                       max(first_finish, default=0), sum(first_finish))
+                       max(first_finish, default=0), sum(first_finish), facing)
