@@ -107,3 +107,42 @@ def test_lacam_solves_the_example_pbs_deadlocks_on(capsys, planner):
     instance = json.loads(example.read_text())
     assert validate_paths(agents_of(instance), [[tuple(c) for c in p] for p in answer["paths"]]) == []
     assert all(p[-1] == a["goals"][-1] for p, a in zip(answer["paths"], instance["agents"]) if a["goals"])
+
+
+ROTATE = {"map": {"rows": [".....", ".@.@.", ".....", ".@..."]}, "motion": "rotate", "window": 6, "horizon": 3,
+          "agents": [{"id": "a", "start": [0, 0], "goals": [[4, 3]], "heading": "W"},
+                     {"id": "b", "start": [4, 3], "goals": [[0, 0]], "heading": 3}]}
+
+
+def test_paths_with_headings(tmp_path, capsys):
+    from tsotan_dist.paths.validator import validate_headings
+    path = tmp_path / "rotate.json"
+    path.write_text(json.dumps(ROTATE))
+    assert main(["paths", str(path)]) == 0
+    answer = json.loads(capsys.readouterr().out)
+    grid = GridMap(tuple(ROTATE["map"]["rows"]))
+    graph = RobotGraph(grid)
+    agents = [PlanningAgent("a", graph, (0, 0), ((4, 3),), 0.3, 2), PlanningAgent("b", graph, (4, 3), ((0, 0),), 0.3, 3)]
+    cells = [[tuple(c) for c in p] for p in answer["paths"]]
+    assert answer["completed"] and validate_headings(agents, cells, answer["headings"], [2, 3]) == []
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"motion": "hover"}, "'motion' must be"),
+    ({"agents": [{"start": [0, 0], "goals": [[4, 3]], "heading": "Q"}]}, "'heading' must be one of"),
+    ({"motion": "grid"}, "'heading' needs"),
+    ({"agents": [{"start": [0, 0], "goals": [[4, 3]], "radius": 0.5}]}, "needs every agent on a 4-connected"),
+])
+def test_paths_with_headings_refused_in_one_line(tmp_path, capsys, change, message):
+    path = tmp_path / "rotate.json"
+    path.write_text(json.dumps({**ROTATE, **change}))
+    assert main(["paths", str(path)]) != 0
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_paths_with_headings_and_a_planner_without_them(tmp_path, capsys):
+    path = tmp_path / "rotate.json"
+    path.write_text(json.dumps(ROTATE))
+    assert main(["paths", str(path), "--planner", "cbs"]) != 0
+    assert "does not plan headings" in capsys.readouterr().err

@@ -50,6 +50,8 @@ def run(args) -> int:
         instance = parse_instance(data)
     except InstanceError as error:
         raise UserError(f"{args.instance}: {error}") from None
+    if instance.motion == "rotate" and args.planner not in ("auto", "lacam"):
+        raise UserError(f"--planner {args.planner} does not plan headings (motion \"rotate\") yet: use lacam or auto")
     if args.node_limit is not None and args.node_limit < 1:
         raise UserError("--node-limit must be positive")
     params = {"rng": np.random.default_rng(args.seed)}
@@ -78,6 +80,7 @@ def run(args) -> int:
         "deadlocked": list(result.deadlocked),
         "window_times_s": [round(s, 6) for s in result.window_times_s],
         "methods": result.methods,
+        **({"headings": result.headings} if result.headings is not None else {}),
     }))
     return 0 if result.completed else 1
 

@@ -63,5 +63,9 @@ class AutoPlanner:
         return getattr(self.chosen, "last_method", None)
 
     @property
+    def last_headings(self) -> list[list[int]] | None:
+        return getattr(self.chosen, "last_headings", None)
+
+    @property
     def plan_is_complete(self) -> bool:
         return bool(getattr(self.chosen, "plan_is_complete", False))

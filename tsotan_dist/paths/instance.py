@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from ..graphs import RobotGraph, RobotSpec
 from ..maps import GridMap, MapError
 from .agent import PlanningAgent
+from .flat import fits_classic
 from .geometry import swept_conflict
 
 
@@ -21,6 +22,24 @@ class PathsInstance:
     agents: tuple[PlanningAgent, ...]
     window: int
     horizon: int
+    motion: str = "grid"
+
+
+HEADING_NAMES = "ESWN"
+
+
+def _heading(raw: dict, motion: str):
+    """An agent's ``"heading"`` (E, S, W, N or 0..3; default E) for motion "rotate"; None for "grid"."""
+    value = raw.get("heading", "E")
+    if motion == "grid":
+        if "heading" in raw:
+            raise InstanceError("'heading' needs \"motion\": \"rotate\"")
+        return None
+    if isinstance(value, str) and len(value) == 1 and value.upper() in HEADING_NAMES:
+        return HEADING_NAMES.index(value.upper())
+    if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 3:
+        return value
+    raise InstanceError(f"'heading' must be one of E, S, W, N (or 0..3), got {value!r}")
 
 
 def _positive_int(data: dict, key: str, default: int) -> int:
@@ -47,6 +66,9 @@ def parse_instance(data) -> PathsInstance:
     raw_agents = data.get("agents")
     if not isinstance(raw_agents, list) or not raw_agents:
         raise InstanceError("'agents' must be a non-empty list")
+    motion = data.get("motion", "grid")
+    if motion not in ("grid", "rotate"):
+        raise InstanceError(f"'motion' must be \"grid\" or \"rotate\", got {motion!r}")
     graphs: dict[tuple[int, int], RobotGraph] = {}
     agents = []
     for i, raw in enumerate(raw_agents):
@@ -59,7 +81,7 @@ def parse_instance(data) -> PathsInstance:
             goals = tuple(tuple(goal) for goal in raw.get("goals", []))
             agent_graph = graphs.setdefault((spec.connectivity, spec.speed),
                                             RobotGraph(grid, spec.connectivity, spec.speed))
-            agent = PlanningAgent(name, agent_graph, spec.start, goals, spec.radius)
+            agent = PlanningAgent(name, agent_graph, spec.start, goals, spec.radius, _heading(raw, motion))
         except (ValueError, TypeError) as error:
             raise InstanceError(f"agent {name}: {error}") from None
         for cell in (agent.start, *agent.goals):
@@ -77,4 +99,7 @@ def parse_instance(data) -> PathsInstance:
         for b in agents[i + 1:]:
             if swept_conflict(a.start, a.start, a.radius, b.start, b.start, b.radius):
                 raise InstanceError(f"agents {a.id} and {b.id} start in collision")
-    return PathsInstance(grid, tuple(agents), window, horizon)
+    if motion == "rotate" and not fits_classic(agents):
+        raise InstanceError("motion \"rotate\" needs every agent on a 4-connected grid at speed 1 with radii "
+                            "summing to less than 0.707 for any two")
+    return PathsInstance(grid, tuple(agents), window, horizon, motion)

@@ -174,8 +174,10 @@ class LaCAMPlanner:
         self._offset = 0     # where the latest continuation started
         # Called with the running `flat.FlatSearch` between chunks of a long search (None: silent).
         self.progress = None
-        # Motion "rotate": the headings of the latest plan's paths (None for "grid").
+        # Motion "rotate": the headings of the latest plan's paths (None for "grid"), and of the cached
+        # solution's.
         self.last_headings: list[list[int]] | None = None
+        self._headings: list[list[int]] = []
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
@@ -218,6 +220,12 @@ class LaCAMPlanner:
         if any(agent.heading is None for agent in agents) or not fits_classic(agents):
             raise ValueError("motion 'rotate' needs a heading for every agent, one 4-connected graph of speed 1 "
                              "and radii in the classic model")
+        # Windowed callers: the cached solution's continuation when the agents stand (and face) as it says.
+        paths = self._continuation(agents, window)
+        if paths is not None:
+            t = self._offset
+            self.last_headings = [h[t:] + [h[-1]] * (window + 1 - len(h[t:])) for h in self._headings]
+            return self._record(self.last_method or "lacam", paths)
         width = agents[0].graph.grid.width
         starts = [agent.start[1] * width + agent.start[0] for agent in agents]
         start_headings = [agent.heading for agent in agents]
@@ -243,6 +251,9 @@ class LaCAMPlanner:
             paths = [[agent.start] for agent in agents]
             headings = [[agent.heading] for agent in agents]
             method = "wait"
+        else:
+            self._remember(agents, paths)
+            self._headings = headings
         self.last_headings = [h + [h[-1]] * (window + 1 - len(h)) for h in headings]
         return self._record(method, self._pad(paths, 0, window))
 
@@ -293,7 +304,8 @@ class LaCAMPlanner:
         # the same stretch forever.)
         for t in [*range(self._offset + 1, length), *range(self._offset + 1)]:
             if all(path[t] == agent.start and self._same_targets(agent, pending[t], path[-1])
-                   for agent, path, pending in zip(agents, paths, remaining)):
+                   and (agent.heading is None or (bool(self._headings) and self._headings[i][t] == agent.heading))
+                   for i, (agent, path, pending) in enumerate(zip(agents, paths, remaining))):
                 self._offset = t
                 return self._pad(paths, t, window)
         return None
