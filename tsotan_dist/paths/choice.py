@@ -43,7 +43,8 @@ class AutoPlanner:
         if not agents:
             return []
         if self.chosen is None:
-            self.name = choose_planner(agents)
+            # Only LaCAM plans headings (motion "rotate") so far.
+            self.name = "lacam" if any(agent.heading is not None for agent in agents) else choose_planner(agents)
             params = dict(self.params)
             if self.name != "lacam":
                 params.pop("node_limit", None)
@@ -60,6 +61,10 @@ class AutoPlanner:
     @property
     def last_method(self) -> str | None:
         return getattr(self.chosen, "last_method", None)
+
+    @property
+    def last_headings(self) -> list[list[int]] | None:
+        return getattr(self.chosen, "last_headings", None)
 
     @property
     def plan_is_complete(self) -> bool:

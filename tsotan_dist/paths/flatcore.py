@@ -193,8 +193,11 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
         cand[i, k] = nbr[v, k]
     cand[i, n - 1] = v
     for k in range(n):
-        # Nearest to the target first, ties by a coin.
-        keys[k] = dist[rows[i], cand[i, k]] + _random(ctr) / 4294967296.0
+        # Nearest to the target first, ties by a coin; waiting (the last candidate) wins its ties:
+        # with headings a robot on its goal would otherwise turn round at random for ever, and on
+        # a grid of cells no neighbour is as near as the cell itself (the coin is drawn all the same).
+        coin = _random(ctr) / 4294967296.0
+        keys[k] = dist[rows[i], cand[i, k]] + (0.0 if k == n - 1 else coin)
     # Insertion sort of at most five candidates, nearest to the target first.
     for k in range(1, n):
         key = keys[k]
@@ -207,6 +210,14 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
         keys[m + 1] = key
         cand[i, m + 1] = c
     partner = _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of)
+    pull = -1   # the partner's move onto i's cell (v itself on cells; with headings, only facing it)
+    if partner != -1:
+        w = cur[partner]
+        for m in range(deg[w]):
+            if cell_of[nbr[w, m]] == cell_of[v]:
+                pull = nbr[w, m]
+        if pull == -1:
+            partner = -1
     if partner != -1:
         for k in range(n // 2):
             c = cand[i, k]
@@ -227,10 +238,22 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
             if not _pibt(ak, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
                 continue
         if k == 0 and partner != -1 and nxt[partner] == -1 and occ_next[here] == -1:
-            nxt[partner] = v
+            nxt[partner] = pull
             occ_next[here] = partner
         return True
-    nxt[i] = v
+    # No move: stay on the cell. With headings, turned towards a neighbouring cell no robot holds
+    # now or next, if a turn does that, so that it can make way next step (on cells: v itself).
+    stay = v
+    for k in range(n):
+        u = cand[i, k]
+        if u != v and cell_of[u] == here:
+            for m in range(deg[u]):
+                ahead = cell_of[nbr[u, m]]
+                if ahead != here and occ_now[ahead] == -1 and occ_next[ahead] == -1:
+                    stay = u
+            if stay != v:
+                break
+    nxt[i] = stay
     occ_next[here] = i
     return False
 
@@ -293,17 +316,18 @@ def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, de
     return ok
 
 
-def _advance(agent, visited, state, tstate, ntg):
-    while visited < ntg[agent] and tstate[agent, visited] == state:
+def _advance(agent, visited, state, tstate, ntg, cell_of):
+    """Targets are cells (``tstate``): reached on that cell with any state of it."""
+    while visited < ntg[agent] and tstate[agent, visited] == cell_of[state]:
         visited += 1
     return visited
 
 
-def _off_goal(cfg, vis, tstate, ntg, has_goals):
+def _off_goal(cfg, vis, tstate, ntg, has_goals, cell_of):
     """How many agents with goals have not visited them all or stand off their last one."""
     off = 0
     for i in range(cfg.shape[0]):
-        if has_goals[i] and (vis[i] < ntg[i] or cfg[i] != tstate[i, ntg[i] - 1]):
+        if has_goals[i] and (vis[i] < ntg[i] or cell_of[cfg[i]] != tstate[i, ntg[i] - 1]):
             off += 1
     return off
 
@@ -317,7 +341,7 @@ def _set_rows(node, vis_pool, trow, ntg, rows):
 
 
 def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
-             nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr):
+             nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, cell_of, ctr):
     """Store a new node (its root constraint queued), push it; returns its id."""
     node = ctr[C_NODES]
     ctr[C_NODES] += 1
@@ -343,7 +367,7 @@ def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, pa
     qtail[node] = c
     stack[ctr[C_SP]] = node
     ctr[C_SP] += 1
-    off = _off_goal(cfg, vis, tstate, ntg, has_goals)
+    off = _off_goal(cfg, vis, tstate, ntg, has_goals, cell_of)
     if off < ctr[C_BEST]:
         ctr[C_BEST] = off
     if off == 0:
@@ -414,8 +438,8 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
             continue
         for i in range(n_agents):
             old = vis_pool[node, i]
-            new_vis[i] = _advance(i, old, nxt[i], tstate, ntg)
-            arrived = new_vis[i] > old or (new_vis[i] == ntg[i] and nxt[i] == tstate[i, ntg[i] - 1])
+            new_vis[i] = _advance(i, old, nxt[i], tstate, ntg, cell_of)
+            arrived = new_vis[i] > old or (new_vis[i] == ntg[i] and cell_of[nxt[i]] == tstate[i, ntg[i] - 1])
             new_pri[i] = fraction[i] if arrived else pri_pool[node, i] + 1.0
         h = _hash(nxt, new_vis)
         known = _lookup(table, nhash, cfg_pool, vis_pool, h, nxt, new_vis)
@@ -424,7 +448,7 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
             ctr[C_SP] += 1
             continue
         add_node(nxt, new_vis, new_pri, node, cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail,
-                 nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, ctr)
+                 nhash, table, c_parent, c_who, c_where, c_depth, c_next, stack, tstate, ntg, has_goals, cell_of, ctr)
     return RUNNING if ctr[C_FOUND] == -1 else SOLVED
 
 

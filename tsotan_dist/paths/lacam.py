@@ -32,6 +32,7 @@ import numpy as np
 from ..coords import Coord
 from .agent import PlanningAgent
 from .flat import FlatSearch, fits_classic
+from .rotation import add_turns
 from .pibt import Crowd, PIBTPlanner, PIBTStep, initial_priorities, next_priorities, priority_order
 from .refine import refine
 
@@ -44,6 +45,11 @@ REFINE_TRIALS_PER_AGENT = 0.5
 # scans every agent's whole path, so on a large map with a long solution (warehouse 200x120
 # K = 1000: 290 steps) half a trial per agent would cost more than the search.
 REFINE_WORK = 30_000_000
+# Motion "rotate": agent-configurations (configurations times agents) for the search over
+# (cell, heading) states before the search on cells with the turns added afterwards takes over
+# (random-32-32-20 K 50: solved in 1,147 configurations; K 100 and more: none in 45,000, the
+# search gets lost among headings).
+ROTATE_STATE_WORK = 100_000
 
 
 @contextmanager
@@ -168,10 +174,17 @@ class LaCAMPlanner:
         self._offset = 0     # where the latest continuation started
         # Called with the running `flat.FlatSearch` between chunks of a long search (None: silent).
         self.progress = None
+        # Motion "rotate": the headings of the latest plan's paths (None for "grid"), and of the cached
+        # solution's.
+        self.last_headings: list[list[int]] | None = None
+        self._headings: list[list[int]] = []
 
     def plan(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
         if not agents:
             return []
+        if any(agent.heading is not None for agent in agents):
+            return self._plan_rotate(agents, window)
+        self.last_headings = None
         paths = self._continuation(agents, window)
         if paths is None:
             crowd = Crowd(agents)
@@ -197,10 +210,57 @@ class LaCAMPlanner:
             paths = self._pad(paths, 0, window)
         return self._record("lacam", paths)
 
+    def _plan_rotate(self, agents: Sequence[PlanningAgent], window: int) -> list[list[Coord]]:
+        """Motion ``"rotate"`` (agents with a heading): the flat core over (cell, heading) states
+        (`states.HeadingStates`) within `ROTATE_STATE_WORK` agent-configurations, then (``"lacam+turns"``)
+        the core on cells with the turns added by `rotation.add_turns`; `last_headings` holds the
+        returned paths' headings. Neither the refinement nor PIBT's fallback knows headings yet: when
+        both searches end without a solution, "everybody waits, facing as they do" (``"wait"``,
+        collision-free since the starts are)."""
+        if any(agent.heading is None for agent in agents) or not fits_classic(agents):
+            raise ValueError("motion 'rotate' needs a heading for every agent, one 4-connected graph of speed 1 "
+                             "and radii in the classic model")
+        # Windowed callers: the cached solution's continuation when the agents stand (and face) as it says.
+        paths = self._continuation(agents, window)
+        if paths is not None:
+            t = self._offset
+            self.last_headings = [h[t:] + [h[-1]] * (window + 1 - len(h[t:])) for h in self._headings]
+            return self._record(self.last_method or "lacam", paths)
+        width = agents[0].graph.grid.width
+        starts = [agent.start[1] * width + agent.start[0] for agent in agents]
+        start_headings = [agent.heading for agent in agents]
+        deadline = time.perf_counter() + self.time_limit_s
+        method = "lacam"
+        with _without_cyclic_gc():
+            search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)), "rotate", start_headings)
+            found = search.run(min(self.node_limit, max(1, ROTATE_STATE_WORK // len(agents))), deadline,
+                               self.progress)
+            if found is not None:
+                paths = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
+                headings = [[config[i] for config in search.heading_configs] for i in range(len(agents))]
+            else:
+                # Past its budget: a plan on cells, its turns added by executing it (`rotation`).
+                search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)))
+                found = search.run(self.node_limit, deadline, self.progress)
+                if found is not None:
+                    cells = [[divmod(config[i], width)[::-1] for config in found] for i in range(len(agents))]
+                    paths, headings = add_turns(cells, start_headings)
+                    method = "lacam+turns"
+        self._solution = None
+        if found is None:
+            paths = [[agent.start] for agent in agents]
+            headings = [[agent.heading] for agent in agents]
+            method = "wait"
+        else:
+            self._remember(agents, paths)
+            self._headings = headings
+        self.last_headings = [h + [h[-1]] * (window + 1 - len(h)) for h in headings]
+        return self._record(method, self._pad(paths, 0, window))
+
     @property
     def plan_is_complete(self) -> bool:
         """Whether the latest plan is a LaCAM solution: collision-free all the way to every last target."""
-        return self.last_method == "lacam"
+        return self.last_method in ("lacam", "lacam+turns")
 
     def _record(self, method: str, paths: list[list[Coord]]) -> list[list[Coord]]:
         self.counts[method] = self.counts.get(method, 0) + 1
@@ -244,7 +304,8 @@ class LaCAMPlanner:
         # the same stretch forever.)
         for t in [*range(self._offset + 1, length), *range(self._offset + 1)]:
             if all(path[t] == agent.start and self._same_targets(agent, pending[t], path[-1])
-                   for agent, path, pending in zip(agents, paths, remaining)):
+                   and (agent.heading is None or (bool(self._headings) and self._headings[i][t] == agent.heading))
+                   for i, (agent, path, pending) in enumerate(zip(agents, paths, remaining))):
                 self._offset = t
                 return self._pad(paths, t, window)
         return None
