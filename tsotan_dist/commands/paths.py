@@ -25,7 +25,8 @@ def add_arguments(parser) -> None:
                         help="lacam: configurations per search before falling back on PIBT (default 2,000,000, "
                              "capped by memory)")
     parser.add_argument("--refine-trials", type=int, default=None, metavar="N",
-                        help="lacam: neighbourhoods tried to improve a solution (default half the agent count; 0: none)")
+                        help="lacam: neighbourhoods tried to improve a solution (default: none in the classic "
+                             "model, whose first solutions follow guide paths; else half the agent count)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S",
                         help="wall-clock budget in seconds before falling back: per window for pbs, cbs and "
                              "lacam+pbs (default 1); for lacam only an outer cap per search (default 60)")

@@ -18,6 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import flatcore as core
+from . import scatter
 from .agent import PlanningAgent
 from .jit import compiled, mark_ready
 
@@ -35,6 +36,9 @@ WARM_UP = "from tsotan_dist.paths.flat import warm_up; warm_up()"
 # Seconds of plain-Python search before the compiled core takes over, and the plain chunks' work.
 COMPILE_AFTER_S = 0.15
 PLAIN_CHUNK_WORK = 20_000
+# Guide paths (`scatter`) are computed in plain Python up to this estimate of their work (the sum
+# of the robots' distances times the margin; random-32-32-20 K = 100: about 18,000).
+PLAIN_SCATTER_WORK = 40_000
 
 
 def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
@@ -56,7 +60,7 @@ def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
 class FlatSearch:
     """One LaCAM search from ``starts`` (cell indices ``y * width + x``) to every agent's last target."""
 
-    def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int) -> None:
+    def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int, guide: bool = True) -> None:
         graph = agents[0].graph
         width = graph.grid.width
         mask = graph.mask.ravel()
@@ -121,6 +125,11 @@ class FlatSearch:
                         np.zeros((n, width_moves), dtype=np.int32), np.zeros(width_moves, dtype=np.float64),
                         np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int16), np.zeros(n, dtype=np.float32),
                         np.zeros(width_moves, dtype=np.int32)]
+        # Guide paths (`scatter`), seeded apart from the search's generator; compiled in this process
+        # when numba is there (about a second once per installation, then loaded from its cache).
+        self.guide = guide_table(scatter_paths(start_states, tstate[:, 0], trow[:, 0], dist, nbr, deg,
+                                               (int(seed) * 7919 + 17) & core.MASK32) if guide else None,
+                                 len(cells))
         self.ctr = np.zeros(8, dtype=np.int64)
         self.ctr[core.C_FOUND] = -1
         self.ctr[core.C_BEST] = n + 1
@@ -174,7 +183,7 @@ class FlatSearch:
             self.kernel = kernel
             chunk = max(1, (PLAIN_CHUNK_WORK if plain else CHUNK_WORK) // max(1, self.n))
             status = kernel.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
-                                   *self.scratch, self.ctr)
+                                   *self.scratch, self.ctr, *self.guide)
             if kernel is not core and not self.marked:
                 mark_ready(core)   # compiled here: later processes need not warm up
                 self.marked = True
@@ -199,6 +208,32 @@ class FlatSearch:
         return out[::-1]
 
 
+def scatter_paths(starts, goals, rows, dist, nbr, deg, seed: int, wait_for_compiler: bool = False):
+    """`scatter.build_guide`, in plain Python for a small crowd (loading numba and the compiled
+    code takes longer than that), by the compiled copy otherwise once it is compiled (in the
+    background unless ``wait_for_compiler``, as for the search). Both give the same paths."""
+    reach = dist[rows, starts].astype(np.int64)
+    work = int(np.minimum(reach, 1 << 12).sum()) * scatter.MARGIN
+    kernel = None
+    if work > PLAIN_SCATTER_WORK:
+        kernel = compiled(scatter, scatter.FUNCTIONS, None if wait_for_compiler else WARM_UP)
+    if kernel is None:
+        kernel = scatter.plain_kernel()
+    return scatter.build_guide(kernel, starts, goals, rows, dist, nbr, deg, seed)
+
+
+def guide_table(guide, states: int) -> tuple[np.ndarray, np.ndarray]:
+    """Guide paths ``(paths, lengths)`` (None: no guide) as the sorted keys ``agent * states +
+    state`` and next states that `flatcore._guide_next` searches."""
+    if guide is None:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32)
+    paths, lengths = guide
+    agent, step = np.nonzero(np.arange(paths.shape[1] - 1)[None, :] < lengths[:, None])
+    keys = agent.astype(np.int64) * states + paths[agent, step]
+    order = np.argsort(keys, kind="stable")
+    return keys[order], paths[agent, step + 1][order].astype(np.int32)
+
+
 def warm_up() -> None:
     """Compile the core (numba fills its disk cache): a tiny search through the compiled functions."""
     from ..graphs import RobotGraph
@@ -207,6 +242,11 @@ def warm_up() -> None:
     graph = RobotGraph(GridMap.from_ascii("....\n.@..\n...."))
     agents = [PlanningAgent("a", graph, (0, 0), ((3, 2),), 0.3), PlanningAgent("b", graph, (3, 2), ((0, 0),), 0.3)]
     FlatSearch(agents, [0, 11], 1).run(1000, compile_after_s=0.0, wait_for_compiler=True)
+    search = FlatSearch(agents, [0, 11], 1, guide=False)
+    nbr, deg, _, dist, trow, tstate = search.graph[:6]
+    scatter.build_guide(compiled(scatter, scatter.FUNCTIONS), search.nodes[0][0].copy(), tstate[:, 0], trow[:, 0],
+                        dist, nbr, deg, 1)
+    mark_ready(scatter)
     # Growing the hash table is the one compiled entry point a tiny search does not reach.
     compiled(core, core.FUNCTIONS).rehash(np.full(8, -1, dtype=np.int32), np.zeros(4, dtype=np.int64), 0)
     mark_ready(core)

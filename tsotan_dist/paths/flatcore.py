@@ -185,7 +185,7 @@ def _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of):
     return -1
 
 
-def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
+def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr, trow, gkeys, gvals):
     """Give agent i a next state (PIBT with priority inheritance, backtracking and swap)."""
     v = cur[i]
     n = deg[v] + 1
@@ -206,6 +206,15 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
             m -= 1
         keys[m + 1] = key
         cand[i, m + 1] = c
+    if rows[i] == trow[i, 0]:
+        # The guide path's next state first (`scatter`), the others in distance order.
+        g = _guide_next(i, v, nbr.shape[0], gkeys, gvals)
+        for k in range(1, n):
+            if cand[i, k] == g:
+                for m in range(k, 0, -1):
+                    cand[i, m] = cand[i, m - 1]
+                cand[i, 0] = g
+                break
     partner = _swap_partner(i, cur, nxt, cand, nbr, deg, occ_now, dist, rows, cell_of)
     if partner != -1:
         for k in range(n // 2):
@@ -224,7 +233,8 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
         occ_next[cu] = i
         nxt[i] = u
         if ak != -1 and ak != i and nxt[ak] == -1:
-            if not _pibt(ak, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr):
+            if not _pibt(ak, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell_of, ctr, trow,
+                         gkeys, gvals):
                 continue
         if k == 0 and partner != -1 and nxt[partner] == -1 and occ_next[here] == -1:
             nxt[partner] = v
@@ -236,7 +246,7 @@ def _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows, cell
 
 
 def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, deg, dist, cell_of,
-               cfg_pool, order_pool, c_parent, c_who, c_where, ctr):
+               cfg_pool, order_pool, c_parent, c_who, c_where, ctr, trow, gkeys, gvals):
     """PIBT's next configuration from ``node`` under constraint ``con`` into ``nxt``; False when
     the constraints cannot be honoured or PIBT finds no move for some agent."""
     n_agents = cur.shape[0]
@@ -264,7 +274,7 @@ def _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, de
         for k in range(n_agents):
             i = order_pool[node, k]
             if nxt[i] == -1 and not _pibt(i, cur, nxt, occ_now, occ_next, cand, keys, nbr, deg, dist, rows,
-                                          cell_of, ctr):
+                                          cell_of, ctr, trow, gkeys, gvals):
                 ok = False
                 break
     for i in range(n_agents):
@@ -354,8 +364,9 @@ def add_node(cfg, vis, pri, parent, cfg_pool, vis_pool, pri_pool, order_pool, pa
 def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_goals, fraction,
            cfg_pool, vis_pool, pri_pool, order_pool, parent_pool, qhead, qtail, nhash, table,
            c_parent, c_who, c_where, c_depth, c_next, stack,
-           cur, nxt, occ_now, occ_next, cand, keys, rows, new_vis, new_pri, moves, ctr):
-    """Run up to ``budget`` iterations of LaCAM's DFS (see the module docstring)."""
+           cur, nxt, occ_now, occ_next, cand, keys, rows, new_vis, new_pri, moves, ctr, gkeys, gvals):
+    """Run up to ``budget`` iterations of LaCAM's DFS (see the module docstring); ``gkeys``/``gvals``
+    hold the robots' guide paths (`flat.guide_table`; empty: none)."""
     n_agents = cur.shape[0]
     width = nbr.shape[1] + 1
     done = 0
@@ -410,7 +421,7 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
                 qtail[node] = c
         _set_rows(node, vis_pool, trow, ntg, rows)
         if not _configure(node, con, cur, nxt, occ_now, occ_next, cand, keys, rows, nbr, deg, dist, cell_of,
-                          cfg_pool, order_pool, c_parent, c_who, c_where, ctr):
+                          cfg_pool, order_pool, c_parent, c_who, c_where, ctr, trow, gkeys, gvals):
             continue
         for i in range(n_agents):
             old = vis_pool[node, i]
@@ -428,5 +439,23 @@ def search(budget, max_nodes, nbr, deg, cell_of, dist, trow, tstate, ntg, has_go
     return RUNNING if ctr[C_FOUND] == -1 else SOLVED
 
 
+def _guide_next(i, v, states, gkeys, gvals):
+    """The next state of agent i's guide path from state v, or -1: a binary search of the key
+    ``i * states + v`` in the sorted ``gkeys`` (`flat.guide_table`)."""
+    key = np.int64(i) * states + v
+    lo = 0
+    hi = gkeys.shape[0]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if gkeys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    if lo < gkeys.shape[0] and gkeys[lo] == key:
+        return gvals[lo]
+    return -1
+
+
 # What `jit.compiled` compiles (every function here).
-FUNCTIONS = ("_random", "_hash", "_slot", "_lookup", "_insert", "rehash", "_blocked", "_swap_required", "_swap_possible", "_swap_partner", "_pibt", "_configure", "_advance", "_off_goal", "_set_rows", "add_node", "search")
+FUNCTIONS = ("_random", "_hash", "_slot", "_lookup", "_insert", "rehash", "_blocked", "_swap_required", "_swap_possible", "_swap_partner", "_pibt", "_configure", "_advance", "_off_goal", "_set_rows", "add_node", "search",
+             "_guide_next")

@@ -134,8 +134,9 @@ class LaCAMPlanner:
 
     Budgets are counted in work, so that the same agents and seed give the same paths on any
     machine: ``node_limit`` configurations per search, then ``refine_trials`` neighbourhoods of
-    refinement (`refine`: robots PIBT pushed off goals they had reached; default None:
-    `REFINE_TRIALS_PER_AGENT` per agent within `REFINE_WORK`, 0 for none). Wall clock is only an outer cap:
+    refinement (`refine`: robots PIBT pushed off goals they had reached; default None: none
+    after the flat core, whose PIBT follows guide paths (`scatter`), else
+    `REFINE_TRIALS_PER_AGENT` per agent within `REFINE_WORK`; 0 for none). Wall clock is only an outer cap:
     ``time_limit_s`` for the search and its refinement together, ``refine_s`` (None: no cap of its
     own) for the refinement. Agents in the classic model (`flat.fits_classic`: one 4-connected
     graph, speed 1, small radii) are searched by the flat-array core (`flatcore`), the others by
@@ -179,7 +180,8 @@ class LaCAMPlanner:
             with _without_cyclic_gc():
                 began = time.perf_counter()
                 deadline = began + self.time_limit_s
-                if fits_classic(agents):
+                classic = fits_classic(agents)
+                if classic:
                     search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)))
                     found = search.run(self.node_limit, deadline, self.progress)
                 else:
@@ -188,8 +190,13 @@ class LaCAMPlanner:
                     self._solution = None
                     return self._record("pibt", self.pibt.plan(agents, window))
                 paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
-                trials = self.refine_trials if self.refine_trials is not None else min(
-                    math.ceil(REFINE_TRIALS_PER_AGENT * len(agents)), REFINE_WORK // (len(agents) * len(found)))
+                trials = self.refine_trials
+                if trials is None:
+                    # The flat core's guided first solutions are already about as good as lacam3's
+                    # (docs/paths-measurements.md): refining them cost more than the search for
+                    # a few per mille.
+                    trials = 0 if classic else min(math.ceil(REFINE_TRIALS_PER_AGENT * len(agents)),
+                                                   REFINE_WORK // (len(agents) * len(found)))
                 if trials and self.refine_s != 0:
                     cap = deadline if self.refine_s is None else min(deadline, time.perf_counter() + self.refine_s)
                     paths = refine(agents, paths, cap, trials)
