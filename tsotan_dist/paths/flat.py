@@ -102,6 +102,10 @@ class FlatSearch:
                 tstate[i, k] = compact[cell[1] * width + cell[0]]
         has_goals = np.array([bool(agent.goals) for agent in agents], dtype=np.bool_)
         start_states = compact[np.asarray(starts, dtype=np.int64)].astype(np.int32)
+        # Whether some agent cannot reach its next target from its start or from the target before.
+        legs = [dist[trow[:, 0], start_states]] + [dist[trow[ntg > k, k], tstate[ntg > k, k - 1]]
+                                                    for k in range(1, longest)]
+        self.unreachable = bool(any((leg >= 1 << 30).any() for leg in legs))
         # PIBT's tie-breaking fractions: the longer way to the first target, the higher.
         first = dist[trow[:, 0], start_states].astype(np.float64)
         first[first >= 1 << 30] = 0.0
@@ -127,9 +131,9 @@ class FlatSearch:
                         np.zeros(width_moves, dtype=np.int32)]
         # Guide paths (`scatter`), seeded apart from the search's generator; compiled in this process
         # when numba is there (about a second once per installation, then loaded from its cache).
-        self.guide = guide_table(scatter_paths(start_states, tstate[:, 0], trow[:, 0], dist, nbr, deg,
-                                               (int(seed) * 7919 + 17) & core.MASK32) if guide else None,
-                                 len(cells))
+        paths, self.compiled_guide = scatter_paths(start_states, tstate[:, 0], trow[:, 0], dist, nbr, deg,
+                                                   (int(seed) * 7919 + 17) & core.MASK32) if guide else (None, False)
+        self.guide = guide_table(paths, len(cells))
         self.ctr = np.zeros(8, dtype=np.int64)
         self.ctr[core.C_FOUND] = -1
         self.ctr[core.C_BEST] = n + 1
@@ -165,13 +169,16 @@ class FlatSearch:
 
     def run(self, node_limit: int, deadline: float = math.inf,
             progress: Callable[[FlatSearch], None] | None = None,
-            compile_after_s: float = COMPILE_AFTER_S, wait_for_compiler: bool = False) -> list[tuple[int, ...]] | None:
+            compile_after_s: float | None = None, wait_for_compiler: bool = False) -> list[tuple[int, ...]] | None:
         """Configurations (cell indices per agent, one per timestep) from the start to the goal, or
         None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
         wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk
-        that did not end the search; the compiled core takes over after ``compile_after_s``, once it
-        is compiled (in the background unless ``wait_for_compiler``)."""
+        that did not end the search; the compiled core takes over after ``compile_after_s`` (None:
+        `COMPILE_AFTER_S`, or at once after compiled guide paths), once it is compiled (in the background unless ``wait_for_compiler``)."""
         limit = min(node_limit, self.max_nodes)
+        if compile_after_s is None:
+            # With compiled guide paths numba is loaded already: a large crowd, worth compiled code at once.
+            compile_after_s = 0.0 if self.compiled_guide else COMPILE_AFTER_S
         # A push chain is one frame per agent in plain Python: a crowd in a corridor may need them all.
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 3 * self.n + 200))
         began = time.perf_counter()
@@ -209,7 +216,7 @@ class FlatSearch:
 
 
 def scatter_paths(starts, goals, rows, dist, nbr, deg, seed: int, wait_for_compiler: bool = False):
-    """`scatter.build_guide`, in plain Python for a small crowd (loading numba and the compiled
+    """(`scatter.build_guide`, whether compiled): in plain Python for a small crowd (loading numba and the compiled
     code takes longer than that), by the compiled copy otherwise once it is compiled (in the
     background unless ``wait_for_compiler``, as for the search). Both give the same paths."""
     reach = dist[rows, starts].astype(np.int64)
@@ -217,9 +224,10 @@ def scatter_paths(starts, goals, rows, dist, nbr, deg, seed: int, wait_for_compi
     kernel = None
     if work > PLAIN_SCATTER_WORK:
         kernel = compiled(scatter, scatter.FUNCTIONS, None if wait_for_compiler else WARM_UP)
-    if kernel is None:
+    plain = kernel is None
+    if plain:
         kernel = scatter.plain_kernel()
-    return scatter.build_guide(kernel, starts, goals, rows, dist, nbr, deg, seed)
+    return scatter.build_guide(kernel, starts, goals, rows, dist, nbr, deg, seed), not plain
 
 
 def guide_table(guide, states: int) -> tuple[np.ndarray, np.ndarray]:

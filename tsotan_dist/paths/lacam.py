@@ -175,21 +175,33 @@ class LaCAMPlanner:
             return []
         paths = self._continuation(agents, window)
         if paths is None:
-            crowd = Crowd(agents)
-            starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
+            classic = fits_classic(agents)
+            width = agents[0].graph.grid.width
+            if classic:
+                # The flat core works on cell indices y * width + x and needs none of `Crowd`'s
+                # per-agent tables (whose float fields cost more than the search on large maps).
+                starts = [agent.start[1] * width + agent.start[0] for agent in agents]
+            else:
+                crowd = Crowd(agents)
+                starts = [crowd.tables[i].index(agent.start) for i, agent in enumerate(agents)]
             with _without_cyclic_gc():
                 began = time.perf_counter()
                 deadline = began + self.time_limit_s
-                classic = fits_classic(agents)
                 if classic:
                     search = FlatSearch(agents, starts, int(self.rng.integers(1 << 32)))
+                    if search.unreachable:
+                        Crowd(agents)   # raises `UnreachableGoal` naming the agent
                     found = search.run(self.node_limit, deadline, self.progress)
                 else:
                     found = lacam_search(crowd, starts, self.rng, deadline, self.node_limit)
                 if found is None:
                     self._solution = None
                     return self._record("pibt", self.pibt.plan(agents, window))
-                paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
+                if classic:
+                    cells = np.asarray(found, dtype=np.int64).T
+                    paths = [list(zip((column % width).tolist(), (column // width).tolist())) for column in cells]
+                else:
+                    paths = [[crowd.tables[i].cell(config[i]) for config in found] for i in range(len(agents))]
                 trials = self.refine_trials
                 if trials is None:
                     # The flat core's guided first solutions are already about as good as lacam3's
