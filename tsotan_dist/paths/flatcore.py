@@ -30,7 +30,9 @@ its moves nearest to its target first, pushing (with priority inheritance and ba
 the agents on the cells it wants. It includes the *swap* technique of Okumura (IJCAI 2023,
 "Improving LaCAM for scalable eventually optimal MAPF"): when two robots face each other in
 a corridor where one must pass the other, the one pushing steps back and pulls the other
-along, instead of both waiting for ever.
+along, instead of both waiting for ever. A robot heading for its first target tries the next
+state of its guide path (`scatter`) before the others: robots spread over the room instead of
+meeting head-on on their shortest paths.
 
 The functions are plain Python in the subset numba compiles (`jit.compiled`). Random numbers
 come from the core's own xorshift generator (seeded from the caller's numpy generator) and all
