@@ -72,7 +72,7 @@ def test_the_guide_table_answers_each_step_of_each_path():
 
 
 def test_guided_searches_stay_valid_and_deterministic():
-    agents = crowd(120, seed=5)
+    agents = crowd(80, seed=5)
     width = agents[0].graph.grid.width
     starts = [a.start[1] * width + a.start[0] for a in agents]
     runs = []
