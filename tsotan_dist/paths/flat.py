@@ -18,6 +18,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from . import flatcore as core
+from . import scatter
 from .agent import PlanningAgent
 from .jit import compiled, mark_ready
 from .states import state_graph
@@ -36,6 +37,9 @@ WARM_UP = "from tsotan_dist.paths.flat import warm_up; warm_up()"
 # Seconds of plain-Python search before the compiled core takes over, and the plain chunks' work.
 COMPILE_AFTER_S = 0.15
 PLAIN_CHUNK_WORK = 20_000
+# Guide paths (`scatter`) are computed in plain Python up to this estimate of their work (the sum
+# of the robots' distances times the margin; random-32-32-20 K = 100: about 18,000).
+PLAIN_SCATTER_WORK = 40_000
 
 
 def fits_classic(agents: Sequence[PlanningAgent]) -> bool:
@@ -58,9 +62,10 @@ class FlatSearch:
     """One LaCAM search from ``starts`` (cell indices ``y * width + x``) to every agent's last target."""
 
     def __init__(self, agents: Sequence[PlanningAgent], starts: Sequence[int], seed: int, motion: str = "grid",
-                 headings: Sequence[int] | None = None) -> None:
+                 headings: Sequence[int] | None = None, guide: bool = True) -> None:
         """``motion`` picks the state graph (`states`); with ``"rotate"``, ``headings`` are the
-        agents' start headings (0 E, 1 S, 2 W, 3 N) and `run` also fills `heading_configs`."""
+        agents' start headings (0 E, 1 S, 2 W, 3 N) and `run` also fills `heading_configs`.
+        ``guide``: PIBT follows `scatter` guide paths (cell states only)."""
         states = state_graph(agents[0].graph, motion)
         self.states = states
         self.cells = states.cells                    # compact cell -> cell index
@@ -83,6 +88,12 @@ class FlatSearch:
         if headings is None:
             headings = [0] * n
         start_states = np.array([states.state(int(c), int(h)) for c, h in zip(starts, headings)], dtype=np.int32)
+        # Whether some agent cannot reach its next target from its start or from the target before
+        # (from a target's East-facing state: a robot turns in place, so reachability ignores the heading).
+        at = tstate * 4 if states.heading else tstate
+        legs = [dist[trow[:, 0], start_states]] + [dist[trow[ntg > k, k], at[ntg > k, k - 1]]
+                                                    for k in range(1, longest)]
+        self.unreachable = bool(any((leg >= 1 << 30).any() for leg in legs))
         # PIBT's tie-breaking fractions: the longer way to the first target, the higher.
         first = dist[trow[:, 0], start_states].astype(np.float64)
         first[first >= 1 << 30] = 0.0
@@ -106,6 +117,13 @@ class FlatSearch:
                         np.zeros((n, width_moves), dtype=np.int32), np.zeros(width_moves, dtype=np.float64),
                         np.zeros(n, dtype=np.int32), np.zeros(n, dtype=np.int16), np.zeros(n, dtype=np.float32),
                         np.zeros(width_moves, dtype=np.int32)]
+        # Guide paths (`scatter`), seeded apart from the search's generator; compiled in this process
+        # when numba is there (about a second once per installation, then loaded from its cache).
+        # Guide paths are cell paths: a heading state graph goes without them.
+        guide = guide and not states.heading
+        paths, self.compiled_guide = scatter_paths(start_states, tstate[:, 0], trow[:, 0], dist, nbr, deg,
+                                                   (int(seed) * 7919 + 17) & core.MASK32) if guide else (None, False)
+        self.guide = guide_table(paths, len(nbr))
         self.ctr = np.zeros(8, dtype=np.int64)
         self.ctr[core.C_FOUND] = -1
         self.ctr[core.C_BEST] = n + 1
@@ -141,13 +159,16 @@ class FlatSearch:
 
     def run(self, node_limit: int, deadline: float = math.inf,
             progress: Callable[[FlatSearch], None] | None = None,
-            compile_after_s: float = COMPILE_AFTER_S, wait_for_compiler: bool = False) -> list[tuple[int, ...]] | None:
+            compile_after_s: float | None = None, wait_for_compiler: bool = False) -> list[tuple[int, ...]] | None:
         """Configurations (cell indices per agent, one per timestep) from the start to the goal, or
         None when ``node_limit`` configurations were made (or the configurations are exhausted, or the
         wall-clock ``deadline`` passed) without reaching it. ``progress`` is called after each chunk
-        that did not end the search; the compiled core takes over after ``compile_after_s``, once it
-        is compiled (in the background unless ``wait_for_compiler``)."""
+        that did not end the search; the compiled core takes over after ``compile_after_s`` (None:
+        `COMPILE_AFTER_S`, or at once after compiled guide paths), once it is compiled (in the background unless ``wait_for_compiler``)."""
         limit = min(node_limit, self.max_nodes)
+        if compile_after_s is None:
+            # With compiled guide paths numba is loaded already: a large crowd, worth compiled code at once.
+            compile_after_s = 0.0 if self.compiled_guide else COMPILE_AFTER_S
         # A push chain is one frame per agent in plain Python: a crowd in a corridor may need them all.
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 3 * self.n + 200))
         began = time.perf_counter()
@@ -159,7 +180,7 @@ class FlatSearch:
             self.kernel = kernel
             chunk = max(1, (PLAIN_CHUNK_WORK if plain else CHUNK_WORK) // max(1, self.n))
             status = kernel.search(chunk, limit, *self.graph, *self.nodes, self.table, *self.cons, self.stack,
-                                   *self.scratch, self.ctr)
+                                   *self.scratch, self.ctr, *self.guide)
             if kernel is not core and not self.marked:
                 mark_ready(core)   # compiled here: later processes need not warm up
                 self.marked = True
@@ -188,6 +209,33 @@ class FlatSearch:
         return out[::-1]
 
 
+def scatter_paths(starts, goals, rows, dist, nbr, deg, seed: int, wait_for_compiler: bool = False):
+    """(`scatter.build_guide`, whether compiled): in plain Python for a small crowd (loading numba and the compiled
+    code takes longer than that), by the compiled copy otherwise once it is compiled (in the
+    background unless ``wait_for_compiler``, as for the search). Both give the same paths."""
+    reach = dist[rows, starts].astype(np.int64)
+    work = int(np.minimum(reach, 1 << 12).sum()) * scatter.MARGIN
+    kernel = None
+    if work > PLAIN_SCATTER_WORK:
+        kernel = compiled(scatter, scatter.FUNCTIONS, None if wait_for_compiler else WARM_UP)
+    plain = kernel is None
+    if plain:
+        kernel = scatter.plain_kernel()
+    return scatter.build_guide(kernel, starts, goals, rows, dist, nbr, deg, seed), not plain
+
+
+def guide_table(guide, states: int) -> tuple[np.ndarray, np.ndarray]:
+    """Guide paths ``(paths, lengths)`` (None: no guide) as the sorted keys ``agent * states +
+    state`` and next states that `flatcore._guide_next` searches."""
+    if guide is None:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int32)
+    paths, lengths = guide
+    agent, step = np.nonzero(np.arange(paths.shape[1] - 1)[None, :] < lengths[:, None])
+    keys = agent.astype(np.int64) * states + paths[agent, step]
+    order = np.argsort(keys, kind="stable")
+    return keys[order], paths[agent, step + 1][order].astype(np.int32)
+
+
 def warm_up() -> None:
     """Compile the core (numba fills its disk cache): a tiny search through the compiled functions."""
     from ..graphs import RobotGraph
@@ -196,6 +244,11 @@ def warm_up() -> None:
     graph = RobotGraph(GridMap.from_ascii("....\n.@..\n...."))
     agents = [PlanningAgent("a", graph, (0, 0), ((3, 2),), 0.3), PlanningAgent("b", graph, (3, 2), ((0, 0),), 0.3)]
     FlatSearch(agents, [0, 11], 1).run(1000, compile_after_s=0.0, wait_for_compiler=True)
+    search = FlatSearch(agents, [0, 11], 1, guide=False)
+    nbr, deg, _, dist, trow, tstate = search.graph[:6]
+    scatter.build_guide(compiled(scatter, scatter.FUNCTIONS), search.nodes[0][0].copy(), tstate[:, 0], trow[:, 0],
+                        dist, nbr, deg, 1)
+    mark_ready(scatter)
     # Growing the hash table is the one compiled entry point a tiny search does not reach.
     compiled(core, core.FUNCTIONS).rehash(np.full(8, -1, dtype=np.int32), np.zeros(4, dtype=np.int64), 0)
     mark_ready(core)
