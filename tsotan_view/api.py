@@ -41,19 +41,24 @@ def _problem(status: int, message: str) -> web.Response:
 
 
 def _reply_json(reply: TaskReply) -> dict:
-    return {"status": reply.status, "id": reply.task_id, "cell": list(reply.cell) if reply.cell else None,
-            "reason": reply.reason}
+    out = {"status": reply.status, "id": reply.task_id, "cell": list(reply.cell) if reply.cell else None,
+           "reason": reply.reason}
+    if reply.errands:
+        out["errands"] = [list(c) for c in reply.errands]
+    return out
 
 
 def _one_task(item: Any, where: str) -> TaskSubmit:
-    """One task of a POST body: {"x", "y"} or {"cell": [x, y]} or {"errands": [[x, y]]}, optional "id"."""
+    """One task of a POST body: {"x", "y"} or {"cell": [x, y]} or {"errands": [[x, y], ...]} (visited in
+    order), optional "id"."""
     if not isinstance(item, dict):
         raise ValueError(f"{where}: a task is an object")
+    errands: tuple = ()
     if "errands" in item:
-        errands = item["errands"]
-        if not isinstance(errands, list) or len(errands) != 1:
-            raise ValueError(f"{where}: errands must be a list of one cell (tasks have one errand cell today)")
-        cell = errands[0]
+        chain = item["errands"]
+        if not isinstance(chain, list) or not chain or not all(isinstance(c, list) and len(c) == 2 for c in chain):
+            raise ValueError(f"{where}: errands must be a non-empty list of cells [x, y]")
+        errands, cell = tuple(tuple(c) for c in chain), [None, None]
     elif "cell" in item:
         cell = item["cell"]
     else:
@@ -61,7 +66,7 @@ def _one_task(item: Any, where: str) -> TaskSubmit:
     if not isinstance(cell, list) or len(cell) != 2:
         raise ValueError(f"{where}: cell must be [x, y]")
     try:
-        return TaskSubmit(cell[0], cell[1], item.get("id"))
+        return TaskSubmit(cell[0], cell[1], item.get("id"), errands)
     except ProtocolError as error:
         raise ValueError(f"{where}: {error.reason}") from None
 
@@ -75,7 +80,7 @@ def add_routes(app: web.Application, view: MissionView, console: BusConsole | No
         unknown = [s for s in wanted if s not in TASK_STATES]
         if unknown:
             return _problem(400, f"unknown state {unknown[0]!r}: one of {', '.join(TASK_STATES)}")
-        rows = view.task_rows()
+        rows = view.task_list()
         if wanted:
             rows = [row for row in rows if row["state"] in wanted]
         return _json({"t": view.t, "tasks": rows})

@@ -88,6 +88,8 @@ class _Robot:
     reported_t: int = -1              # the timestep of its last report
     failed_at: int | None = None      # while failed: since when
     token: bool = True                # its liveliness token is up
+    speed: int = 1                    # cells per timestep (its hello)
+    connectivity: int = 4             # 4 or 8 neighbours (its hello)
 
 
 @dataclass
@@ -120,6 +122,7 @@ class MissionView:
     joined_at: int | None = None   # the timestep of the snapshot applied, if any
     events: deque = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))   # what the events panel lists
     event_seq: int = 0
+    task_versions: dict[str, int] = field(default_factory=dict)   # task id -> the version that last changed it
 
     def _log(self, kind: str, **detail) -> None:
         self.event_seq += 1
@@ -161,6 +164,7 @@ class MissionView:
         robot = self._robot(hello.robot_id)
         robot.radius = hello.radius
         robot.cell = hello.cell
+        robot.speed, robot.connectivity = hello.speed, hello.connectivity
 
     def _state(self, state: RobotState) -> None:
         robot = self._robot(state.robot_id)
@@ -188,6 +192,7 @@ class MissionView:
             task = self.tasks[event.task_id] = _Task(event.cell, released_at=event.t)
         if task.state in FINAL_STATES:
             return
+        self.task_versions[event.task_id] = self.version + 1   # the version this message makes
         task.errands = event.errands or task.errands
         task.state = EVENT_STATES[event.event]
         task.robot = event.robot if event.event in ("assigned", "errand", "completed") else None
@@ -250,6 +255,7 @@ class MissionView:
                 continue
             self.tasks[entry.task_id] = _Task(entry.cell, entry.state, entry.robot, at, entry.released_at,
                                               entry.ended_at, entry.reason)
+            self.task_versions[entry.task_id] = self.version + 1
         self.occupied = frozenset(snapshot.occupied)
         if self.status is None or self.status.t <= at:
             self.status = snapshot.status
@@ -279,11 +285,52 @@ class MissionView:
             return []
         return list(plan.cells[max(0, self.t - plan.start_t):])
 
-    def task_rows(self) -> list[dict]:
-        """Every task, as the task table and ``GET /api/tasks`` list it."""
+    def task_rows(self, since: int | None = None) -> list[dict]:
+        """Every task, as the task table and ``GET /api/tasks`` list it; with `since`, only those changed
+        after that version."""
         return [task_json(task_id, task.cell, task.state, task.robot, task.errands, task.reached,
                           released_at=task.released_at, ended_at=task.ended_at, reason=task.reason)
-                for task_id, task in self.tasks.items()]
+                for task_id, task in self.tasks.items()
+                if since is None or self.task_versions.get(task_id, self.version) > since]
+
+    def estimated_finish(self, task: _Task) -> tuple[int | None, str | None]:
+        """When an assigned task's robot will be done with it, read off its route, and how that was read.
+
+        ``plan``: its plan in force passes the task's remaining errands, in order; the timestep it stands
+        on the last one. ``at_least``: the plan ends first; from the plan's last cell the remaining errands
+        take at least their grid distance (4-neighbour: Manhattan, 8-neighbour: Chebyshev) at the robot's
+        speed, ignoring obstacles, waits and any task the robot does before it (the view does not see the
+        route's order beyond the plan). ``(None, None)``: not assigned, or no plan known."""
+        robot = self.robots.get(task.robot) if task.state == "assigned" and task.robot else None
+        if robot is None or robot.plan is None or not robot.alive or task.cell is None:
+            return None, None
+        plan = robot.plan
+        todo = list(task.errands[task.reached:]) if task.errands else [task.cell]
+        offset = max(0, self.t - plan.start_t)
+        at = offset
+        for k, cell in enumerate(todo):
+            try:
+                at = plan.cells.index(cell, at)
+            except ValueError:
+                break
+        else:
+            return plan.start_t + at, "plan"
+        # `todo[k]` is not on the rest of the plan: walk from the plan's end.
+        here, t = plan.cells[-1] if plan.cells else robot.cell, plan.start_t + max(len(plan.cells) - 1, offset)
+        if here is None:
+            return None, None
+        for cell in todo[k:]:
+            dx, dy = abs(cell[0] - here[0]), abs(cell[1] - here[1])
+            t += -(-(max(dx, dy) if robot.connectivity == 8 else dx + dy) // max(1, robot.speed))
+            here = cell
+        return t, "at_least"
+
+    def task_list(self) -> list[dict]:
+        """`task_rows` with each assigned task's estimated finish (``GET /api/tasks``)."""
+        rows = self.task_rows()
+        for row, task in zip(rows, self.tasks.values()):
+            row["estimated_finish"], row["estimate"] = self.estimated_finish(task)
+        return rows
 
     def robot_rows(self) -> list[dict]:
         """Every robot, as the robot table and ``GET /api/robots`` list it."""
@@ -298,16 +345,21 @@ class MissionView:
                  "last_report_t": robot.reported_t if robot.reported_t >= 0 else None, "failed_at": robot.failed_at}
                 for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
 
-    def frame(self) -> dict:
+    def frame(self, tasks_since: int | None = None) -> dict:
+        """The mission now; with `tasks_since` (a version a page was sent), only the tasks changed since
+        (``tasks_partial``: the page merges them into those it has; tasks never go away)."""
         busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
                   for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [row for row in self.task_rows() if row["cell"] is not None]
+        tasks = [row for row in self.task_rows(tasks_since) if row["cell"] is not None]
         status = None
         if self.status is not None:
             s = self.status
             status = {"t": s.t, "done": s.done, "pending": s.pending, "rejected": s.rejected,
                       "J": finite_or_none(s.assignment_makespan), "omega": finite_or_none(s.omega)}
-        return {"t": self.t, "over": self.over, "robots": robots, "tasks": tasks,
-                "occupied": [list(c) for c in sorted(self.occupied)], "status": status}
+        out = {"t": self.t, "over": self.over, "robots": robots, "tasks": tasks,
+               "occupied": [list(c) for c in sorted(self.occupied)], "status": status}
+        if tasks_since is not None:
+            out["tasks_partial"] = True
+        return out

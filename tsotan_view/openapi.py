@@ -31,18 +31,27 @@ def _errors(*codes: int) -> dict:
 
 
 def document() -> dict:
-    task_in = {"type": "object", "description": "one task: {x, y} or {cell} or {errands: [cell]}; id optional",
+    task_in = {"type": "object", "description": "one task: {x, y} or {cell} or {errands: [cell, ...]} (an errand "
+               "chain, visited in order); id optional",
                "properties": {"x": {"type": "integer", "minimum": 0}, "y": {"type": "integer", "minimum": 0},
-                              "cell": CELL, "errands": {"type": "array", "items": CELL, "minItems": 1, "maxItems": 1},
+                              "cell": CELL, "errands": {"type": "array", "items": CELL, "minItems": 1},
                               "id": {"type": "string", "pattern": "^[A-Za-z0-9_-]+$"}}}
     reply = {"type": "object", "required": ["status"], "properties": {
         "status": {"enum": ["accepted", "rejected"]}, "id": {"type": ["string", "null"]},
-        "cell": {"oneOf": [CELL, {"type": "null"}]}, "reason": {"type": ["string", "null"]}}}
+        "cell": {"oneOf": [CELL, {"type": "null"}]}, "reason": {"type": ["string", "null"]},
+        "errands": {"type": "array", "items": CELL, "description": "an errand chain: every errand, in order"}}}
     task = {"type": "object", "required": ["id", "state"], "properties": {
         "id": {"type": "string"}, "cell": {"oneOf": [CELL, {"type": "null"}]}, "state": {"enum": list(TASK_STATES)},
         "robot": {"type": ["string", "null"], "description": "assigned to, or done by"},
         "released_at": NULLABLE_INT, "ended_at": {**NULLABLE_INT, "description": "done or cancelled at"},
-        "reason": {"type": ["string", "null"], "description": "why it was rejected"}}}
+        "reason": {"type": ["string", "null"], "description": "why it was rejected"},
+        "errands": {"type": "array", "items": CELL, "description": "an errand chain: every errand, in order"},
+        "reached": {"type": "integer", "description": "an errand chain: how many errands are reached"},
+        "estimated_finish": {**NULLABLE_INT, "description": "an assigned task: the timestep its robot is done "
+                                                             "with it, read off its route (see estimate)"},
+        "estimate": {"enum": ["plan", "at_least", None], "description": "plan: its robot's plan in force reaches "
+                     "it then; at_least: the plan ends first, and the rest is at least the grid distance at the "
+                     "robot's speed"}}}
     robot = {"type": "object", "required": ["id", "state"], "properties": {
         "id": {"type": "string"}, "state": {"enum": list(ROBOT_STATES)}, "cell": {"oneOf": [CELL, {"type": "null"}]},
         "tasks": {"type": "array", "items": {"type": "string"}, "description": "tasks assigned to it"},

@@ -6,7 +6,10 @@
   ``{"info", "frame", "history"}``, replay ``{"info", "frames", "history"}``;
 * ``GET /ws`` (live only): a WebSocket that sends ``{"info": ...}`` once the
   mission's map is known, then ``{"frame": ..., "history": [new points]}``
-  whenever the mission changed, at most every `PUSH_INTERVAL_S`.
+  whenever the mission changed, at most every `PUSH_INTERVAL_S`. The first
+  frame has every task; the next ones every robot but only the tasks changed
+  since the frame before (``tasks_partial``), which the page merges: at 1,000
+  tasks a frame is then a few kB instead of ~150 kB to build, send and parse.
 
 * ``/api/mission``, ``/api/tasks`` (``GET``, ``POST``), ``/api/tasks/{id}``
   (``DELETE``), ``/api/robots``, ``/api/events``, ``/api/openapi.json`` (live
@@ -51,6 +54,7 @@ class LiveSource:
         self.view = view
         self.wake = asyncio.Event()
         self._frame: tuple[int, dict] | None = None
+        self._update: tuple[int, int, dict] | None = None
 
     def changed(self) -> None:
         self.wake.set()
@@ -63,6 +67,13 @@ class LiveSource:
         if self._frame is None or self._frame[0] != self.view.version:
             self._frame = (self.view.version, self.view.frame())
         return self._frame[1]
+
+    def update(self, since: int) -> dict:
+        """The frame of the current version with only the tasks changed after version `since`."""
+        version = self.view.version
+        if self._update is None or self._update[:2] != (version, since):
+            self._update = (version, since, self.view.frame(tasks_since=since))
+        return self._update[2]
 
     def state(self) -> dict:
         return {"info": self.info(), "frame": self.frame(), "history": self.view.history}
@@ -138,11 +149,12 @@ async def _push(request: web.Request, source: LiveSource) -> web.WebSocketRespon
                 await socket.send_str(_dumps({"info": source.info()}))
                 sent_info = True
             if source.view.version != sent_version:
+                frame = source.frame() if sent_version < 0 else source.update(sent_version)
                 sent_version = source.view.version
                 history = source.view.history
                 # A status of the same timestep replaces the last point: resend from it.
                 start = max(0, min(sent_history, len(history)) - 1)
-                await socket.send_str(_dumps({"frame": source.frame(), "history": history[start:],
+                await socket.send_str(_dumps({"frame": frame, "history": history[start:],
                                               "history_from": start}))
                 sent_history = len(history)
             source.wake.clear()

@@ -141,3 +141,40 @@ def test_the_coordinators_word_on_a_robot_is_final_and_every_event_is_listed():
     view.apply(MissionEvent(12, "robot_failed", "r0", "lost"))                # seen already: listed once
     assert [(e["type"], e.get("robot")) for e in view.events] == [
         ("robot_failed", "r1"), ("complete_reassignment", None), ("robot_rejoined", "r1"), ("robot_failed", "r0")]
+
+
+def test_an_assigned_tasks_estimated_finish_is_read_off_its_robots_plan_or_bounded_past_its_end():
+    view = MissionView("m")
+    view.apply(MissionInfo("m", ("......",) * 4, 1.5, "tsotan", 10, 5))
+    view.apply(RobotHello("r0", (0, 0), (0, 0), 0.4, speed=1, connectivity=4))
+    view.apply(Plan("r0", 1, 2, [(0, 0), (1, 0), (2, 0), (3, 0)]))
+    view.apply(TaskEvent("assigned", "on", (2, 0), 2, robot="r0"))
+    view.apply(TaskEvent("assigned", "past", (5, 3), 2, robot="r0"))
+    view.apply(TaskEvent("accepted", "open", (1, 1), 2))
+    view.apply(TaskEvent("accepted", "chain", (1, 0), 2, errands=((1, 0), (3, 0), (3, 2))))
+    view.apply(TaskEvent("assigned", "chain", (1, 0), 2, robot="r0"))
+    rows = {row["id"]: row for row in view.task_list()}
+    assert (rows["on"]["estimated_finish"], rows["on"]["estimate"]) == (4, "plan")
+    # The plan ends at (3, 0) at t = 5; (5, 3) is at least 2 + 3 steps further.
+    assert (rows["past"]["estimated_finish"], rows["past"]["estimate"]) == (10, "at_least")
+    assert (rows["open"]["estimated_finish"], rows["open"]["estimate"]) == (None, None)
+    # Errands in order: (1, 0) at 3, (3, 0) at 5, then (3, 2) two steps past the plan's end.
+    assert (rows["chain"]["estimated_finish"], rows["chain"]["estimate"]) == (7, "at_least")
+    view.apply(ClockTick(5))   # (2, 0) is behind the robot now: only a later pass could reach it
+    assert view.task_list()[0]["estimate"] == "at_least"
+
+
+def test_a_partial_frame_has_every_robot_but_only_the_tasks_changed_since_a_version():
+    view = _view("r0", "r1")
+    view.apply(TaskEvent("accepted", "t0", (1, 1), 0))
+    view.apply(TaskEvent("accepted", "t1", (2, 1), 0))
+    sent = view.version
+    assert view.frame(tasks_since=sent)["tasks"] == [] and len(view.frame(tasks_since=sent)["robots"]) == 2
+    view.apply(TaskEvent("assigned", "t1", (2, 1), 1, robot="r1"))
+    view.apply(TaskEvent("completed", "t0", (1, 1), 1, robot="r0"))   # done before assigned was seen
+    partial = view.frame(tasks_since=sent)
+    assert partial["tasks_partial"] and [(t["id"], t["state"]) for t in partial["tasks"]] == [("t0", "done"),
+                                                                                             ("t1", "assigned")]
+    view.apply(TaskEvent("assigned", "t0", (1, 1), 0, robot="r0"))   # late: done is final, nothing changes
+    assert view.frame(tasks_since=view.version - 1)["tasks"] == []
+    assert "tasks_partial" not in view.frame() and len(view.frame()["tasks"]) == 2

@@ -4,9 +4,13 @@
 
 (() => {
   const $ = (id) => document.getElementById(id);
-  const TABLE_EVERY_MS = 250;   // tables are rebuilt at most 4 times a second
+  const TABLE_EVERY_MS = 250;   // tables are redrawn at most 4 times a second
+  const ALL_ROWS_UP_TO = 100;   // a longer table is virtualised: only the rows in sight (and a margin) exist
+  const ROW_PX = 20;            // every row's height (view.css), so that spacers stand for the rows not drawn
+  const MARGIN_ROWS = 15;
   const consoleState = { canWrite: false, frame: null, due: false, sort: { task: "id", robot: "id" },
-                         selected: null, lastRender: 0, renderMs: [] };
+                         selected: null, lastRender: 0, renderMs: [], tasksChanged: true, taskList: [] };
+  const collator = new Intl.Collator(undefined, { numeric: true });
 
   function cellOf(event) {
     const map = $("map");
@@ -93,8 +97,30 @@
   function cellText(cell) { return cell ? `${cell[0]}, ${cell[1]}` : ""; }
 
   function sorted(rows, key) {
-    const value = (row) => (Array.isArray(row[key]) ? row[key].join(",") : row[key] ?? "");
-    return rows.slice().sort((a, b) => String(value(a)).localeCompare(String(value(b)), undefined, { numeric: true }));
+    const value = (row) => (Array.isArray(row[key]) ? row[key].join(",") : String(row[key] ?? ""));
+    return rows.map((row) => [value(row), row]).sort((a, b) => collator.compare(a[0], b[0])).map((pair) => pair[1]);
+  }
+
+  // The rows of `list` into `table`'s body: all of them for a short list; for a long one only those in
+  // sight of its scrolling box, between two spacer rows as tall as the rows left out.
+  function fill(table, list, makeRow) {
+    const body = table.tBodies[0];
+    if (list.length <= ALL_ROWS_UP_TO) {
+      body.replaceChildren(...list.map(makeRow));
+      return;
+    }
+    const box = table.parentElement;
+    // Where the body's first row would be, in the box's scrolled content.
+    const top = table.tHead.getBoundingClientRect().bottom - box.getBoundingClientRect().top + box.scrollTop;
+    const first = Math.max(0, Math.floor((box.scrollTop - top) / ROW_PX) - MARGIN_ROWS);
+    const last = Math.min(list.length, first + Math.ceil(box.clientHeight / ROW_PX) + 2 * MARGIN_ROWS);
+    const spacer = (rows) => {
+      const row = document.createElement("tr");
+      row.className = "spacer";
+      row.style.height = `${rows * ROW_PX}px`;
+      return row;
+    };
+    body.replaceChildren(spacer(first), ...list.slice(first, last).map(makeRow), spacer(list.length - last));
   }
 
   function select(kind, id) {
@@ -161,15 +187,19 @@
     const began = performance.now();
     consoleState.lastRender = began;
     const filter = $("task-filter").value;
-    const tasks = sorted(frame.tasks.filter((t) => !filter || t.state === filter), consoleState.sort.task);
-    $("task-table").tBodies[0].replaceChildren(...tasks.map(taskRow));
+    if (consoleState.tasksChanged) {   // sorted again only when a task changed (or the order or filter did)
+      consoleState.taskList = sorted(frame.tasks.filter((t) => !filter || t.state === filter), consoleState.sort.task);
+      consoleState.tasksChanged = false;
+    }
+    const tasks = consoleState.taskList;
+    fill($("task-table"), tasks, taskRow);
     $("task-count").textContent = `${tasks.length} shown`;
     const tasksOf = new Map();
     for (const task of frame.tasks) {
       if (task.state === "assigned" && task.robot) tasksOf.set(task.robot, [...(tasksOf.get(task.robot) || []), task.id]);
     }
     const robots = sorted(frame.robots, consoleState.sort.robot);
-    $("robot-table").tBodies[0].replaceChildren(...robots.map((r) => robotRow(r, tasksOf)));
+    fill($("robot-table"), robots, (r) => robotRow(r, tasksOf));
     const spent = performance.now() - began;
     consoleState.renderMs.push(spent);
     document.body.dataset.renderMs = spent.toFixed(2);   // read by the browser test (render time per update)
@@ -178,10 +208,11 @@
   for (const [table, kind] of [["task-table", "task"], ["robot-table", "robot"]]) {
     $(table).tHead.addEventListener("click", (event) => {
       const key = event.target.dataset.key;
-      if (key) { consoleState.sort[kind] = key; render(true); }
+      if (key) { consoleState.sort[kind] = key; consoleState.tasksChanged = true; render(true); }
     });
+    $(table).parentElement.addEventListener("scroll", () => render(true), { passive: true });
   }
-  $("task-filter").onchange = () => render(true);
+  $("task-filter").onchange = () => { consoleState.tasksChanged = true; render(true); };
 
   function addEvent(event) {
     const item = document.createElement("li");
@@ -207,6 +238,13 @@
     render(true);
   }
 
-  window.tsotanConsole = { frame(frame) { consoleState.frame = frame; render(false); }, state: consoleState };
+  window.tsotanConsole = {
+    frame(frame, changed) {
+      consoleState.frame = frame;
+      if (changed === null || changed === undefined || changed.size > 0) consoleState.tasksChanged = true;
+      render(false);
+    },
+    state: consoleState,
+  };
   start();
 })();

@@ -15,6 +15,9 @@ const state = {
   taskNodes: new Map(),
   chainNodes: new Map(),  // task id -> polyline through its errands (tasks of several errands)
   replay: null,         // {frames} in replay mode
+  tasks: new Map(),     // live: task id -> task, merged from frames that carry only the changed tasks
+  changed: new Set(),   // live: ids of the tasks changed since the last frame drawn
+  robotsKey: "",        // the robots' ids as last drawn (task colours follow a robot's place in the list)
 };
 
 function svg(tag, attrs, parent) {
@@ -110,15 +113,20 @@ function drawRobots(frame) {
   $("robot-states").textContent = Object.entries(counts).map(([k, v]) => `${k} ${v}`).join(" · ");
 }
 
-function drawTasks(frame) {
+// Only the tasks in `changed` (ids) are redrawn; null: every task (a replay frame, the first live frame,
+// or the robots' list changed, which moves the colours).
+function drawTasks(frame, changed) {
   const layer = $("tasks");
   const indexOf = new Map(frame.robots.map((r, i) => [r.id, i]));
-  const ids = new Set();
-  const counts = { pending: 0, assigned: 0, done: 0, rejected: 0 };
+  const robotsKey = frame.robots.map((r) => r.id).join(" ");
+  if (robotsKey !== state.robotsKey) { state.robotsKey = robotsKey; changed = null; }
+  const counts = { pending: 0, assigned: 0, done: 0, rejected: 0, cancelled: 0 };
+  for (const task of frame.tasks) counts[task.state] += 1;
+  const byId = changed === null ? null : new Map(frame.tasks.map((t) => [t.id, t]));
+  const drawn = changed === null ? frame.tasks : [...changed].map((id) => byId.get(id)).filter((t) => t);
+  const ids = new Set(changed === null ? frame.tasks.map((t) => t.id) : []);
   const chains = new Set();
-  for (const task of frame.tasks) {
-    ids.add(task.id);
-    counts[task.state] += 1;
+  for (const task of drawn) {
     let node = state.taskNodes.get(task.id);
     if (!node) {
       node = svg("rect", { width: 0.5, height: 0.5, "data-id": task.id }, layer);
@@ -142,13 +150,18 @@ function drawTasks(frame) {
       chain.setAttribute("points", task.errands.slice(task.reached).map((c) => `${c[0] + 0.5},${c[1] + 0.5}`).join(" "));
       chain.setAttribute("stroke", colour || "#666");
       chains.add(task.id);
+    } else if (changed !== null && state.chainNodes.has(task.id)) {
+      state.chainNodes.get(task.id).remove();
+      state.chainNodes.delete(task.id);
     }
     node.setAttribute("fill", task.state === "assigned" && colour ? colour : "none");
     node.setAttribute("stroke", colour && task.state !== "pending" ? colour : "#666");
     node.firstChild.textContent = `${task.id}: ${task.state}` + (task.robot ? ` (${task.robot})` : "");
   }
-  keep(state.taskNodes, ids, (n) => n.remove());
-  keep(state.chainNodes, chains, (n) => n.remove());
+  if (changed === null) {
+    keep(state.taskNodes, ids, (n) => n.remove());
+    keep(state.chainNodes, chains, (n) => n.remove());
+  }
   $("tasks-done").textContent = counts.done;
   $("tasks-pending").textContent = counts.pending;
   $("tasks-assigned").textContent = counts.assigned;
@@ -214,17 +227,20 @@ $("chart").addEventListener("mousemove", (event) => {
     : "";
 });
 
-function show(frame) {
+// `changed`: the ids of the tasks changed since the frame drawn before (null: draw every task).
+function show(frame, changed = null) {
+  performance.mark("show-start");
   state.frame = frame;
   $("timestep").textContent = frame.t;
   drawOccupied(frame);
-  drawTasks(frame);
+  drawTasks(frame, changed);
   drawRobots(frame);
   drawChart(frame.t);
   const over = $("over");
   over.hidden = !frame.over;
   over.textContent = frame.over ? `finished: ${frame.over}` : "";
-  if (window.tsotanConsole) window.tsotanConsole.frame(frame);
+  if (window.tsotanConsole) window.tsotanConsole.frame(frame, changed);
+  performance.measure("show", "show-start");   // read by scripts/bench_page.py
 }
 
 function takeInfo(info) {
@@ -248,11 +264,25 @@ function follow() {
       state.history.push(...message.history);
     }
     if (message.frame) {
-      // Only the newest frame is drawn, once per animation frame: a page slower than the mission
-      // skips frames instead of falling behind it.
+      // Every frame's tasks are merged at once (a frame may carry only the changed ones); only the
+      // newest frame is drawn, once per animation frame: a page slower than the mission skips frames
+      // instead of falling behind it.
+      const frame = message.frame;
+      if (!frame.tasks_partial) { state.tasks = new Map(); state.changed = null; }
+      for (const task of frame.tasks) {
+        state.tasks.set(task.id, task);
+        if (state.changed !== null) state.changed.add(task.id);
+      }
       const drawing = state.latest !== undefined && state.latest !== null;
-      state.latest = message.frame;
-      if (!drawing) requestAnimationFrame(() => { const frame = state.latest; state.latest = null; show(frame); });
+      state.latest = frame;
+      if (!drawing) {
+        requestAnimationFrame(() => {
+          const latest = state.latest, changed = state.changed;
+          state.latest = null;
+          state.changed = new Set();
+          show({ ...latest, tasks: [...state.tasks.values()] }, changed);
+        });
+      }
     }
   };
   socket.onclose = () => {
@@ -302,7 +332,10 @@ async function start() {
   takeInfo(initial.info);
   if (initial.frames) return replay(initial);
   state.history = initial.history || [];
-  if (initial.frame) show(initial.frame);
+  if (initial.frame) {
+    for (const task of initial.frame.tasks) state.tasks.set(task.id, task);
+    show(initial.frame);
+  }
   follow();
 }
 
