@@ -75,8 +75,10 @@ def test_the_api_runs_a_mission(launcher, endpoint, mission, tmp_path):
     assert status == 422 and reply["status"] == "rejected" and "obstacle" in reply["reason"]
     status, batch = call(base, "POST", "/api/tasks", write,
                          {"tasks": [{"cell": list(free[-2]), "id": "b1"}, {"errands": [list(free[-3])]},
-                                    {"x": 99, "y": 0}]})
-    assert status == 200 and [r["status"] for r in batch["replies"]] == ["accepted", "accepted", "rejected"]
+                                    {"x": 99, "y": 0}, {"errands": [list(free[-4]), list(free[-6])], "id": "c1"}]})
+    assert status == 200 and [r["status"] for r in batch["replies"]] == ["accepted", "accepted", "rejected",
+                                                                         "accepted"]
+    assert batch["replies"][3]["errands"] == [list(free[-4]), list(free[-6])]
     assert "outside" in batch["replies"][2]["reason"]
     assert call(base, "POST", "/api/tasks", write, b"{not json")[0] == 400
     assert call(base, "POST", "/api/tasks", write, {"x": -1, "y": 2})[0] == 400
@@ -94,6 +96,10 @@ def test_the_api_runs_a_mission(launcher, endpoint, mission, tmp_path):
     status, listing = call(base, "GET", "/api/tasks?state=cancelled", read)
     assert status == 200 and [t["id"] for t in listing["tasks"]] == ["far"]
     assert call(base, "GET", "/api/tasks?state=nonsense", read)[0] == 400
+    status, listing = call(base, "GET", "/api/tasks", read)
+    for task in listing["tasks"]:   # an assigned task's finish read off its robot's route, never in the past
+        assert (task["estimate"] is None) == (task["estimated_finish"] is None)
+        assert task["estimate"] is None or (task["state"] == "assigned" and task["estimated_finish"] >= listing["t"])
     status, robots = call(base, "GET", "/api/robots", read)
     assert status == 200 and [r["id"] for r in robots["robots"]] == ["r0", "r1", "r2"]
     assert all(r["state"] in ("moving", "parked", "deadlocked", "failed") for r in robots["robots"])
@@ -102,4 +108,6 @@ def test_the_api_runs_a_mission(launcher, endpoint, mission, tmp_path):
     result = json.loads(out.read_text())
     tasks = {task["id"]: task for task in result["tasks"]}
     assert tasks["far"]["status"] == "cancelled" and tasks["b1"]["status"] == "completed"
+    assert tasks["c1"]["status"] == "completed" and [e["cell"] for e in tasks["c1"]["errands"]] == [
+        list(free[-4]), list(free[-6])]
     assert mission_processes(mission) == []

@@ -1,5 +1,6 @@
 """The page as a console, in a real browser (Debian's chromium, driven by Playwright), on launched
-missions: a task submitted through the form by clicking a cell is accepted and seen done; a task
+missions: a task submitted through the form by clicking a cell is accepted and seen done, an errand
+chain too (clicking its cells); a task
 cancelled with its table's button is cancelled in the result; a page from another origin reads
 nothing (not over /ws either); a page opened late, with a robot failed, shows the coordinator's
 counts."""
@@ -117,7 +118,7 @@ def test_an_operator_submits_and_cancels_from_the_page_and_another_origin_reads_
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright (the test extras)")
     process, url, out, grid = _launch(launcher, endpoint, mission, tmp_path, queued=16)
     free = grid.free_cells()
-    target, far = free[-1], free[-5]
+    target, far, chain = free[-1], free[-5], [free[-9], free[-13]]
     port = int(re.search(r":(\d+)/", url).group(1))
     (tmp_path / "evil").mkdir()
     (tmp_path / "evil" / "index.html").write_text(EVIL_PAGE.format(port=port))
@@ -136,6 +137,14 @@ def test_an_operator_submits_and_cancels_from_the_page_and_another_origin_reads_
             page.fill("#submit-id", "form-1")
             page.click("#submit-button")
             _until(page, lambda: "accepted: form-1" in page.text_content("#submit-result"), 30, "form-1 accepted")
+            page.check("#submit-chain-mode")
+            for cell in chain:
+                _click_cell(page, cell)
+            assert page.text_content("#submit-chain") == " → ".join(f"[{x}, {y}]" for x, y in chain)
+            page.fill("#submit-id", "form-3")
+            page.click("#submit-button")
+            _until(page, lambda: "accepted: form-3" in page.text_content("#submit-result"), 30, "form-3 accepted")
+            page.uncheck("#submit-chain-mode")
             _click_cell(page, far)
             page.fill("#submit-id", "form-2")
             page.click("#submit-button")
@@ -164,6 +173,8 @@ def test_an_operator_submits_and_cancels_from_the_page_and_another_origin_reads_
     tasks = {task["id"]: task for task in result["tasks"]}
     assert tasks["form-1"]["status"] == "completed" and tasks["form-1"]["cell"] == list(target)
     assert tasks["form-2"]["status"] == "cancelled"
+    assert tasks["form-3"]["status"] == "completed"
+    assert [errand["cell"] for errand in tasks["form-3"]["errands"]] == [list(cell) for cell in chain]
     assert "evil" not in tasks
     read = [attempt for attempt in tried if attempt[1] in ("read", "message") and attempt[-2:][0] == 200]
     assert not read, tried

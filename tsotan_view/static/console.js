@@ -9,7 +9,7 @@
   const ROW_PX = 20;            // every row's height (view.css), so that spacers stand for the rows not drawn
   const MARGIN_ROWS = 15;
   const consoleState = { canWrite: false, frame: null, due: false, sort: { task: "id", robot: "id" },
-                         selected: null, lastRender: 0, renderMs: [], tasksChanged: true, taskList: [] };
+                         selected: null, lastRender: 0, renderMs: [], tasksChanged: true, taskList: [], chain: [] };
   const collator = new Intl.Collator(undefined, { numeric: true });
 
   function cellOf(event) {
@@ -64,9 +64,22 @@
     if (view.dragged) { view.dragged = false; return; }   // the end of a pan, not a pick
     const cell = cellOf(event);
     if (!inMap(cell)) return;
+    if ($("submit-chain-mode").checked) {
+      consoleState.chain.push(cell);
+      showChain();
+      if (consoleState.chain.length > 1) return;   // x and y stay the first errand
+    }
     $("submit-x").value = cell[0];
     $("submit-y").value = cell[1];
   });
+
+  // An errand chain, built by clicking cells: shown as "[x, y] → [x, y] …".
+  function showChain() {
+    const chain = consoleState.chain;
+    $("submit-chain").textContent = chain.length ? chain.map((c) => `[${c[0]}, ${c[1]}]`).join(" → ") : "none";
+  }
+  $("submit-chain-clear").onclick = () => { consoleState.chain = []; showChain(); };
+  $("submit-chain-mode").onchange = () => { consoleState.chain = []; showChain(); };
 
   async function call(method, path, body) {
     const response = await fetch(path, { method, headers: { "Content-Type": "application/json" },
@@ -78,13 +91,17 @@
 
   $("submit-form").addEventListener("submit", async (event) => {
     event.preventDefault();
-    const task = { x: Number($("submit-x").value), y: Number($("submit-y").value) };
+    const chained = $("submit-chain-mode").checked && consoleState.chain.length > 0;
+    const task = chained ? { errands: consoleState.chain.slice() }
+      : { x: Number($("submit-x").value), y: Number($("submit-y").value) };
     if ($("submit-id").value) task.id = $("submit-id").value;
     const [status, reply] = await call("POST", "/api/tasks", task);
     const result = $("submit-result");
     result.dataset.status = reply.status || "error";
-    result.textContent = reply.status === "accepted" ? `accepted: ${reply.id} at [${reply.cell}]`
+    const where = reply.errands ? reply.errands.map((c) => `[${c}]`).join(" → ") : `[${reply.cell}]`;
+    result.textContent = reply.status === "accepted" ? `accepted: ${reply.id} at ${where}`
       : `${reply.status || "error " + status}: ${reply.reason || reply.error}`;
+    if (chained && reply.status === "accepted") { consoleState.chain = []; showChain(); }
   });
 
   async function cancel(taskId) {
