@@ -99,7 +99,8 @@ async def main(args) -> None:
         await runner.cleanup()
     draw = sorted(frames)
     table = sorted(tables) if tables else [0.0]
-    print(json.dumps({"frames": "full" if args.full_frames else "partial", "robots": args.robots, "tasks": args.tasks, "tick_s": args.tick_s, "seconds": args.seconds,
+    print(json.dumps({"frames": "full" if args.full_frames else "partial", "robots": args.robots,
+                      "tasks": args.tasks, "tick_s": args.tick_s, "seconds": args.seconds,
                       "frames_drawn": len(frames), "draw_ms": {"median": round(statistics.median(draw), 2),
                                                                "p90": round(draw[int(0.9 * len(draw))], 2),
                                                                "max": round(draw[-1], 2)},

@@ -7,8 +7,8 @@ import pytest
 from PIL import Image
 
 from tsotan_dist.cli import main
-from tsotan_dist.render import (TITLE_PX, Mission, RenderError, default_cell_px, frame_timesteps, render_gif,
-                                render_png, robot_colours, stride_for)
+from tsotan_dist.render import (ID_MIN_CELL_PX, LEGEND_LINE_PX, TITLE_PX, Mission, RenderError, default_cell_px,
+                                frame_timesteps, legend_layout, render_gif, render_png, robot_colours, stride_for)
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "result-small.json"
 CELL_PX = 20
@@ -44,12 +44,15 @@ def looks_like(patch: np.ndarray, rgba) -> bool:
     return bool((np.abs(patch - target).max(axis=-1) < 40).any())
 
 
+LEGEND = legend_layout(["r0", "r1", "r2"], 8 * CELL_PX)[0]   # the example's robots, under the map
+
+
 def test_png_through_the_cli_has_the_map_size_plus_a_title_band(tmp_path, capsys):
     out = tmp_path / "mission.png"
     assert main(["render", str(EXAMPLE), "--out", str(out), "--cell-px", str(CELL_PX)]) == 0
     with Image.open(out) as image:
         assert image.format == "PNG"
-        assert image.size == (8 * CELL_PX, 6 * CELL_PX + TITLE_PX)
+        assert image.size == (8 * CELL_PX, 6 * CELL_PX + TITLE_PX + LEGEND * LEGEND_LINE_PX)
     assert f"wrote {out}" in capsys.readouterr().out
 
 
@@ -64,7 +67,7 @@ def test_gif_has_one_frame_per_timestep(tmp_path):
     assert main(["render", str(EXAMPLE), "--out", str(out), "--cell-px", str(CELL_PX), "--fps", "5"]) == 0
     with Image.open(out) as gif:
         assert gif.format == "GIF"
-        assert gif.size == (8 * CELL_PX, 6 * CELL_PX + TITLE_PX)
+        assert gif.size == (8 * CELL_PX, 6 * CELL_PX + TITLE_PX + LEGEND * LEGEND_LINE_PX)
         assert gif.n_frames == 11  # timesteps 0..10, the makespan
 
 
@@ -212,3 +215,26 @@ def test_help_works(capsys):
         main(["render", "--help"])
     assert exit_.value.code == 0
     assert "--cell-px" in capsys.readouterr().out
+
+
+def test_the_legend_keys_the_symbols_then_lists_robots_and_counts_those_that_do_not_fit():
+    lines, entries = legend_layout([f"r{k}" for k in range(3)], 600)
+    assert lines == 1 and [e.kind for e in entries] == ["pending", "done", "rejected", "failed"] + ["robot"] * 3
+    lines, entries = legend_layout([f"r{k}" for k in range(200)], 600)
+    robots = [e.label for e in entries if e.kind == "robot"]
+    assert lines == 3 and robots == [f"r{k}" for k in range(len(robots))] and 0 < len(robots) < 200
+    assert entries[-1].kind == "more" and entries[-1].label == f"+{200 - len(robots)} more"
+    assert all(e.x_px + 12 + len(e.label) * 0.36 * LEGEND_LINE_PX <= 600 for e in entries)
+
+
+def test_a_disc_carries_its_robots_number_on_large_cells(tmp_path, result):
+    small = np.asarray(Image.open(render_png(result, tmp_path / "small.png", cell_px=CELL_PX).path).convert("RGB"))
+    large = render_png(result, tmp_path / "large.png", cell_px=ID_MIN_CELL_PX).path
+    large = np.asarray(Image.open(large).convert("RGB"))
+    # r0's disc at its last cell: plain colour on small cells, with white strokes (its "0") on large ones.
+    x, y = result["robots"][0]["path"][-1]
+    def disc(image, cell_px):
+        cx, cy = int((x + 0.5) * cell_px), TITLE_PX + int((y + 0.5) * cell_px)
+        return image[cy - cell_px // 6:cy + cell_px // 6 + 1, cx - cell_px // 6:cx + cell_px // 6 + 1]
+    assert (disc(large, ID_MIN_CELL_PX).min(axis=-1) > 230).any()
+    assert not (disc(small, CELL_PX).min(axis=-1) > 230).any()

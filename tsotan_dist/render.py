@@ -10,6 +10,12 @@ errand to reach, dots on the later ones and rings on those already reached
 (progress as the result records it: after a restart, the last robot's), the
 hollow star on its last errand once done.
 
+A band under the map is the legend: what the symbols mean (pending or
+assigned task, done, rejected, failed robot), then each robot's colour and id
+(at most `LEGEND_MAX_LINES` lines; the rest are counted, "+N more"). On
+pictures with cells of at least `ID_MIN_CELL_PX` pixels each disc also
+carries its robot's id (its number, for ids ``r<number>``), as on the page.
+
 One figure is built per picture; the map is drawn once as a background and
 only the moving artists are updated and redrawn frame by frame.
 """
@@ -43,6 +49,11 @@ TITLE_PX = 24
 TARGET_PX = 600  # the longer side of the map, for the default cell size
 MAX_FRAMES = 300
 TRAIL_STEPS = 10
+
+LEGEND_LINE_PX = 16      # one line of the legend band
+LEGEND_MAX_LINES = 3
+ID_MIN_CELL_PX = 24      # smaller discs carry no id (it would not be readable; the legend names the colours)
+LEGEND_KEYS = (("pending", "task"), ("done", "done"), ("rejected", "rejected"), ("failed", "failed robot"))
 
 PENDING_GREY = "#9a9a9a"
 REJECTED_GREY = "#7a7a7a"
@@ -317,9 +328,43 @@ def default_cell_px(width: int, height: int) -> int:
     return max(1, min(40, round(TARGET_PX / max(width, height))))
 
 
-def image_size(width: int, height: int, cell_px: int) -> tuple[int, int]:
-    """``(width, height)`` in pixels of a picture of a ``width`` x ``height`` map: the map plus a title band."""
-    return width * cell_px, height * cell_px + TITLE_PX
+def image_size(width: int, height: int, cell_px: int, legend_lines: int = 0) -> tuple[int, int]:
+    """``(width, height)`` in pixels of a picture of a ``width`` x ``height`` map: the map plus a title band
+    (and a legend band of ``legend_lines`` lines)."""
+    return width * cell_px, height * cell_px + TITLE_PX + legend_lines * LEGEND_LINE_PX
+
+
+def robot_label(robot_id: str) -> str:
+    """What a disc says: ``r12`` -> ``12`` (as on the page), any other id as it is."""
+    return robot_id[1:] if robot_id[:1] == "r" and robot_id[1:].isdigit() else robot_id
+
+
+@dataclass(frozen=True)
+class LegendEntry:
+    kind: str            # a LEGEND_KEYS kind, "robot", or "more"
+    label: str
+    line: int
+    x_px: float
+
+
+def legend_layout(robot_ids: list[str], width_px: int) -> tuple[int, list[LegendEntry]]:
+    """The legend's lines and entries, left to right: the symbols' keys, then every robot (its colour and
+    id) while they fit in `LEGEND_MAX_LINES` lines, then "+N more" for the robots left out."""
+    char_px = LEGEND_LINE_PX * 0.36          # a monospace character at the legend's font size
+    width = lambda label: 12 + len(label) * char_px + 8   # marker, label, gap
+    items = [(kind, label) for kind, label in LEGEND_KEYS] + [("robot", robot_id) for robot_id in robot_ids]
+    entries, line, x = [], 0, 4.0
+    for index, (kind, label) in enumerate(items):
+        rest = len(items) - index - 1
+        if x > 4.0 and x + width(label) > width_px and line < LEGEND_MAX_LINES - 1:
+            line, x = line + 1, 4.0
+        # The last line: this item, and room for "+N more" if any follow, or "+N more" in its place.
+        if line == LEGEND_MAX_LINES - 1 and x + width(label) + (width(f"+{rest} more") if rest else 0) > width_px:
+            entries.append(LegendEntry("more", f"+{rest + 1} more", line, x))
+            break
+        entries.append(LegendEntry(kind, label, line, x))
+        x += width(label)
+    return line + 1, entries
 
 
 GOLDEN_ANGLE_DEG = 137.508
@@ -350,11 +395,14 @@ class _Scene:
     def __init__(self, mission: Mission, cell_px: int, whole_paths: bool) -> None:
         self.mission = mission
         grid = mission.grid
-        width_px, height_px = image_size(grid.width, grid.height, cell_px)
+        width_px = grid.width * cell_px
+        legend_lines, legend = legend_layout([robot.id for robot in mission.robots], width_px)
+        width_px, height_px = image_size(grid.width, grid.height, cell_px, legend_lines)
         self.size = (width_px, height_px)
         self.figure = Figure(figsize=(width_px / DPI, height_px / DPI), dpi=DPI, facecolor="white")
         self.canvas = FigureCanvasAgg(self.figure)
-        axes = self.figure.add_axes((0, 0, 1, grid.height * cell_px / height_px))
+        legend_px = legend_lines * LEGEND_LINE_PX
+        axes = self.figure.add_axes((0, legend_px / height_px, 1, grid.height * cell_px / height_px))
         axes.set_axis_off()
         axes.imshow(grid.passable(), cmap="gray", vmin=0, vmax=1, interpolation="nearest",
                     extent=(-0.5, grid.width - 0.5, grid.height - 0.5, -0.5))
@@ -366,8 +414,9 @@ class _Scene:
         cell_pt = cell_px * POINTS_PER_PIXEL
         self.whole_paths = whole_paths
         self.colour = dict(zip((r.id for r in mission.robots), robot_colours(len(mission.robots))))
+        self._draw_legend(legend, legend_px, width_px, height_px)
 
-        self.trails, self.discs, self.crosses = [], [], []
+        self.trails, self.discs, self.crosses, self.labels = [], [], [], []
         for robot in mission.robots:
             colour = self.colour[robot.id]
             trail = Line2D([], [], color=colour, alpha=0.75 if whole_paths else 0.45,
@@ -384,6 +433,11 @@ class _Scene:
             self.trails.append(trail)
             self.discs.append(disc)
             self.crosses.append(cross)
+            if cell_px >= ID_MIN_CELL_PX:
+                label = axes.text(*robot.path[0], robot_label(robot.id), ha="center", va="center", color="white",
+                                  fontsize=min(0.9, 2.4 * robot.radius / max(1, len(robot_label(robot.id))))
+                                  * cell_pt, fontweight="bold", zorder=7, clip_on=True)
+                self.labels.append(label)
             if whole_paths:
                 start = Line2D([robot.path[0][0]], [robot.path[0][1]], linestyle="none", marker="s",
                                markersize=0.5 * cell_pt, markerfacecolor="none", markeredgecolor=colour,
@@ -409,7 +463,7 @@ class _Scene:
 
         # Blitting: the map is drawn once and kept as a background; only the moving artists are redrawn.
         self.axes = axes
-        self.moving = sorted([*self.trails, *self.discs, *self.crosses, self.open_tasks, self.done_tasks,
+        self.moving = sorted([*self.trails, *self.discs, *self.crosses, *self.labels, self.open_tasks, self.done_tasks,
                               self.rejected_tasks, self.chains, self.ahead, self.reached],
                              key=lambda artist: artist.get_zorder())
         for artist in (*self.moving, self.title):
@@ -417,8 +471,30 @@ class _Scene:
         self.canvas.draw()
         self.background = self.canvas.copy_from_bbox(self.figure.bbox)
 
+    def _draw_legend(self, entries: list[LegendEntry], legend_px: int, width_px: int, height_px: int) -> None:
+        """The legend band (static: drawn once, with the map, into the background)."""
+        size_pt = LEGEND_LINE_PX * 0.6 * POINTS_PER_PIXEL
+        markers = {"pending": dict(marker="*", markerfacecolor=PENDING_GREY, markeredgecolor="black"),
+                   "done": dict(marker="*", markerfacecolor="none", markeredgecolor="#333333"),
+                   "rejected": dict(marker="x", markeredgecolor=REJECTED_GREY),
+                   "failed": dict(marker="x", markeredgecolor="black", markeredgewidth=2)}
+        for entry in entries:
+            y = (legend_px - (entry.line + 0.5) * LEGEND_LINE_PX) / height_px
+            x = entry.x_px / width_px
+            if entry.kind == "robot":
+                style = dict(marker="o", markerfacecolor=self.colour[entry.label], markeredgecolor="black")
+            else:
+                style = markers.get(entry.kind)
+            if style is not None:
+                self.figure.add_artist(Line2D([x + 5 / width_px], [y], transform=self.figure.transFigure,
+                                              linestyle="none", markersize=size_pt, **style))
+            self.figure.text(x + (12 if style is not None else 0) / width_px, y, entry.label, ha="left",
+                             va="center", fontsize=size_pt, family="monospace")
+
     def show(self, t: int) -> Image.Image:
         mission = self.mission
+        for label, robot in zip(self.labels, mission.robots):
+            label.set_position(robot.cell_at(t))
         for robot, trail, disc, cross in zip(mission.robots, self.trails, self.discs, self.crosses):
             first = 0 if self.whole_paths else max(0, t - TRAIL_STEPS)
             visited = robot.path[first:min(t, robot.last_timestep) + 1]
