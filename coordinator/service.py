@@ -133,18 +133,33 @@ def new_instance() -> str:
 class StaticReach:
     """Whether some robot can reach a cell on the static map (for accepting submissions).
 
-    Its graphs are its own, never marked occupied: submissions are answered on
-    Zenoh's threads while the mission loop changes the policy's graphs.
+    Decided once, at start: a mask of the cells some robot reaches from its start on its own graph
+    (never marked occupied), one distance field per connected part of each graph. A submission is then
+    one look-up, not a field of its own (up to one per robot for a cell nobody reaches) computed on
+    Zenoh's thread, under the GIL the ticking mission loop also needs.
     """
 
     def __init__(self, setup: MissionSetup) -> None:
-        self._graphs = [(robot.start, RobotGraph.for_robot(setup.grid, robot)) for robot in setup.robots]
-        self._lock = threading.Lock()
+        grid = setup.grid
+        self._width, self._height = grid.width, grid.height
+        reach = np.zeros(grid.width * grid.height, dtype=bool)
+        by_topology: dict[int, tuple[RobotGraph, np.ndarray]] = {}
+        for robot in setup.robots:
+            graph = RobotGraph.for_robot(grid, robot)
+            topology = graph.topology
+            seen = by_topology.setdefault(id(topology), (graph, np.zeros_like(reach)))[1]
+            start = topology.flat(robot.start)
+            if start < 0 or seen[start]:
+                continue   # off the map, or in a part of this graph already walked from another robot
+            field = graph.compact_fields([robot.start])[0]
+            seen |= (field != graph.unreachable) & topology.mask.ravel()
+        for _graph, seen in by_topology.values():
+            reach |= seen
+        self._reach = reach
 
     def __call__(self, cell: Coord) -> bool:
-        with self._lock:
-            return any(graph.is_traversable(cell) and np.isfinite(graph.moves_between(start, cell))
-                       for start, graph in self._graphs)
+        x, y = cell
+        return 0 <= x < self._width and 0 <= y < self._height and bool(self._reach[y * self._width + x])
 
 
 def mission_info(setup: MissionSetup) -> MissionInfo:
