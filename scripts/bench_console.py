@@ -1,4 +1,5 @@
-"""The console's HTTP API under load, side by side with the bus it stands on (docs/view.md).
+"""Every target of the operator's console in one run: its HTTP API under load, side by side with the bus
+it stands on, and the page at fleet scale (docs/view.md).
 
 Two launched missions, one after the other, same config (50 robots by default, tick_s 0.2):
 
@@ -9,7 +10,17 @@ Two launched missions, one after the other, same config (50 robots by default, t
 
 Printed: the round trip (median, p90, max), how many were accepted, how many of those the result
 has completed (none lost means all), and the result's clock (late ticks, worst lateness), with the
-load average. Run it under ``flock /tmp/tsotan-heavy.lock``: it starts 2 x 50 agent processes.
+load average.
+
+Then ``page``: scripts/bench_page.py at 200 robots and 1,000 tasks, tick_s 0.1, in chromium: the
+page's lag in ticks, its drawing and table times per update (performance measures in the browser)
+and the console process's CPU, with frames that carry only the changed tasks (the page now) and,
+as the baseline, frames that carry every task.
+
+    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py            # http, bus, page
+    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py --ways page
+
+It starts 2 x 50 agent processes: run it under the lock, nothing else heavy beside it.
 """
 
 from __future__ import annotations
@@ -156,17 +167,41 @@ def run(way: str, args, directory: Path) -> dict:
             "load_after": [round(v, 2) for v in os.getloadavg()]}
 
 
+def page(args) -> None:
+    """scripts/bench_page.py, the page now and the full-frame baseline, each printing its JSON line."""
+    script = REPO / "scripts" / "bench_page.py"
+    env = dict(os.environ, PYTHONPATH=str(REPO))
+    for extra in ([], ["--full-frames"]):
+        command = [sys.executable, str(script), "--robots", str(args.page_robots), "--tasks", str(args.page_tasks),
+                   "--tick-s", str(args.page_tick_s), *extra]
+        done = subprocess.run(command, cwd=REPO, env=env, capture_output=True, text=True, timeout=600)
+        if done.returncode != 0:
+            tail = (done.stderr.strip().splitlines() or ["no error output"])[-1]
+            raise SystemExit(f"bench_page.py failed: {tail}")
+        print(done.stdout.strip(), flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=50)
     parser.add_argument("--side", type=int, default=48)
     parser.add_argument("--tasks", type=int, default=1000)
     parser.add_argument("--tick-s", type=float, default=0.2)
-    parser.add_argument("--ways", default="http,bus")
+    parser.add_argument("--ways", default="http,bus,page", help="any of http, bus, page (comma-separated)")
+    parser.add_argument("--page-robots", type=int, default=200)
+    parser.add_argument("--page-tasks", type=int, default=1000)
+    parser.add_argument("--page-tick-s", type=float, default=0.1)
     args = parser.parse_args()
+    ways = args.ways.split(",")
+    unknown = sorted(set(ways) - {"http", "bus", "page"})
+    if unknown:
+        parser.error(f"unknown way {unknown[0]!r}: any of http, bus, page")
     with tempfile.TemporaryDirectory(prefix="bench-console-") as directory:
-        for way in args.ways.split(","):
-            print(json.dumps(run(way, args, Path(directory))), flush=True)
+        for way in ways:
+            if way == "page":
+                page(args)
+            else:
+                print(json.dumps(run(way, args, Path(directory))), flush=True)
 
 
 if __name__ == "__main__":

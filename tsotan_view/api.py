@@ -96,7 +96,9 @@ def add_routes(app: web.Application, view: MissionView, console: BusConsole | No
         await response.prepare(request)
         after = int(request.query["after"]) if request.query.get("after", "").isdigit() else 0
         try:
-            while True:
+            # A client that went away is noticed here, not only at the next write: a quiet stream would
+            # otherwise live on until the server's shutdown timeout.
+            while request.transport is not None and not request.transport.is_closing():
                 for event in [e for e in view.events if e["seq"] > after]:
                     await response.write(f"id: {event['seq']}\ndata: {_dumps(event)}\n\n".encode())
                     after = event["seq"]
