@@ -1,12 +1,13 @@
 """Every target of the operator's console in one run: its HTTP API under load, side by side with the bus
 it stands on, and the page at fleet scale (docs/view.md).
 
-Two launched missions, one after the other, same config (50 robots by default, tick_s 0.2):
+Three launched missions, one after the other, same config (50 robots by default, tick_s 0.2):
 
 * ``http``: 1,000 tasks submitted one by one over HTTP (``POST /api/tasks``, a bounded loop on
   one keep-alive connection); each round trip is timed;
 * ``bus``: the same 1,000 submitted one by one as Zenoh queries on ``tasks/submit`` with the
-  submitter's credential (what ``tsotan submit`` does, without its process start).
+  submitter's credential (what ``tsotan submit`` does, without its process start);
+* ``idle``: the same mission with nothing submitted: the late ticks the machine's load alone makes.
 
 Printed: the round trip (median, p90, max), how many were accepted, how many of those the result
 has completed (none lost means all), and the result's clock (late ticks, worst lateness), with the
@@ -17,7 +18,7 @@ page's lag in ticks, its drawing and table times per update (performance measure
 and the console process's CPU, with frames that carry only the changed tasks (the page now) and,
 as the baseline, frames that carry every task.
 
-    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py            # http, bus, page
+    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py            # http, bus, idle, page
     flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py --ways page
 
 It starts 2 x 50 agent processes: run it under the lock, nothing else heavy beside it.
@@ -28,6 +29,7 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
+import math
 import os
 import re
 import select
@@ -35,6 +37,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -99,10 +102,35 @@ def _cells(count: int, side: int, seed: int = 3) -> list[tuple[int, int]]:
     return [(rng.randrange(side), rng.randrange(side)) for _ in range(count)]
 
 
-def over_http(url: str, cells) -> tuple[list[float], list[str]]:
+def _late_ticks_seen(url: str, token: str, seen: list) -> None:
+    """The mission's ``late_tick`` events (at most one a second, each a tick sent more than half a tick
+    late), as the console's event stream gives them: [t, text]."""
+    parts = urlsplit(url)
+    connection = http.client.HTTPConnection(parts.hostname, parts.port, timeout=3600)
+    try:
+        connection.request("GET", "/api/events", headers={"Authorization": f"Bearer {token}"})
+        stream = connection.getresponse()
+        for line in stream:
+            if line.startswith(b"data: "):
+                event = json.loads(line[6:])
+                if event["type"] == "late_tick":
+                    seen.append([event["t"], event.get("text")])
+    except (OSError, http.client.HTTPException):
+        pass   # the mission (and its view) ended
+
+
+def _mission_t(url: str, token: str) -> int:
+    parts = urlsplit(url)
+    connection = http.client.HTTPConnection(parts.hostname, parts.port, timeout=30)
+    connection.request("GET", "/api/mission", headers={"Authorization": f"Bearer {token}"})
+    return json.loads(connection.getresponse().read())["t"]
+
+
+def over_http(url: str, cells, late: list) -> tuple[list[float], list[str]]:
     parts = urlsplit(url)
     token = parts.query.split("token=")[1]
     _wait_running(url, token)
+    threading.Thread(target=_late_ticks_seen, args=(url, token, late), daemon=True).start()
     connection = http.client.HTTPConnection(parts.hostname, parts.port, timeout=30)
     headers = {"Authorization": f"Bearer {token}", "Content-Type": "application/json"}
     times, accepted = [], []
@@ -147,23 +175,31 @@ def run(way: str, args, directory: Path) -> dict:
     config.write_text(CONFIG.format(side=args.side, robots=args.robots, tick_s=args.tick_s))
     mission = f"bench-console-{uuid.uuid4().hex[:8]}"
     out = directory / f"{way}.json"
-    port = 17000 + os.getpid() % 1000 + (0 if way == "http" else 1)
+    port = 17000 + os.getpid() % 1000 + 3 * ("http", "bus", "idle").index(way)
     process, url = _launch(config, out, mission, port)
     cells = _cells(args.tasks, args.side)
     load = os.getloadavg()
+    late: list = []
+    began_t = _mission_t(url, url.split("token=")[1])
     if way == "http":
-        times, accepted = over_http(url, cells)
+        times, accepted = over_http(url, cells, late)
+    elif way == "idle":
+        times, accepted = [], []
+        threading.Thread(target=_late_ticks_seen, args=(url, url.split("token=")[1], late), daemon=True).start()
     else:
         times, accepted = over_bus(url, out.with_name(f"{out.stem}.submitter.json5"), port, mission, cells)
+    submitted_t = (began_t, _mission_t(url, url.split("token=")[1]))   # the timesteps the submissions spanned
     process.communicate(timeout=1800)
     result = json.loads(out.read_text())
     done = {task["id"] for task in result["tasks"] if task["status"] == "completed"}
-    ms = sorted(1000 * t for t in times)
+    ms = sorted(1000 * t for t in times) or [math.nan]
     return {"way": way, "submitted": len(times), "accepted": len(accepted),
             "accepted_done": sum(task_id in done for task_id in accepted),
             "rtt_ms": {"median": round(statistics.median(ms), 2), "p90": round(ms[int(0.9 * len(ms))], 2),
                        "max": round(ms[-1], 2)},
-            "clock": result["clock"], "completed": result["completed"], "load_before": [round(v, 2) for v in load],
+            "clock": result["clock"], "completed": result["completed"], "submitted_over_t": list(submitted_t),
+            "late_tick_events": late if way != "bus" else "not followed",
+            "load_before": [round(v, 2) for v in load],
             "load_after": [round(v, 2) for v in os.getloadavg()]}
 
 
@@ -187,15 +223,16 @@ def main() -> None:
     parser.add_argument("--side", type=int, default=48)
     parser.add_argument("--tasks", type=int, default=1000)
     parser.add_argument("--tick-s", type=float, default=0.2)
-    parser.add_argument("--ways", default="http,bus,page", help="any of http, bus, page (comma-separated)")
+    parser.add_argument("--ways", default="http,bus,idle,page",
+                        help="any of http, bus, idle (the same mission, nothing submitted), page (comma-separated)")
     parser.add_argument("--page-robots", type=int, default=200)
     parser.add_argument("--page-tasks", type=int, default=1000)
     parser.add_argument("--page-tick-s", type=float, default=0.1)
     args = parser.parse_args()
     ways = args.ways.split(",")
-    unknown = sorted(set(ways) - {"http", "bus", "page"})
+    unknown = sorted(set(ways) - {"http", "bus", "idle", "page"})
     if unknown:
-        parser.error(f"unknown way {unknown[0]!r}: any of http, bus, page")
+        parser.error(f"unknown way {unknown[0]!r}: any of http, bus, idle, page")
     with tempfile.TemporaryDirectory(prefix="bench-console-") as directory:
         for way in ways:
             if way == "page":
