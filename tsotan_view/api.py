@@ -86,7 +86,7 @@ def add_routes(app: web.Application, view: MissionView, console: BusConsole | No
         return _json({"t": view.t, "tasks": rows})
 
     async def robots(_request: web.Request) -> web.Response:
-        return _json({"t": view.t, "robots": view.robot_rows()})
+        return _json({"t": view.t, "robots": view.robot_list()})
 
     async def openapi(_request: web.Request) -> web.Response:
         return _json(document())

@@ -90,6 +90,7 @@ class _Robot:
     token: bool = True                # its liveliness token is up
     speed: int = 1                    # cells per timestep (its hello)
     connectivity: int = 4             # 4 or 8 neighbours (its hello)
+    rejoined_at: int | None = None    # when it last came back after a failure
 
 
 @dataclass
@@ -146,7 +147,7 @@ class MissionView:
             robot.alive, robot.failed_at = False, self.t
             self._log("robot_failed", robot=robot_id)
         elif alive and not robot.alive and (robot.failed_at is None or robot.reported_t > robot.failed_at):
-            robot.alive, robot.failed_at = True, None
+            robot.alive, robot.failed_at, robot.rejoined_at = True, None, self.t
             self._log("robot_rejoined", robot=robot_id)
         self.version += 1
 
@@ -172,7 +173,7 @@ class MissionView:
             return
         robot.cell, robot.reported_t = state.cell, state.t
         if not robot.alive and robot.token and robot.failed_at is not None and state.t > robot.failed_at:
-            robot.alive, robot.failed_at = True, None      # back: token up and a report since its failure
+            robot.alive, robot.failed_at, robot.rejoined_at = True, None, state.t   # back: token up, reported since
             self._log("robot_rejoined", robot=state.robot_id, t=state.t)
 
     def _plan(self, plan: Plan) -> None:
@@ -230,6 +231,8 @@ class MissionView:
             failing = event.kind == "robot_failed"
             if robot.alive == failing:      # a change the view had not seen
                 robot.alive, robot.failed_at = (False, event.t) if failing else (True, None)
+                if not failing:
+                    robot.rejoined_at = event.t
             elif any(e["type"] == event.kind and e.get("robot") == event.robot for e in list(self.events)[-20:]):
                 return   # the view saw it already (its token went, or came back with a report)
         self._log(event.kind, robot=event.robot, text=event.text, t=event.t)
@@ -330,6 +333,22 @@ class MissionView:
         rows = self.task_rows()
         for row, task in zip(rows, self.tasks.values()):
             row["estimated_finish"], row["estimate"] = self.estimated_finish(task)
+        return rows
+
+    def robot_list(self) -> list[dict]:
+        """`robot_rows` with each robot's route as the view reads it (``GET /api/robots``): its assigned
+        tasks in the order of their estimated finish (`estimated_finish`), the first one its
+        ``current_task``, and when it last came back after a failure."""
+        finish: dict[str, list[tuple[float, list, str]]] = {}
+        for task_id, task in self.tasks.items():
+            if task.state == "assigned" and task.robot:
+                t, _how = self.estimated_finish(task)
+                finish.setdefault(task.robot, []).append((math.inf if t is None else t, natural_key(task_id), task_id))
+        rows = self.robot_rows()
+        for row in rows:
+            route = [task_id for *_key, task_id in sorted(finish.get(row["id"], []))]
+            row.update(route=route, current_task=route[0] if route else None,
+                       rejoined_at=self.robots[row["id"]].rejoined_at)
         return rows
 
     def robot_rows(self) -> list[dict]:

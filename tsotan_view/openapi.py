@@ -56,7 +56,11 @@ def document() -> dict:
         "id": {"type": "string"}, "state": {"enum": list(ROBOT_STATES)}, "cell": {"oneOf": [CELL, {"type": "null"}]},
         "tasks": {"type": "array", "items": {"type": "string"}, "description": "tasks assigned to it"},
         "plan": {"type": "array", "items": CELL, "description": "its planned cells from now on"},
-        "last_report_t": NULLABLE_INT, "failed_at": NULLABLE_INT}}
+        "last_report_t": NULLABLE_INT, "failed_at": NULLABLE_INT,
+        "route": {"type": "array", "items": {"type": "string"}, "description": "its assigned tasks in the order "
+                  "of their estimated finish (as GET /api/tasks gives it)"},
+        "current_task": {"type": ["string", "null"], "description": "the first task of its route"},
+        "rejoined_at": {**NULLABLE_INT, "description": "when it last came back after a failure"}}}
     counts = {"type": "object", "additionalProperties": {"type": "integer"}}
     mission = {"type": "object", "required": ["mission", "t"], "properties": {
         "mission": {"type": "string"}, "mode": {"enum": ["live", "replay"]}, "t": {"type": "integer"},

@@ -178,3 +178,18 @@ def test_a_partial_frame_has_every_robot_but_only_the_tasks_changed_since_a_vers
     view.apply(TaskEvent("assigned", "t0", (1, 1), 0, robot="r0"))   # late: done is final, nothing changes
     assert view.frame(tasks_since=view.version - 1)["tasks"] == []
     assert "tasks_partial" not in view.frame() and len(view.frame()["tasks"]) == 2
+
+
+def test_a_robots_route_orders_its_tasks_by_their_estimated_finish_and_a_rejoin_is_dated():
+    view = _view("r0")
+    view.apply(Plan("r0", 1, 0, [(0, 0), (1, 0), (2, 0), (3, 0)]))
+    for task_id, cell in (("far", (3, 1)), ("near", (1, 0)), ("mid", (3, 0))):
+        view.apply(TaskEvent("assigned", task_id, cell, 0, robot="r0"))
+    robot = view.robot_list()[0]
+    assert robot["route"] == ["near", "mid", "far"] and robot["current_task"] == "near"
+    assert robot["rejoined_at"] is None
+    view.set_alive("r0", False)
+    view.apply(ClockTick(3))
+    view.apply(RobotState("r0", 3, (0, 0)))
+    view.set_alive("r0", True)
+    assert view.robot_list()[0]["rejoined_at"] == 3
