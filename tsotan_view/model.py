@@ -124,6 +124,7 @@ class MissionView:
     events: deque = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))   # what the events panel lists
     event_seq: int = 0
     task_versions: dict[str, int] = field(default_factory=dict)   # task id -> the version that last changed it
+    _order: list[str] | None = field(default=None, init=False, repr=False)   # robot ids, natural order (kept)
 
     def _log(self, kind: str, **detail) -> None:
         self.event_seq += 1
@@ -156,7 +157,14 @@ class MissionView:
         robot = self.robots.get(robot_id)
         if robot is None:
             robot = self.robots[robot_id] = _Robot()
+            self._order = None
         return robot
+
+    def _sorted_robots(self) -> list[tuple[str, _Robot]]:
+        """The robots in natural order (the sort is kept: frames are made many times a second)."""
+        if self._order is None:
+            self._order = sorted(self.robots, key=natural_key)
+        return [(robot_id, self.robots[robot_id]) for robot_id in self._order]
 
     def _info(self, info: MissionInfo) -> None:
         self.info = info
@@ -362,7 +370,7 @@ class MissionView:
                  "cell": list(robot.cell) if robot.cell is not None else None,
                  "tasks": tasks.get(robot_id, []), "plan": [list(c) for c in self.planned_cells(robot)],
                  "last_report_t": robot.reported_t if robot.reported_t >= 0 else None, "failed_at": robot.failed_at}
-                for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
+                for robot_id, robot in self._sorted_robots()]
 
     def frame(self, tasks_since: int | None = None) -> dict:
         """The mission now; with `tasks_since` (a version a page was sent), only the tasks changed since
@@ -370,7 +378,7 @@ class MissionView:
         busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
-                  for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
+                  for robot_id, robot in self._sorted_robots()]
         tasks = [row for row in self.task_rows(tasks_since) if row["cell"] is not None]
         status = None
         if self.status is not None:
