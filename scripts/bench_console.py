@@ -7,7 +7,10 @@ Three launched missions, one after the other, same config (50 robots by default,
   one keep-alive connection); each round trip is timed;
 * ``bus``: the same 1,000 submitted one by one as Zenoh queries on ``tasks/submit`` with the
   submitter's credential (what ``tsotan submit`` does, without its process start);
-* ``idle``: the same mission with nothing submitted: the late ticks the machine's load alone makes.
+* ``idle``: the same mission with nothing submitted: the late ticks the machine's load alone makes;
+* ``costs`` (in this process, no mission): what one submission costs, on the coordinator (its
+  decision, `SubmissionService.handle` with `StaticReach`) and on each robot agent (the task's
+  distance field, searched ahead by `FieldPrefetch` or in the next cost gather), times the fleet.
 
 Printed: the round trip (median, p90, max), how many were accepted, how many of those the result
 has completed (none lost means all), and the result's clock (late ticks, worst lateness), with the
@@ -18,7 +21,7 @@ page's lag in ticks, its drawing and table times per update (performance measure
 and the console process's CPU, with frames that carry only the changed tasks (the page now) and,
 as the baseline, frames that carry every task.
 
-    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py            # http, bus, idle, page
+    flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py            # costs, http, bus, idle, page
     flock /tmp/tsotan-heavy.lock python3 scripts/bench_console.py --ways page
 
 It starts 2 x 50 agent processes: run it under the lock, nothing else heavy beside it.
@@ -217,26 +220,69 @@ def page(args) -> None:
         print(done.stdout.strip(), flush=True)
 
 
+def costs(args) -> dict:
+    """Per submission: the coordinator's decision and one agent's field for the task, on the bench's map."""
+    import random
+
+    from coordinator.service import StaticReach
+    from tsotan_dist.config import spec_from_dict
+    from tsotan_dist.graphs import RobotGraph
+    from tsotan_dist.mission import build_mission
+    from tsotan_dist.prefetch import FieldPrefetch
+    from tsotan_dist.protocol import MSGPACK, TaskSubmit
+    from tsotan_dist.transport.submissions import SubmissionService
+
+    import tomllib
+    spec = spec_from_dict(tomllib.loads(CONFIG.format(side=args.side, robots=args.robots, tick_s=args.tick_s)))
+    setup = build_mission(spec)
+    service = SubmissionService(setup.grid, StaticReach(setup))
+    decide = []
+    for k, (x, y) in enumerate(_cells(args.tasks, args.side)):
+        payload = TaskSubmit(x, y, f"c{k}").encode()
+        began = time.perf_counter()
+        service.handle(payload, MSGPACK)
+        decide.append(1000 * (time.perf_counter() - began))
+    graph = RobotGraph.for_robot(setup.grid, setup.robots[0])
+    fields = FieldPrefetch(lambda: graph, max_pending=args.tasks)
+    rng = random.Random(5)
+    free = setup.grid.free_cells()
+    for _ in range(args.tasks):
+        fields.heard(rng.choice(free))
+    began = time.perf_counter()
+    while fields.pending:
+        fields.step()
+    field_ms = 1000 * (time.perf_counter() - began) / max(1, fields.searched)
+    decide.sort()
+    return {"way": "costs", "decide_ms": {"median": round(decide[len(decide) // 2], 3),
+                                          "p90": round(decide[int(0.9 * len(decide))], 3)},
+            "agent_field_ms": round(field_ms, 3), "fields": fields.searched,
+            "fleet_field_ms_per_submission": round(field_ms * args.robots, 1),
+            "load": [round(v, 2) for v in os.getloadavg()]}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--robots", type=int, default=50)
     parser.add_argument("--side", type=int, default=48)
     parser.add_argument("--tasks", type=int, default=1000)
     parser.add_argument("--tick-s", type=float, default=0.2)
-    parser.add_argument("--ways", default="http,bus,idle,page",
-                        help="any of http, bus, idle (the same mission, nothing submitted), page (comma-separated)")
+    parser.add_argument("--ways", default="costs,http,bus,idle,page",
+                        help="any of costs, http, bus, idle (the same mission, nothing submitted), page "
+                             "(comma-separated)")
     parser.add_argument("--page-robots", type=int, default=200)
     parser.add_argument("--page-tasks", type=int, default=1000)
     parser.add_argument("--page-tick-s", type=float, default=0.1)
     args = parser.parse_args()
     ways = args.ways.split(",")
-    unknown = sorted(set(ways) - {"http", "bus", "idle", "page"})
+    unknown = sorted(set(ways) - {"http", "bus", "idle", "page", "costs"})
     if unknown:
-        parser.error(f"unknown way {unknown[0]!r}: any of http, bus, idle, page")
+        parser.error(f"unknown way {unknown[0]!r}: any of http, bus, idle, page, costs")
     with tempfile.TemporaryDirectory(prefix="bench-console-") as directory:
         for way in ways:
             if way == "page":
                 page(args)
+            elif way == "costs":
+                print(json.dumps(costs(args)), flush=True)
             else:
                 print(json.dumps(run(way, args, Path(directory))), flush=True)
 
