@@ -89,21 +89,27 @@ function drawRobots(frame) {
       state.robotNodes.set(robot.id, node);
     }
     const cell = robot.cell;
-    node.g.style.display = cell ? "" : "none";
-    if (cell) node.g.setAttribute("transform", `translate(${cell[0] + 0.5} ${cell[1] + 0.5})`);
-    node.g.setAttribute("data-state", robot.state);
-    node.g.firstChild.textContent = `${robot.id}: ${robot.state}` + (cell ? ` at [${cell[0]}, ${cell[1]}]` : "");
-    node.disc.setAttribute("r", robot.radius);
-    node.disc.setAttribute("class", `robot-disc ${robot.state}`);
-    node.cross.style.display = robot.state === "failed" ? "" : "none";
-    node.label.style.display = robot.radius >= 0.25 ? "" : "none";
+    // A robot that neither moved nor changed state is left as it is (most of a large fleet, most frames).
+    const key = `${cell}|${robot.state}|${robot.radius}`;
+    if (node.key !== key) {
+      node.key = key;
+      node.g.style.display = cell ? "" : "none";
+      if (cell) node.g.setAttribute("transform", `translate(${cell[0] + 0.5} ${cell[1] + 0.5})`);
+      node.g.setAttribute("data-state", robot.state);
+      node.g.firstChild.textContent = `${robot.id}: ${robot.state}` + (cell ? ` at [${cell[0]}, ${cell[1]}]` : "");
+      node.disc.setAttribute("r", robot.radius);
+      node.disc.setAttribute("class", `robot-disc ${robot.state}`);
+      node.cross.style.display = robot.state === "failed" ? "" : "none";
+      node.label.style.display = robot.radius >= 0.25 ? "" : "none";
+    }
 
     let plan = state.planNodes.get(robot.id);
     if (!plan) {
       plan = svg("polyline", { class: "plan", stroke: colour, "data-id": robot.id }, plans);
       state.planNodes.set(robot.id, plan);
     }
-    plan.setAttribute("points", robot.plan.map((c) => `${c[0] + 0.5},${c[1] + 0.5}`).join(" "));
+    const points = robot.plan.map((c) => `${c[0] + 0.5},${c[1] + 0.5}`).join(" ");
+    if (plan.getAttribute("points") !== points) plan.setAttribute("points", points);
   });
   keep(state.robotNodes, ids, (n) => n.g.remove());
   keep(state.planNodes, ids, (n) => n.remove());
