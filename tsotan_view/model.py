@@ -88,6 +88,9 @@ class _Robot:
     reported_t: int = -1              # the timestep of its last report
     failed_at: int | None = None      # while failed: since when
     token: bool = True                # its liveliness token is up
+    speed: int = 1                    # cells per timestep (its hello)
+    connectivity: int = 4             # 4 or 8 neighbours (its hello)
+    rejoined_at: int | None = None    # when it last came back after a failure
 
 
 @dataclass
@@ -120,6 +123,8 @@ class MissionView:
     joined_at: int | None = None   # the timestep of the snapshot applied, if any
     events: deque = field(default_factory=lambda: deque(maxlen=EVENTS_KEPT))   # what the events panel lists
     event_seq: int = 0
+    task_versions: dict[str, int] = field(default_factory=dict)   # task id -> the version that last changed it
+    _order: list[str] | None = field(default=None, init=False, repr=False)   # robot ids, natural order (kept)
 
     def _log(self, kind: str, **detail) -> None:
         self.event_seq += 1
@@ -143,7 +148,7 @@ class MissionView:
             robot.alive, robot.failed_at = False, self.t
             self._log("robot_failed", robot=robot_id)
         elif alive and not robot.alive and (robot.failed_at is None or robot.reported_t > robot.failed_at):
-            robot.alive, robot.failed_at = True, None
+            robot.alive, robot.failed_at, robot.rejoined_at = True, None, self.t
             self._log("robot_rejoined", robot=robot_id)
         self.version += 1
 
@@ -152,7 +157,14 @@ class MissionView:
         robot = self.robots.get(robot_id)
         if robot is None:
             robot = self.robots[robot_id] = _Robot()
+            self._order = None
         return robot
+
+    def _sorted_robots(self) -> list[tuple[str, _Robot]]:
+        """The robots in natural order (the sort is kept: frames are made many times a second)."""
+        if self._order is None:
+            self._order = sorted(self.robots, key=natural_key)
+        return [(robot_id, self.robots[robot_id]) for robot_id in self._order]
 
     def _info(self, info: MissionInfo) -> None:
         self.info = info
@@ -161,6 +173,7 @@ class MissionView:
         robot = self._robot(hello.robot_id)
         robot.radius = hello.radius
         robot.cell = hello.cell
+        robot.speed, robot.connectivity = hello.speed, hello.connectivity
 
     def _state(self, state: RobotState) -> None:
         robot = self._robot(state.robot_id)
@@ -168,7 +181,7 @@ class MissionView:
             return
         robot.cell, robot.reported_t = state.cell, state.t
         if not robot.alive and robot.token and robot.failed_at is not None and state.t > robot.failed_at:
-            robot.alive, robot.failed_at = True, None      # back: token up and a report since its failure
+            robot.alive, robot.failed_at, robot.rejoined_at = True, None, state.t   # back: token up, reported since
             self._log("robot_rejoined", robot=state.robot_id, t=state.t)
 
     def _plan(self, plan: Plan) -> None:
@@ -188,6 +201,7 @@ class MissionView:
             task = self.tasks[event.task_id] = _Task(event.cell, released_at=event.t)
         if task.state in FINAL_STATES:
             return
+        self.task_versions[event.task_id] = self.version + 1   # the version this message makes
         task.errands = event.errands or task.errands
         task.state = EVENT_STATES[event.event]
         task.robot = event.robot if event.event in ("assigned", "errand", "completed") else None
@@ -225,6 +239,8 @@ class MissionView:
             failing = event.kind == "robot_failed"
             if robot.alive == failing:      # a change the view had not seen
                 robot.alive, robot.failed_at = (False, event.t) if failing else (True, None)
+                if not failing:
+                    robot.rejoined_at = event.t
             elif any(e["type"] == event.kind and e.get("robot") == event.robot for e in list(self.events)[-20:]):
                 return   # the view saw it already (its token went, or came back with a report)
         self._log(event.kind, robot=event.robot, text=event.text, t=event.t)
@@ -250,6 +266,7 @@ class MissionView:
                 continue
             self.tasks[entry.task_id] = _Task(entry.cell, entry.state, entry.robot, at, entry.released_at,
                                               entry.ended_at, entry.reason)
+            self.task_versions[entry.task_id] = self.version + 1
         self.occupied = frozenset(snapshot.occupied)
         if self.status is None or self.status.t <= at:
             self.status = snapshot.status
@@ -279,11 +296,68 @@ class MissionView:
             return []
         return list(plan.cells[max(0, self.t - plan.start_t):])
 
-    def task_rows(self) -> list[dict]:
-        """Every task, as the task table and ``GET /api/tasks`` list it."""
+    def task_rows(self, since: int | None = None) -> list[dict]:
+        """Every task, as the task table and ``GET /api/tasks`` list it; with `since`, only those changed
+        after that version."""
         return [task_json(task_id, task.cell, task.state, task.robot, task.errands, task.reached,
                           released_at=task.released_at, ended_at=task.ended_at, reason=task.reason)
-                for task_id, task in self.tasks.items()]
+                for task_id, task in self.tasks.items()
+                if since is None or self.task_versions.get(task_id, self.version) > since]
+
+    def estimated_finish(self, task: _Task) -> tuple[int | None, str | None]:
+        """When an assigned task's robot will be done with it, read off its route, and how that was read.
+
+        ``plan``: its plan in force passes the task's remaining errands, in order; the timestep it stands
+        on the last one. ``at_least``: the plan ends first; from the plan's last cell the remaining errands
+        take at least their grid distance (4-neighbour: Manhattan, 8-neighbour: Chebyshev) at the robot's
+        speed, ignoring obstacles, waits and any task the robot does before it (the view does not see the
+        route's order beyond the plan). ``(None, None)``: not assigned, or no plan known."""
+        robot = self.robots.get(task.robot) if task.state == "assigned" and task.robot else None
+        if robot is None or robot.plan is None or not robot.alive or task.cell is None:
+            return None, None
+        plan = robot.plan
+        todo = list(task.errands[task.reached:]) if task.errands else [task.cell]
+        offset = max(0, self.t - plan.start_t)
+        at = offset
+        for k, cell in enumerate(todo):
+            try:
+                at = plan.cells.index(cell, at)
+            except ValueError:
+                break
+        else:
+            return plan.start_t + at, "plan"
+        # `todo[k]` is not on the rest of the plan: walk from the plan's end.
+        here, t = plan.cells[-1] if plan.cells else robot.cell, plan.start_t + max(len(plan.cells) - 1, offset)
+        if here is None:
+            return None, None
+        for cell in todo[k:]:
+            dx, dy = abs(cell[0] - here[0]), abs(cell[1] - here[1])
+            t += -(-(max(dx, dy) if robot.connectivity == 8 else dx + dy) // max(1, robot.speed))
+            here = cell
+        return t, "at_least"
+
+    def task_list(self) -> list[dict]:
+        """`task_rows` with each assigned task's estimated finish (``GET /api/tasks``)."""
+        rows = self.task_rows()
+        for row, task in zip(rows, self.tasks.values()):
+            row["estimated_finish"], row["estimate"] = self.estimated_finish(task)
+        return rows
+
+    def robot_list(self) -> list[dict]:
+        """`robot_rows` with each robot's route as the view reads it (``GET /api/robots``): its assigned
+        tasks in the order of their estimated finish (`estimated_finish`), the first one its
+        ``current_task``, and when it last came back after a failure."""
+        finish: dict[str, list[tuple[float, list, str]]] = {}
+        for task_id, task in self.tasks.items():
+            if task.state == "assigned" and task.robot:
+                t, _how = self.estimated_finish(task)
+                finish.setdefault(task.robot, []).append((math.inf if t is None else t, natural_key(task_id), task_id))
+        rows = self.robot_rows()
+        for row in rows:
+            route = [task_id for *_key, task_id in sorted(finish.get(row["id"], []))]
+            row.update(route=route, current_task=route[0] if route else None,
+                       rejoined_at=self.robots[row["id"]].rejoined_at)
+        return rows
 
     def robot_rows(self) -> list[dict]:
         """Every robot, as the robot table and ``GET /api/robots`` list it."""
@@ -296,18 +370,23 @@ class MissionView:
                  "cell": list(robot.cell) if robot.cell is not None else None,
                  "tasks": tasks.get(robot_id, []), "plan": [list(c) for c in self.planned_cells(robot)],
                  "last_report_t": robot.reported_t if robot.reported_t >= 0 else None, "failed_at": robot.failed_at}
-                for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
+                for robot_id, robot in self._sorted_robots()]
 
-    def frame(self) -> dict:
+    def frame(self, tasks_since: int | None = None) -> dict:
+        """The mission now; with `tasks_since` (a version a page was sent), only the tasks changed since
+        (``tasks_partial``: the page merges them into those it has; tasks never go away)."""
         busy = {task.robot for task in self.tasks.values() if task.state == "assigned" and task.robot}
         robots = [robot_json(robot_id, robot.cell, robot.radius, self.robot_state(robot_id, busy),
                              self.planned_cells(robot))
-                  for robot_id, robot in sorted(self.robots.items(), key=lambda item: natural_key(item[0]))]
-        tasks = [row for row in self.task_rows() if row["cell"] is not None]
+                  for robot_id, robot in self._sorted_robots()]
+        tasks = [row for row in self.task_rows(tasks_since) if row["cell"] is not None]
         status = None
         if self.status is not None:
             s = self.status
             status = {"t": s.t, "done": s.done, "pending": s.pending, "rejected": s.rejected,
                       "J": finite_or_none(s.assignment_makespan), "omega": finite_or_none(s.omega)}
-        return {"t": self.t, "over": self.over, "robots": robots, "tasks": tasks,
-                "occupied": [list(c) for c in sorted(self.occupied)], "status": status}
+        out = {"t": self.t, "over": self.over, "robots": robots, "tasks": tasks,
+               "occupied": [list(c) for c in sorted(self.occupied)], "status": status}
+        if tasks_since is not None:
+            out["tasks_partial"] = True
+        return out
