@@ -258,8 +258,11 @@ async def _open(config: AgentConfig, stop: asyncio.Event) -> zenoh.Session | Non
     return None
 
 
-async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> int:
-    """Run one robot until shutdown, SIGTERM/SIGINT, or ``stop`` is set; returns the exit code."""
+async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None, handle_signals: bool = True) -> int:
+    """Run one robot until shutdown, SIGTERM/SIGINT, or ``stop`` is set; returns the exit code.
+
+    ``handle_signals=False``: the caller handles SIGTERM/SIGINT (a robot host, `agents.host`, runs
+    several agents in one loop, which has one handler per signal)."""
     loop = asyncio.get_running_loop()
     stop = stop or asyncio.Event()
     driver = make_driver(config.execution, config.team_size, config.team_index, config.spec.start)
@@ -268,7 +271,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None) -> i
     keys = MissionKeys(config.mission)
     robot_id = config.spec.id
     signals = []
-    for signum in (signal.SIGTERM, signal.SIGINT):
+    for signum in (signal.SIGTERM, signal.SIGINT) if handle_signals else ():
         try:
             loop.add_signal_handler(signum, stop.set)
             signals.append(signum)

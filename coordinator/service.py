@@ -45,6 +45,7 @@ from tsotan_dist.runner import ResumePoint, mission_result, progress_line, run_m
 from tsotan_dist.transport import (DEFAULT_ENDPOINT, CancelService, CoordinatorBus, GatherBudget, Presence,
                                    SessionOptions, SnapshotService, SubmissionService, ZenohCostSource, close_session,
                                    hub_config, open_guarded)
+from tsotan_dist.transport.fleet_scale import fleet_step_timeout_s, hub_limits
 from tsotan_dist.transport.sessions import local_endpoint, zenoh_reason
 from tsotan_dist.transport.submissions import DEFAULT_RATE, RateLimit
 
@@ -236,7 +237,8 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
            announce: Callable[[str], None], carried: tuple = (), stops: StopSignals | None = None) -> dict:
     keys = MissionKeys(setup.name)
     fields.set_budget(setup.params.field_cache_mib)
-    with _hub(options) as session:
+    robots = len(setup.robots)
+    with _hub(options, robots) as session:
         presence = Presence(session, keys)
         reports = ReportCheck(setup.grid, setup.robots)
         bus = CoordinatorBus(session, keys, instance=options.instance, check=reports)
@@ -267,7 +269,7 @@ def _serve(setup: MissionSetup, options: CoordinatorOptions, journal: Journal | 
         if journal is not None and options.resume:
             rejected.restore(*journal.refused())
         world = ZenohWorld(setup, bus, presence, submissions, tick_s=setup.mission.tick_s,
-                           step_timeout_s=options.step_timeout_s, cancels=cancels, snapshots=snapshots,
+                           step_timeout_s=max(options.step_timeout_s, fleet_step_timeout_s(robots)), cancels=cancels, snapshots=snapshots,
                            rejected=rejected)
         if journal is not None and rejected.keep:
             world.save_rejected = lambda count, entries: journal.record_refused(rejected.keep, count, entries)
@@ -356,10 +358,15 @@ def submit_hint(mission: str, options: CoordinatorOptions) -> str:
 
 
 @contextlib.contextmanager
-def _hub(options: CoordinatorOptions):
-    """The mission's hub session; an endpoint it cannot listen on is a one-line `CoordinatorError`."""
+def _hub(options: CoordinatorOptions, robots: int = 0):
+    """The mission's hub session, admitting a fleet of `robots` (`fleet_scale.hub_limits`, unless the
+    options set limits); an endpoint it cannot listen on is a one-line `CoordinatorError`."""
+    session_options = options.session
+    if session_options.config_file is None and session_options.max_sessions is None and \
+            session_options.accept_pending is None:   # a Zenoh config file decides them itself
+        session_options = dataclasses.replace(session_options, **hub_limits(robots))
     try:
-        session = open_guarded(hub_config(options.listen, options.session))
+        session = open_guarded(hub_config(options.listen, session_options))
     except zenoh.ZError as error:
         where = f"cannot listen on {', '.join(options.listen)}"
         if options.session.config_file is not None:    # the file may be the culprit as much as the endpoint

@@ -21,6 +21,7 @@ COMMANDS = {
     "assign": "solve one task-assignment instance and print the assignment JSON",
     "paths": "run windowed path finding on one instance and print the paths JSON",
     "agent": "run one robot agent process",
+    "robot-host": "run several robot agents in one process (tsotan launch --robots-per-process; tests)",
     "coordinator": "run the coordinator process",
     "credentials": "make a mission's credentials for a deployment (hub, one file per robot, clients, TLS)",
     "submit": "submit one task to a running mission",

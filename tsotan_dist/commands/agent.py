@@ -73,12 +73,25 @@ def load_grid(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
-    from agents.robot import AgentConfig, run_agent
-    from ..config import ConfigError, ExecutionConfig
-    from ..graphs import RobotSpec
+    from agents.robot import run_agent
     from ..transport.diagnosis import HubError
 
     logging.basicConfig(level=args.log_level.upper(), format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    config = agent_config(args)
+    try:
+        return asyncio.run(run_agent(config))
+    except (ValueError, HubError) as error:
+        raise UserError(str(error)) from None
+
+
+def agent_config(args: argparse.Namespace, grids: dict | None = None):
+    """The `agents.robot.AgentConfig` that the parsed `args` describe (a one-line `UserError` if they
+    cannot). ``grids``: maps already loaded, by their arguments (a robot host's agents share one map
+    file's grid; each builds its own graph on it)."""
+    from agents.robot import AgentConfig
+    from ..config import ConfigError, ExecutionConfig
+    from ..graphs import RobotSpec
+
     try:
         check_chunk(args.mission, "--mission")
         spec = RobotSpec(check_chunk(args.id, "--id"), tuple(args.start), args.radius, args.speed,
@@ -91,15 +104,19 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--team-index {args.team_index} is outside a team of --team-size {args.team_size}")
     except (KeyNameError, ConfigError, ValueError) as error:
         raise UserError(str(error)) from None
-    grid = load_grid(args)
+    source = (args.map, args.generator, args.width, args.height, args.density, args.map_seed)
+    grid = grids.get(source) if grids is not None else None
+    if grid is None:
+        grid = load_grid(args)
+        if grids is not None:
+            grids[source] = grid
     try:
         options = session_options(args)
         if args.credentials:
             from ..transport.access import robot_user
             options = dataclasses.replace(options, credentials=args.credentials, user=robot_user(spec.id))
-        config = AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
-                             prefetch_fields=not args.no_prefetch, execution=execution,
-                             team_size=args.team_size, team_index=args.team_index)
-        return asyncio.run(run_agent(config))
-    except (ValueError, HubError) as error:
+        return AgentConfig(args.mission, spec, grid, endpoints(args), options, instance,
+                           prefetch_fields=not args.no_prefetch, execution=execution,
+                           team_size=args.team_size, team_index=args.team_index)
+    except ValueError as error:
         raise UserError(str(error)) from None

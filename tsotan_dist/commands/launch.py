@@ -18,14 +18,21 @@ applies the mission's access rules (`tsotan_dist.transport.access`).
 ``--insecure`` keeps an open hub, with a warning.
 
 The launcher relays the coordinator's stdout line by line and waits until it
-says that its hub listens. A coordinator that cannot start (its port is taken,
-say by another mission's hub) makes the launcher stop its agents and exit with
-the coordinator's one-line error, so no agent is left to join the wrong hub.
-With authentication on, the agents start together with the coordinator (they
-could not log in to another mission's hub, and their start-up overlaps the
-coordinator's); on an open hub, with faults to inject or with a live view
-(`--view`, which must see the mission from its first tick), only once the hub
-listens.
+says that its hub listens; only then does it start the agents, so none of
+them knocks on a hub that is not there yet (a 200-robot fleet started beside
+its coordinator spent its first seconds retrying, hundreds of "cannot reach
+the hub" lines, while the machine was busiest). A coordinator that cannot
+start (its port is taken, say by another mission's hub) makes the launcher
+exit with the coordinator's one-line error, and no agent was started.
+
+The fleet's size sets what the transport allows for (`transport.fleet_scale`):
+the hub admits every robot at once, and unless ``--lease-ms`` is given, the
+Zenoh lease grows with the robots each core carries, so a robot starved of
+CPU is late rather than lost. ``--robots-per-process K`` runs the agents K to
+a process (`agents.host`, ``tsotan robot-host``): each is still its own agent
+with its own session, credential, graph and costs, but they share one
+interpreter, so a fleet of 1,000 fits on one machine for tests (faults, which
+signal a robot's process, are refused then: they would hit K robots).
 
 Faults (``--kill``, ``--hang``, ``--cont`` and the config's ``[[faults]]``)
 are injected by the launcher: once the coordinator listens, it opens a Zenoh
@@ -73,6 +80,15 @@ COORDINATOR_RESTARTS = 5             # a coordinator killed more often than this
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_mission_arguments(parser)
     parser.add_argument("--agent-wait", type=float, default=60.0, help="seconds to wait for every robot (default 60)")
+    parser.add_argument("--robots-per-process", type=int, default=1, metavar="K",
+                        help="run the robot agents K to a process (tsotan robot-host; each still its own agent, "
+                             "session and credential): for large fleets on one machine (default 1, as on robots)")
+    # The lease follows the fleet unless given (transport.fleet_scale.fleet_lease_ms).
+    parser.set_defaults(lease_ms=None)
+    for action in parser._actions:
+        if action.dest == "lease_ms":
+            action.help = ("Zenoh lease in ms: a hung robot is seen after about this long (default 1000); "
+                           "unless given, a fleet of more than 20 robots per core gets 50 ms per robot per core")
     parser.add_argument("--view", type=int, metavar="PORT",
                         help="also serve the live web view on http://127.0.0.1:PORT/ (tsotan view); prints the URL")
     parser.add_argument("--insecure", action="store_true",
@@ -117,29 +133,6 @@ def _die_with_parent() -> None:
 
 def _spawn(command: list[str], **kwargs) -> subprocess.Popen:
     return subprocess.Popen(command, start_new_session=True, preexec_fn=_die_with_parent, **kwargs)
-
-
-class HeldStderr:
-    """Forwards a child's stderr to ours once `gate` is set; what it wrote before is held until then, and
-    never shown if the gate stays shut (an agent started early complaining about a hub it may not join)."""
-
-    def __init__(self, process: subprocess.Popen, gate: threading.Event) -> None:
-        self._thread = threading.Thread(target=self._relay, args=(process.stderr, gate), daemon=True,
-                                        name="agent-stderr")
-        self._thread.start()
-
-    @staticmethod
-    def _relay(stream, gate: threading.Event) -> None:
-        held: list[str] = []
-        for line in stream:
-            if not gate.is_set():
-                held.append(line)
-                continue
-            if held:
-                sys.stderr.writelines(held)
-                held.clear()
-            sys.stderr.write(line)
-            sys.stderr.flush()
 
 
 class StreamRelay:
@@ -304,12 +297,32 @@ def _kill_hung(agents: dict[str, subprocess.Popen], hung: frozenset[str]) -> Non
             process.wait()
 
 
+def start_hosts(mission: str, commands: dict[str, list[str]], per_process: int) -> dict[str, subprocess.Popen]:
+    """The agents of `commands` (robot id -> its `tsotan agent` command line), `per_process` to a
+    `tsotan robot-host` process, each host reading its agents' arguments on its standard input."""
+    started: dict[str, subprocess.Popen] = {}
+    ids = list(commands)
+    for first in range(0, len(ids), per_process):
+        group = ids[first:first + per_process]
+        host = _spawn([sys.executable, "-m", "tsotan_dist", "robot-host", "-", "--mission", mission], stdin=subprocess.PIPE,
+                      stdout=subprocess.DEVNULL, text=True)
+        # agent_command is `python -m agents.robot ARGS`: the host takes the ARGS.
+        host.stdin.write(json.dumps({"agents": [commands[robot_id][3:] for robot_id in group]}))
+        host.stdin.close()
+        started.update(dict.fromkeys(group, host))
+    return started
+
+
 def run(args: argparse.Namespace) -> int:
     from agents.robot import agent_command, driver_arguments
     from coordinator.journal import default_journal_path
     from coordinator.service import HUB_READY, new_instance
     from ..transport.sessions import check_endpoints, read_config_file
 
+    from ..transport.fleet_scale import fleet_lease_ms
+
+    if args.robots_per_process < 1:
+        raise UserError(f"--robots-per-process must be >= 1, got {args.robots_per_process}")
     spec = load_spec(args.config)
     try:
         setup = build_mission(spec, args.seed)
@@ -317,6 +330,11 @@ def run(args: argparse.Namespace) -> int:
         injections = mission_injections(args, setup)
     except (ConfigError, KeyNameError, FaultSpecError) as error:
         raise UserError(str(error)) from None
+    if injections and args.robots_per_process > 1:
+        raise UserError("faults signal a robot's process: with --robots-per-process "
+                        f"{args.robots_per_process} each would hit every robot of its process; use 1")
+    if args.lease_ms is None:
+        args.lease_ms = fleet_lease_ms(len(setup.robots))
     try:
         listen = check_endpoints(args.listen or [DEFAULT_LISTEN], "--listen")
         if args.zenoh_config:       # checked here, so that its error is not taken for the endpoint's
@@ -359,35 +377,29 @@ def run(args: argparse.Namespace) -> int:
     def on_signal(signum, _frame):
         stopping["signal"] = signum
 
-    def start_agents(held: bool = False) -> dict[str, subprocess.Popen]:
+    def start_agents() -> dict[str, subprocess.Popen]:
         def own(robot_id: str) -> list[str]:   # each agent gets its robot's secret alone
             return [] if secrets_path is None else ["--credentials", str(robot_credential_file(str(secrets_path),
                                                                                                 robot_id))]
 
         team = len(setup.robots)
-        started = {robot.id: _spawn(agent_command(name, robot, connect, instance=instance, **map_source,
-                                                  extra=agent_extra + own(robot.id)
-                                                  + driver_arguments(setup.execution, team, k)),
-                                    stdout=subprocess.DEVNULL,
-                                    **({"stderr": subprocess.PIPE, "text": True} if held else {}))
-                   for k, robot in enumerate(setup.robots)}
-        for process in started.values() if held else ():
-            HeldStderr(process, relay.ready)
-        return started
+        commands = {robot.id: agent_command(name, robot, connect, instance=instance, **map_source,
+                                            extra=agent_extra + own(robot.id)
+                                            + driver_arguments(setup.execution, team, k))
+                    for k, robot in enumerate(setup.robots)}
+        if args.robots_per_process == 1:
+            return {robot_id: _spawn(command, stdout=subprocess.DEVNULL) for robot_id, command in commands.items()}
+        return start_hosts(name, commands, args.robots_per_process)
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     hub = _spawn(coordinator, stdout=subprocess.PIPE, text=True)
     relay = StreamRelay(hub.stdout, sys.stdout, HUB_READY)
-    # Agents of an authenticated hub cannot join another one, so they may start with it; but with a fault
-    # to inject or a live view to start, they wait for those, which must see the mission from its start.
-    agents = start_agents(held=True) if secrets_path is not None and not injections and args.view is None else {}
+    agents: dict[str, subprocess.Popen] = {}    # started once the hub listens (and the view and clock are up)
     while hub.poll() is None and stopping["signal"] is None and not relay.ready.wait(0.05):
         pass
 
     def give_up() -> None:
-        for process in agents.values():
-            process.terminate()
-        _stop_all([hub, *agents.values()], SHUTDOWN_GRACE_S)
+        _stop_all([hub], SHUTDOWN_GRACE_S)
         relay.join(1.0)
         for signum, handler in previous.items():
             signal.signal(signum, handler)
@@ -413,7 +425,7 @@ def run(args: argparse.Namespace) -> int:
     # The clock is heard before any agent exists, so before the mission can start: no fault comes late.
     while watcher is not None and hub.poll() is None and stopping["signal"] is None and not watcher.try_connect():
         time.sleep(0.05)
-    agents = agents or start_agents()
+    agents = start_agents()
     injector.add_pids({robot_id: process.pid for robot_id, process in agents.items()})
     try:
         forwarded = False
@@ -443,7 +455,7 @@ def run(args: argparse.Namespace) -> int:
             watcher.close()
         _stop_all([hub], SHUTDOWN_GRACE_S)
         _kill_hung(agents, injector.hung)
-        _stop_all(list(agents.values()), 5.0)
+        _stop_all(list({process.pid: process for process in agents.values()}.values()), 5.0)
         if view is not None:
             view.terminate()
             _stop_all([view], 5.0)

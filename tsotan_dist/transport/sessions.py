@@ -49,6 +49,10 @@ class SessionOptions:
     # costs every process a watchdog thread and its pools; a launched 50-robot gather took ~15 % longer
     # with it, and the fleet's summed memory was 2.9 instead of 2.0 GiB.
     shared_memory: bool = False
+    # A hub's admission limits (`transport.fleet_scale.hub_limits`; None: Zenoh's own, 1000 sessions and
+    # 100 handshakes in progress): a fleet larger than those would have its last robots turned away.
+    max_sessions: int | None = None
+    accept_pending: int | None = None
 
     def __post_init__(self) -> None:
         if not (isinstance(self.lease_ms, int) and self.lease_ms >= 100):
@@ -63,6 +67,10 @@ class SessionOptions:
             read_config_file(self.config_file)       # a bad file is a one-line error now, not a ZError later
         if self.credentials is not None and not Path(self.credentials).exists():
             raise ValueError(f"credentials file not found: {self.credentials}")
+        for name in ("max_sessions", "accept_pending"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, int) and value >= 1):
+                raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
 
 
 _PORTED = ("tcp", "udp", "tls", "quic", "ws")
@@ -168,6 +176,9 @@ def hub_config(listen: Sequence[str] = (DEFAULT_ENDPOINT,), options: SessionOpti
     if options.credentials is not None:
         _secure_hub(config, options.credentials)
     config.insert_json5("mode", '"router"')
+    for name in ("max_sessions", "accept_pending"):
+        if getattr(options, name) is not None:
+            config.insert_json5(f"transport/unicast/{name}", str(getattr(options, name)))
     if listen or options.config_file is None:
         config.insert_json5("listen/endpoints", json.dumps(check_endpoints(listen, "listen")))
     if options.config_file is None:
