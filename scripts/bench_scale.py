@@ -72,7 +72,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sizes", nargs="+", type=int, default=[100, 200, 500, 1000])
     parser.add_argument("--baseline", help="a checkout of other code, run side by side")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--launch", nargs=argparse.REMAINDER,
+                        help="the launch rows instead (scripts/bench_scale_launch.py; the options after it are its own)")
     args = parser.parse_args(argv)
+    if args.launch is not None:
+        from bench_scale_launch import main as launch_main
+        return launch_main(["--sizes", *map(str, args.sizes), *args.launch])
     if args.worker is not None:
         print(json.dumps(worker(args.worker)))
         return 0
