@@ -66,6 +66,9 @@ from tsotan_dist.transport.liveliness import declare_presence
 from tsotan_dist.transport.diagnosis import HubUnreachable, LoginRefused, open_client
 from tsotan_dist.transport.sessions import SessionOptions, client_config, close_session
 
+from . import field_budget
+from .field_budget import FieldBudget
+
 log = logging.getLogger("agents.robot")
 
 OPEN_RETRY_S = 0.5
@@ -87,7 +90,8 @@ class RobotAgent:
     """A robot's own view: its graph, its cell, its plan, the occupied cells it was told about."""
 
     def __init__(self, spec: RobotSpec, grid: GridMap, instance: str | None = None,
-                 fields_when_idle: bool = False, driver: RobotDriver | None = None) -> None:
+                 fields_when_idle: bool = False, driver: RobotDriver | None = None,
+                 field_budget: FieldBudget | None = None) -> None:
         self.spec = spec
         self.driver = driver or PerfectDriver(spec.start)   # how the robot moves (tsotan_dist/drivers.py)
         self.graph = RobotGraph.for_robot(grid, spec)
@@ -105,6 +109,7 @@ class RobotAgent:
         # tasks' fields are left to `prefetch` (computed while idle) rather than searched in the answer.
         self.answers = AnswerMemory(defer_fields=fields_when_idle)
         self.prefetch = FieldPrefetch(lambda: self.graph)   # announced and owed fields, computed while idle
+        self.field_budget = field_budget        # the process's field cache follows the answers' needs (agents)
 
     def hello(self) -> RobotHello:
         return RobotHello.from_spec(self.spec, self.cell, self.instance)
@@ -159,6 +164,11 @@ class RobotAgent:
             request = dataclasses.replace(request, occupied=tuple(set(request.occupied) | self.occupied))
         layout = min(reply_version, COST_REPLY_VERSION)
         answer = self.answers.answer(self.graph, request, self.spec.id, base if layout >= 2 else None)
+        if self.field_budget is not None:
+            topology = self.graph.topology
+            self.field_budget.needed(self.spec.id, id(topology), topology.width * topology.height *
+                                     topology.dtype.itemsize,
+                                     len(set(request.tasks)) + sum(map(len, request.tails)))
         for cell in self.answers.owed:
             self.prefetch.owe(cell)
         if isinstance(answer, CostDelta):
@@ -267,7 +277,7 @@ async def run_agent(config: AgentConfig, stop: asyncio.Event | None = None, hand
     stop = stop or asyncio.Event()
     driver = make_driver(config.execution, config.team_size, config.team_index, config.spec.start)
     robot = RobotAgent(config.spec, config.grid, config.instance, fields_when_idle=config.prefetch_fields,
-                       driver=driver)
+                       driver=driver, field_budget=field_budget.PROCESS)
     keys = MissionKeys(config.mission)
     robot_id = config.spec.id
     signals = []
