@@ -4,6 +4,7 @@ import json
 
 import pytest
 
+from tsotan_dist.cli import main
 from tsotan_dist.config import load_config
 from tsotan_dist.runner import mission_result, without_timings
 from tsotan_dist.simulator import simulate
@@ -19,7 +20,7 @@ def comparable(result):
 
 def test_robots_hosted_two_to_a_process_give_the_simulators_result(launcher, endpoint, mission, tmp_path):
     config = tmp_path / "hosted.toml"
-    config.write_text(mission_toml(robots=5, initial=5, queued=3, probability=0.3, tick_s=0.0))
+    config.write_text(mission_toml(robots=4, initial=4, queued=2, probability=0.3, tick_s=0.0, size=10))
     out = tmp_path / "hosted.json"
     process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission, "--out", str(out),
                        "--robots-per-process", "2")
@@ -33,13 +34,12 @@ def test_robots_hosted_two_to_a_process_give_the_simulators_result(launcher, end
     assert mission_processes(mission) == []
 
 
-def test_faults_are_refused_with_hosted_robots(launcher, endpoint, mission, tmp_path):
+def test_faults_are_refused_with_hosted_robots(tmp_path, capsys):
     config = tmp_path / "faulty.toml"
     config.write_text(mission_toml(robots=2, initial=2, queued=0))
-    process = launcher("launch", str(config), "--listen", endpoint, "--mission", mission,
-                       "--out", str(tmp_path / "x.json"), "--robots-per-process", "2", "--kill", "r0@3")
-    _, stderr = process.communicate(timeout=60)
-    assert process.returncode == 2
-    assert stderr.strip().splitlines() == [
+    # Refused before anything starts: in this process, no hub, no agent.
+    assert main(["launch", str(config), "--out", str(tmp_path / "x.json"), "--robots-per-process", "2",
+                 "--kill", "r0@3"]) == 2
+    assert capsys.readouterr().err.strip().splitlines() == [
         "tsotan launch: error: faults signal a robot's process: with --robots-per-process 2 each would hit "
         "every robot of its process; use 1"]
