@@ -102,7 +102,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--first-round", action="store_true",
                         help="only set-up and the first cost round (memory and time of costs), not the mission")
     parser.add_argument("--worker", type=int, help=argparse.SUPPRESS)
+    parser.add_argument("--launch", nargs=argparse.REMAINDER,
+                        help="the launch rows instead (scripts/bench_scale_launch.py; the options after it are its own)")
     args = parser.parse_args(argv)
+    if args.launch is not None:
+        from bench_scale_launch import main as launch_main
+        return launch_main(["--sizes", *map(str, args.sizes), *args.launch])
     if args.worker is not None:
         print(json.dumps((first_round_worker if args.first_round else worker)(args.worker)))
         return 0
