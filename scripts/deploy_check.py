@@ -36,6 +36,7 @@ from netbed import REPO, NetBed, NetBedError, checks, mission_text
 ROBOTS = ("r0", "r1", "r2")
 ATTACKERS = ("submitter", "viewer", "robot-r1")
 LEASE_MS = 1000
+LAST_AT = 1200          # timesteps of 0.05 s: a 60 s mission, the attacks' time with room to spare
 
 
 def _tsotan(*args: str) -> list[str]:
@@ -166,8 +167,8 @@ def _generate(host: Host, creds: Path, mission: str, stop: threading.Event, repl
 
 def check(workdir: Path) -> int:
     config = workdir / "mission.toml"
-    # The attack tests' mission: late queued tasks keep it going while it is attacked.
-    config.write_text(mission_text(robots=3, initial=4, queued=3, probability=0.02, tick_s=0.05, seed=4))
+    # The attack tests' map and robots; a task released at t=LAST_AT keeps the mission going while it is attacked.
+    config.write_text(mission_text(robots=3, initial=4, queued=0, tick_s=0.05, seed=4, last_at=LAST_AT))
     mission = f"deploy-{uuid.uuid4().hex[:8]}"
     verdicts: list[dict] = []
     with NetBed(["hub", *ROBOTS, "gen"], net=77 + uuid.uuid4().int % 100) as bed:
@@ -209,6 +210,7 @@ def check(workdir: Path) -> int:
                                        "--mission", mission, "--who", who, "--attacks", ",".join(names)], timeout=300)
                 for line in ran.stdout.strip().splitlines():
                     verdicts.append(json.loads(line))
+                (workdir / f"attacker-{who}.stderr").write_text(ran.stderr)
                 if ran.returncode:
                     verdicts.append({"attack": "(attacker)", "who": who, "ok": False,
                                      "why": ran.stderr.strip().splitlines()[-1:] or ["exit " + str(ran.returncode)]})
@@ -224,7 +226,7 @@ def check(workdir: Path) -> int:
             host.close()
     figures = checks(result)
     tasks = {task["id"]: task for task in result["tasks"]}
-    accepted = [reply["task_id"] for reply in replies if reply.get("status") == "accepted"]
+    accepted = [reply["id"] for reply in replies if reply.get("status") == "accepted"]
     undone = [task_id for task_id in accepted if tasks.get(task_id, {}).get("status") != "completed"]
     out_now = {robot["id"] for robot in result["robots"] if robot["failed_at"] is not None}
     alerted = {alert["robot"] for alert in result.get("alerts", []) if alert["alert"] == "taken out"}
