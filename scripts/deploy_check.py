@@ -7,7 +7,10 @@ coordinator --show-agents`` (3 commands); on each robot's host: the one line ``-
 for it (its own credential file only). The task generator submits tasks with the submitter's client file
 while attackers holding the submitter's, the viewer's and a stolen robot secret (robot-r1's) run every
 attack of the attack set (scripts/attacks.py, the one tests/robustness/test_attacks.py runs) plus the
-racing-reports attack, and a stranger (no credential, a wrong password) tries to get in.
+racing-reports attack, and a stranger (no credential, a wrong password) tries to get in. The live view
+(``tsotan view`` on the viewer's file) runs throughout; after the attacks its doors are knocked on (no data
+without the token, a foreign Host or Origin refused, the bad requests of tests/view/test_doors.py answered
+4xx, never 500) and its terminal must show no traceback.
 
 An attack passes when the clock goes on and every robot keeps reporting after it, and no gap between two
 ticks during it was longer than one lease; the mission passes when it completes with every accepted task
@@ -31,6 +34,7 @@ import time
 import uuid
 from pathlib import Path
 
+from attacks import ADMITTED_ATTACKS
 from netbed import REPO, NetBed, NetBedError, checks, mission_text
 
 ROBOTS = ("r0", "r1", "r2")
@@ -46,7 +50,7 @@ def _tsotan(*args: str) -> list[str]:
 def attack(creds: Path, mission: str, who: str, names: list[str]) -> int:
     """One attacker's run (inside a namespace): each attack in turn; a JSON verdict line per attack."""
     import zenoh
-    from attacks import ADMITTED_ATTACKS, RACING_ATTACKS, Sniffer
+    from attacks import RACING_ATTACKS, Sniffer
 
     from tsotan_dist.keys import MissionKeys
     from tsotan_dist.transport.sessions import SessionOptions, client_config, open_session
@@ -104,6 +108,45 @@ def stranger(creds: Path) -> str | None:
     return None
 
 
+def view_probe(url: str) -> int:
+    """(Inside the hub's namespace) the live view's doors: a JSON verdict line per check."""
+    import re
+    import urllib.error
+    import urllib.request
+    sys.path[:0] = [str(REPO / "tests"), str(REPO / "tests" / "view")]
+    from test_doors import BAD_REQUESTS, ROUTES, _raw, _status   # the view's bad-request set, not a copy
+
+    base, token = url.split("/?token=")
+    port = int(re.search(r":(\d+)$", base).group(1))
+    base = f"http://127.0.0.1:{port}"
+
+    def status(route: str, headers: dict | None = None) -> int:
+        try:
+            with urllib.request.urlopen(urllib.request.Request(base + route, headers=headers or {}), timeout=10) as r:
+                return r.status
+        except urllib.error.HTTPError as error:
+            return error.code
+
+    auth = {"Authorization": f"Bearer {token}"}
+    checks_ = [
+        ("no data without the token", [status(route) for route in ROUTES] + [status("/api/state", {"Authorization": "Bearer x"})],
+         lambda got: all(code == 401 for code in got)),
+        ("a foreign Host refused", [status("/api/state", {**auth, "Host": "attacker.example"})],
+         lambda got: got == [421]),
+        ("a foreign Origin refused", [status("/api/state", {**auth, "Origin": origin})
+                                      for origin in ("http://attacker.example", "null")],
+         lambda got: got == [403, 403]),
+        ("no 500 on bad requests", [_status(_raw(port, request)) for request in BAD_REQUESTS]
+         + [_status(_raw(port, request.replace(b" HTTP/1.1\r\n", f"?token={token} HTTP/1.1\r\n".encode(), 1)))
+            for request in BAD_REQUESTS],
+         lambda got: all(code is None or 400 <= code < 500 for code in got)),
+        ("still serving with the token", [status("/api/state", auth)], lambda got: got == [200]),
+    ]
+    for name, got, ok in checks_:
+        print(json.dumps({"attack": name, "who": "view", "ok": ok(got), "why": f"statuses {got}"}), flush=True)
+    return 0
+
+
 class Host:
     """Commands run on one host (namespace) of the bed, counted, every process ended by `close`."""
 
@@ -114,8 +157,10 @@ class Host:
         self.commands: dict[str, int] = {}
         self.processes: list[subprocess.Popen] = []
 
-    def run(self, node: str, argv: list[str], timeout: float = 120) -> subprocess.CompletedProcess:
-        self.commands[node] = self.commands.get(node, 0) + 1
+    def run(self, node: str, argv: list[str], timeout: float = 120, count: bool = True) -> subprocess.CompletedProcess:
+        """`argv` on `node`; `count`: one of the deployment's commands (not a check's)."""
+        if count:
+            self.commands[node] = self.commands.get(node, 0) + 1
         return subprocess.run(self.bed.command(node, argv), cwd=REPO, env=self.env, capture_output=True, text=True,
                               timeout=timeout, check=False)
 
@@ -140,15 +185,18 @@ class Host:
                 process.communicate()
 
 
-def _wait_for(stream, words: str, timeout_s: float = 90) -> None:
+def _line_with(stream, words: str, timeout_s: float = 90) -> str:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         line = stream.readline()
         if not line:
             break
         if words in line:
-            return
+            return line
     raise NetBedError(f"never saw {words!r}")
+
+
+
 
 
 def _generate(host: Host, creds: Path, mission: str, stop: threading.Event, replies: list[dict]) -> None:
@@ -185,7 +233,7 @@ def check(workdir: Path) -> int:
             coordinator = host.start("hub", _tsotan("coordinator", str(config), "--mission", mission, "--credentials",
                                                     str(creds), "--out", str(out), "--no-journal",
                                                     "--agent-wait", "90"), "coordinator")
-            _wait_for(coordinator.stdout, "waiting for")
+            _line_with(coordinator.stdout, "waiting for")
             shown = host.run("hub", _tsotan("coordinator", str(config), "--mission", mission, "--credentials",
                                             str(creds), "--show-agents"))
             lines = shown.stdout.strip().splitlines()
@@ -195,25 +243,34 @@ def check(workdir: Path) -> int:
                 words = shlex.split(line)
                 assert f"--id {robot}" in line and f"--connect {hub}" in line, line
                 host.start(robot, _tsotan(*words[1:]), f"agent-{robot}")
-            _wait_for(coordinator.stdout, "robots are up")
+            _line_with(coordinator.stdout, "robots are up")
+            view = host.start("hub", _tsotan("view", "--mission", mission, "--config", str(creds / "viewer.json5"),
+                                             "--host", "0.0.0.0", "--port", "8470"), "view", count=False)
+            url = _line_with(view.stdout, "tsotan view: http").split()[2]
             generator = threading.Thread(target=_generate, args=(host, creds, mission, stop, replies), daemon=True)
             generator.start()
             refused = host.run("gen", [sys.executable, str(Path(__file__).resolve()), "stranger", "--creds",
-                                       str(creds)])
+                                       str(creds)], count=False)
             verdicts.append({"attack": "stranger", "who": "anyone", "ok": refused.returncode == 0,
                              "why": refused.stdout.strip() or refused.stderr.strip()[-300:]})
             for who in ATTACKERS:
                 names = ["racing"] if who == "robot-r1" else []
-                from attacks import ADMITTED_ATTACKS
                 names += list(ADMITTED_ATTACKS)
                 ran = host.run("gen", [sys.executable, str(Path(__file__).resolve()), "attack", "--creds", str(creds),
-                                       "--mission", mission, "--who", who, "--attacks", ",".join(names)], timeout=300)
+                                       "--mission", mission, "--who", who, "--attacks", ",".join(names)], timeout=300,
+                               count=False)
                 for line in ran.stdout.strip().splitlines():
                     verdicts.append(json.loads(line))
                 (workdir / f"attacker-{who}.stderr").write_text(ran.stderr)
                 if ran.returncode:
                     verdicts.append({"attack": "(attacker)", "who": who, "ok": False,
                                      "why": ran.stderr.strip().splitlines()[-1:] or ["exit " + str(ran.returncode)]})
+            probed = host.run("hub", [sys.executable, str(Path(__file__).resolve()), "view-probe", "--url", url],
+                              count=False)
+            verdicts += [json.loads(line) for line in probed.stdout.strip().splitlines()]
+            if probed.returncode:
+                verdicts.append({"attack": "(view probe)", "who": "view", "ok": False,
+                                 "why": probed.stderr.strip().splitlines()[-1:]})
             stop.set()
             generator.join()
             coordinator.wait(timeout=240)
@@ -224,6 +281,11 @@ def check(workdir: Path) -> int:
         finally:
             stop.set()
             host.close()
+    view_stderr = (workdir / "view.stderr").read_text()
+    verdicts.append({"attack": "no traceback on the view's terminal", "who": "view",
+                     "ok": "Traceback" not in view_stderr and 'File "' not in view_stderr
+                     and not any(line.startswith(" ") for line in view_stderr.splitlines()),   # one line each
+                     "why": view_stderr.strip()[-300:]})
     figures = checks(result)
     tasks = {task["id"]: task for task in result["tasks"]}
     accepted = [reply["id"] for reply in replies if reply.get("status") == "accepted"]
@@ -262,12 +324,16 @@ def main() -> int:
     one.add_argument("--mission", required=True)
     one.add_argument("--who", required=True)
     one.add_argument("--attacks", required=True)
+    probe = sub.add_parser("view-probe", help="(inside the hub's namespace) knock on the live view's doors")
+    probe.add_argument("--url", required=True)
     nobody = sub.add_parser("stranger", help="(inside a namespace) try to get in without the credential")
     nobody.add_argument("--creds", type=Path, required=True)
     parser.add_argument("--keep", type=Path, help="keep the deployment's files (logs, result) in this folder")
     args = parser.parse_args()
     if args.what == "attack":
         return attack(args.creds, args.mission, args.who, args.attacks.split(","))
+    if args.what == "view-probe":
+        return view_probe(args.url)
     if args.what == "stranger":
         why = stranger(args.creds)
         print(why or "refused: no credential, a wrong password")

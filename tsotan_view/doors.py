@@ -181,7 +181,9 @@ class _QuietServerLog(logging.Filter):
     def filter(self, record: logging.LogRecord) -> bool:
         if record.exc_info:
             error = record.exc_info[1]
-            record.msg, record.args = f"{record.getMessage()}: {type(error).__name__}: {error}"[:300], ()
+            # aiohttp's parse errors quote the bad line over several lines: one line of words.
+            said = " ".join(str(error).split())
+            record.msg, record.args = f"{record.getMessage()}: {type(error).__name__}: {said}"[:300], ()
             record.exc_info, record.exc_text = None, None
         return True
 

@@ -167,6 +167,8 @@ def test_bad_requests_get_4xx_never_500_and_no_traceback(tmp_path):
         process.terminate()
         _, stderr = process.communicate(timeout=10)
     assert "Traceback" not in stderr and 'File "' not in stderr, stderr
+    # One line per refused request at most (aiohttp's own messages span several).
+    assert len(stderr.strip().splitlines()) <= len(statuses), stderr
 
 
 async def test_a_client_that_trickles_its_headers_is_cut_off(monkeypatch):
