@@ -14,7 +14,13 @@ Everything created is removed by `NetBed.close` (also on failure: use it as a
 context manager; deleting a namespace deletes its interfaces). Needs root (or
 CAP_NET_ADMIN) and ``ip``; `NetBed.available` says why not when it cannot.
 
+`Deployment` deploys a mission in a bed with the documented commands; `measure` runs the network cases
+(docs/robustness.md) and prints their figures: accepted tasks lost, done twice, checker violations, how
+long after a cut a robot was seen failed and after the heal it rejoined, the median cost gather, the wall.
+
     sudo python scripts/netbed.py demo          # make a bed, ping across it, remove it
+    sudo python scripts/netbed.py measure       # every network case, a table of figures (~3 min)
+    sudo python scripts/netbed.py measure --cases direct,delay --robots 6 --tick-s 0.1
     python scripts/netbed.py relay --listen 10.77.0.1:7448 --to 127.0.0.1:7447 --delay-ms 50 --jitter-ms 10
 """
 
@@ -323,7 +329,6 @@ class Deployment:
                 raise NetBedError(f"unexpected agent line for {robot}: {line}")
             self._start(robot, _tsotan(*words[1:]), f"agent-{robot}")
         _wait_for(self.coordinator.stdout, "robots are up", self.agent_wait_s + 10)
-        self.started_at = time.time()
 
     def _start_watcher(self, creds: Path, direct: str) -> None:
         # The viewer's credential, but straight to the hub (its stamps are not the relay's delay).
