@@ -446,6 +446,7 @@ def watch(config: str, mission: str) -> int:
 
 
 REPO = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO))     # this checkout's package, as its child processes use (PYTHONPATH)
 CASES = ("direct", "delay", "partition", "hub", "stall", "flap")
 # How long a fault case's mission lasts at least (s): 1 s before the fault, the fault, and 3 s after it.
 LASTS_S = {"partition": 1 + 5 + 3, "hub": 1 + 3 + 3, "stall": 1 + 3 + 3, "flap": 1 + 20 + 3}
