@@ -35,16 +35,12 @@ import uuid
 from pathlib import Path
 
 from attacks import ADMITTED_ATTACKS
-from netbed import REPO, NetBed, NetBedError, checks, mission_text
+from netbed import REPO, NetBed, NetBedError, checks, mission_text, tsotan_command, wait_for_line
 
 ROBOTS = ("r0", "r1", "r2")
 ATTACKERS = ("submitter", "viewer", "robot-r1")
 LEASE_MS = 1000
 LAST_AT = 1200          # timesteps of 0.05 s: a 60 s mission, the attacks' time with room to spare
-
-
-def _tsotan(*args: str) -> list[str]:
-    return [sys.executable, "-m", "tsotan_dist", *args]
 
 
 def attack(creds: Path, mission: str, who: str, names: list[str]) -> int:
@@ -66,7 +62,8 @@ def attack(creds: Path, mission: str, who: str, names: list[str]) -> int:
     with open_session(client_config((), SessionOptions(config_file=str(creds / "viewer.json5")))) as viewing, \
             open_session(client_config(endpoint, options)) as session:
         sniffer = Sniffer(viewing, keys)
-        clock = viewing.declare_subscriber(keys.clock, zenoh.handlers.Callback(lambda _: stamps.append(time.monotonic())))
+        clock = viewing.declare_subscriber(keys.clock,
+                                           zenoh.handlers.Callback(lambda _: stamps.append(time.monotonic())))
         for name in names:
             began = time.monotonic()
             verdict = {"attack": name, "who": who}
@@ -129,7 +126,8 @@ def view_probe(url: str) -> int:
 
     auth = {"Authorization": f"Bearer {token}"}
     checks_ = [
-        ("no data without the token", [status(route) for route in ROUTES] + [status("/api/state", {"Authorization": "Bearer x"})],
+        ("no data without the token",
+         [status(route) for route in ROUTES] + [status("/api/state", {"Authorization": "Bearer x"})],
          lambda got: all(code == 401 for code in got)),
         ("a foreign Host refused", [status("/api/state", {**auth, "Host": "attacker.example"})],
          lambda got: got == [421]),
@@ -185,27 +183,14 @@ class Host:
                 process.communicate()
 
 
-def _line_with(stream, words: str, timeout_s: float = 90) -> str:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        line = stream.readline()
-        if not line:
-            break
-        if words in line:
-            return line
-    raise NetBedError(f"never saw {words!r}")
-
-
-
-
-
 def _generate(host: Host, creds: Path, mission: str, stop: threading.Event, replies: list[dict]) -> None:
     """The task generator: a task every 2 s at a cell of the map (a wall answers 'rejected', which is fine)."""
     index = 0
     while not stop.wait(2.0):
         x, y = 1 + (index * 5) % 12, 1 + (index * 7) % 12
-        done = host.run("gen", _tsotan("submit", "--mission", mission, "--config", str(creds / "submitter.json5"),
-                                       str(x), str(y), "--id", f"gen-{index}"), timeout=30)
+        done = host.run("gen", tsotan_command("submit", "--mission", mission, "--config",
+                                              str(creds / "submitter.json5"), str(x), str(y), "--id",
+                                              f"gen-{index}"), timeout=30)
         index += 1
         try:
             replies.append(json.loads(done.stdout))
@@ -225,28 +210,29 @@ def check(workdir: Path) -> int:
         creds = workdir / "creds"
         stop, replies = threading.Event(), []
         try:
-            made = host.run("hub", _tsotan("credentials", str(config), "--hub", hub, "--tls", "--names", "hub",
-                                           "--out", str(creds), "--mission", mission))
+            made = host.run("hub", tsotan_command("credentials", str(config), "--hub", hub, "--tls", "--names",
+                                                  "hub", "--out", str(creds), "--mission", mission))
             if made.returncode:
                 raise NetBedError(f"tsotan credentials: {made.stderr.strip()}")
             out = workdir / "result.json"
-            coordinator = host.start("hub", _tsotan("coordinator", str(config), "--mission", mission, "--credentials",
-                                                    str(creds), "--out", str(out), "--no-journal",
-                                                    "--agent-wait", "90"), "coordinator")
-            _line_with(coordinator.stdout, "waiting for")
-            shown = host.run("hub", _tsotan("coordinator", str(config), "--mission", mission, "--credentials",
-                                            str(creds), "--show-agents"))
+            coordinator = host.start("hub", tsotan_command(
+                "coordinator", str(config), "--mission", mission, "--credentials", str(creds), "--out", str(out),
+                "--no-journal", "--agent-wait", "90"), "coordinator")
+            wait_for_line(coordinator.stdout, "waiting for")
+            shown = host.run("hub", tsotan_command("coordinator", str(config), "--mission", mission,
+                                                   "--credentials", str(creds), "--show-agents"))
             lines = shown.stdout.strip().splitlines()
             if shown.returncode or len(lines) != len(ROBOTS):
                 raise NetBedError(f"--show-agents: {shown.stderr.strip() or shown.stdout}")
             for robot, line in zip(ROBOTS, lines):
                 words = shlex.split(line)
                 assert f"--id {robot}" in line and f"--connect {hub}" in line, line
-                host.start(robot, _tsotan(*words[1:]), f"agent-{robot}")
-            _line_with(coordinator.stdout, "robots are up")
-            view = host.start("hub", _tsotan("view", "--mission", mission, "--config", str(creds / "viewer.json5"),
-                                             "--host", "0.0.0.0", "--port", "8470"), "view", count=False)
-            url = _line_with(view.stdout, "tsotan view: http").split()[2]
+                host.start(robot, tsotan_command(*words[1:]), f"agent-{robot}")
+            wait_for_line(coordinator.stdout, "robots are up")
+            view = host.start("hub", tsotan_command("view", "--mission", mission, "--config",
+                                                    str(creds / "viewer.json5"), "--host", "0.0.0.0", "--port",
+                                                    "8470"), "view", count=False)
+            url = wait_for_line(view.stdout, "tsotan view: http").split()[2]
             generator = threading.Thread(target=_generate, args=(host, creds, mission, stop, replies), daemon=True)
             generator.start()
             refused = host.run("gen", [sys.executable, str(Path(__file__).resolve()), "stranger", "--creds",

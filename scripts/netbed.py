@@ -241,7 +241,8 @@ def mission_text(*, robots: int = 2, initial: int = 4, queued: int = 4, probabil
     return text + "".join(f"[[tasks.list]]\ncell = [{x}, {y}]\nrelease = {t}\n" for (x, y), t in entries)
 
 
-def _tsotan(*args: str) -> list[str]:
+def tsotan_command(*args: str) -> list[str]:
+    """A ``tsotan`` command line run with this interpreter."""
     return [sys.executable, "-m", "tsotan_dist", *args]
 
 
@@ -278,7 +279,8 @@ class Deployment:
         return process
 
     def _run(self, *args: str) -> str:
-        done = subprocess.run(_tsotan(*args), cwd=self.cwd, env=self.env, capture_output=True, text=True, timeout=60)
+        done = subprocess.run(tsotan_command(*args), cwd=self.cwd, env=self.env, capture_output=True, text=True,
+                              timeout=60)
         if done.returncode != 0:
             raise NetBedError(f"tsotan {args[0]}: {done.stderr.strip()}")
         return done.stdout
@@ -305,16 +307,16 @@ class Deployment:
             self.relay = self._start("hub", [sys.executable, str(Path(__file__).resolve()), "relay", "--listen",
                                              f"{hub}:{self.port + 1}", "--to", f"{hub}:{self.port}", "--delay-ms",
                                              str(self.relay_ms[0]), "--jitter-ms", str(self.relay_ms[1])], "relay")
-        self.coordinator = self._start("hub", _tsotan(
+        self.coordinator = self._start("hub", tsotan_command(
             "coordinator", str(self.config), "--mission", self.mission, "--credentials", str(creds), "--listen",
             direct, "--out", str(self.out), "--no-journal", "--agent-wait", str(self.agent_wait_s),
             "--lease-ms", str(self.lease_ms)), "coordinator")
         # --show-agents reads the credential folder only: it runs while the coordinator comes up.
-        showing = subprocess.Popen(_tsotan("coordinator", str(self.config), "--mission", self.mission,
+        showing = subprocess.Popen(tsotan_command("coordinator", str(self.config), "--mission", self.mission,
                                            "--credentials", str(creds), "--show-agents"), cwd=self.cwd, env=self.env,
                                    stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self.processes.append(showing)
-        _wait_for(self.coordinator.stdout, "waiting for")
+        wait_for_line(self.coordinator.stdout, "waiting for")
         if self.watch:
             self._start_watcher(creds, direct)
         stdout, stderr = showing.communicate(timeout=60)
@@ -327,8 +329,8 @@ class Deployment:
             words = shlex.split(line)
             if f"--id {robot}" not in line or f"--connect {public}" not in line:
                 raise NetBedError(f"unexpected agent line for {robot}: {line}")
-            self._start(robot, _tsotan(*words[1:]), f"agent-{robot}")
-        _wait_for(self.coordinator.stdout, "robots are up", self.agent_wait_s + 10)
+            self._start(robot, tsotan_command(*words[1:]), f"agent-{robot}")
+        wait_for_line(self.coordinator.stdout, "robots are up", self.agent_wait_s + 10)
 
     def _start_watcher(self, creds: Path, direct: str) -> None:
         # The viewer's credential, but straight to the hub (its stamps are not the relay's delay).
@@ -338,7 +340,7 @@ class Deployment:
         watcher_config.write_text(json.dumps(viewer))
         watcher = self._start("hub", [sys.executable, str(Path(__file__).resolve()), "watch", "--config",
                                       str(watcher_config), "--mission", self.mission], "watcher")
-        _wait_for(watcher.stdout, "watching")
+        wait_for_line(watcher.stdout, "watching")
         self._watcher = watcher
         threading.Thread(target=self._read_watcher, args=(watcher.stdout,), daemon=True).start()
 
@@ -385,7 +387,8 @@ class Deployment:
         self.processes.clear()
 
 
-def _wait_for(stream, words: str, timeout_s: float = 60.0) -> None:
+def wait_for_line(stream, words: str, timeout_s: float = 60.0) -> str:
+    """Read `stream` until a line holds `words`: that line."""
     deadline = time.monotonic() + timeout_s
     seen = []
     while time.monotonic() < deadline:
@@ -394,7 +397,7 @@ def _wait_for(stream, words: str, timeout_s: float = 60.0) -> None:
             break
         seen.append(line)
         if words in line:
-            return
+            return line
     raise NetBedError(f"never saw {words!r}; output was: {''.join(seen)[-500:]}")
 
 
