@@ -311,18 +311,11 @@ class Deployment:
             "coordinator", str(self.config), "--mission", self.mission, "--credentials", str(creds), "--listen",
             direct, "--out", str(self.out), "--no-journal", "--agent-wait", str(self.agent_wait_s),
             "--lease-ms", str(self.lease_ms)), "coordinator")
-        # --show-agents reads the credential folder only: it runs while the coordinator comes up.
-        showing = subprocess.Popen(tsotan_command("coordinator", str(self.config), "--mission", self.mission,
-                                           "--credentials", str(creds), "--show-agents"), cwd=self.cwd, env=self.env,
-                                   stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        self.processes.append(showing)
         wait_for_line(self.coordinator.stdout, "waiting for")
         if self.watch:
             self._start_watcher(creds, direct)
-        stdout, stderr = showing.communicate(timeout=60)
-        if showing.returncode != 0:
-            raise NetBedError(f"tsotan coordinator --show-agents: {stderr.strip()}")
-        shown = stdout.strip().splitlines()
+        shown = self._run("coordinator", str(self.config), "--mission", self.mission, "--credentials", str(creds),
+                          "--show-agents").strip().splitlines()
         if len(shown) != len(self.robots):
             raise NetBedError(f"--show-agents printed {len(shown)} lines for {len(self.robots)} robots")
         for robot, line in zip(self.robots, shown):
