@@ -69,3 +69,15 @@ def test_random_crowds_stay_valid(rows, cols, seed, data):
     goals = [rng.permutation(cells)[:n].tolist() for _ in range(4)]
     log, _ = drive(problem, lambda t, c: [g if i % 3 else -1 for i, g in enumerate(goals[t // 10])], 40, seed)
     moves_valid(problem, log)
+
+
+def test_a_robot_without_task_leaves_a_dead_end_for_the_robot_whose_errand_it_is():
+    # .@@@@   robot 1 (no task) stands in the dead end (0,0), robot 0's goal; a robot in a dead end can
+    # .....   only be pushed out through the cell of the robot pushing it, so without a way out
+    # .....   robot 0 would wait for ever.
+    rows = [".@@@@", ".....", "....."]
+    free = [ch == "." for row in rows for ch in row]
+    problem = problem_of(free, 3, 5, [14, 0])
+    log, cells = drive(problem, lambda t, c: [0, -1] if c[0] != 0 else [-1, -1], 40)
+    moves_valid(problem, log)
+    assert cells[0] == 0

@@ -8,8 +8,10 @@ import sys
 from ..cli import UserError
 from ..lorr.best_known import BEST_KNOWN
 from ..lorr.output import to_json
-from ..lorr.problem import LorrError, load_problem
+from ..lorr.problem import LorrError, load_problem, makespan_problem
 from ..lorr.run import METHODS, LorrRun, LorrSettings, run_lorr
+
+MAKESPAN_CAP = 100_000          # makespan mode without --steps: the most timesteps run
 
 
 def add_arguments(parser) -> None:
@@ -27,6 +29,12 @@ def add_arguments(parser) -> None:
                              "cost matrix); default minsum")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's tie-breaking (default 0)")
     parser.add_argument("--out", default=None, metavar="OUTPUT.json", help="write the Start-Kit output file here")
+    parser.add_argument("--tasks", type=int, default=None, metavar="N",
+                        help="makespan mode: only the first N tasks, all known at t = 0 (or revealed LoRR's way "
+                             "with --reveal); runs until the last is done (--steps caps it, default 100000) and "
+                             "reports the makespan beside TSOTAN's proven lower bound Omega_0")
+    parser.add_argument("--reveal", action="store_true",
+                        help="with --tasks: reveal the tasks LoRR's way (the pool kept at its size)")
     parser.add_argument("--quiet", action="store_true", help="no live progress on stderr")
 
 
@@ -42,14 +50,21 @@ def run(args) -> int:
         problem = load_problem(args.problem)
     except LorrError as error:
         raise UserError(str(error)) from None
-    steps = args.steps if args.steps is not None else problem.horizon
+    if args.reveal and args.tasks is None:
+        raise UserError("--reveal needs --tasks N (the makespan mode)")
+    if args.tasks is not None:
+        try:
+            problem = makespan_problem(problem, args.tasks, args.reveal)
+        except LorrError as error:
+            raise UserError(str(error)) from None
+    steps = args.steps if args.steps is not None else (MAKESPAN_CAP if args.tasks is not None else problem.horizon)
     if steps is None:
         raise UserError(f"{args.problem}: no simulation_time.json entry for {problem.name}; give --steps")
     try:
         settings = LorrSettings(steps=steps, step_budget_ms=args.step_budget_ms, method=args.method, seed=args.seed)
     except ValueError as error:
         raise UserError(str(error)) from None
-    best = BEST_KNOWN.get(problem.name)
+    best = BEST_KNOWN.get(problem.name) if args.tasks is None else None     # makespan mode: no such table
     progress = None if args.quiet else (lambda r: print(_line(r, steps, best), file=sys.stderr, flush=True))
     result = run_lorr(problem, settings, progress=progress)
     world = result.world
@@ -71,5 +86,20 @@ def run(args) -> int:
         "schedule_errors": len(world.log.schedule_errors), "peak_rss_mib": round(result.peak_rss_mib, 1),
         "wall_s": round(result.wall_s, 2), "preprocess_s": round(result.preprocess_s, 2), "step_budget_ms": settings.step_budget_ms,
     }
+    if problem.task_limit is not None:
+        summary.update(makespan_summary(problem, world, settings))
     print(json.dumps(summary))
     return 0
+
+
+def makespan_summary(problem, world, settings) -> dict:
+    """Makespan mode: the timestep the last task was finished (None if the cap came first) and Omega_0."""
+    from ..lorr.schedulers import TaskCosts
+    from ..lorr.tsotan_scheduler import omega_zero
+    from ..paths.heading import HeadingDistances
+
+    done = world.log.finished == problem.task_limit
+    makespan = max(world.finished_at) if done else None
+    omega = omega_zero(TaskCosts(HeadingDistances(world.grid)), problem)
+    return {"tasks": problem.task_limit, "reveal": problem.pool is None, "all_done": done, "makespan": makespan,
+            "omega_0": omega, "makespan_over_omega_0": round(makespan / omega, 3) if done and omega > 0 else None}

@@ -7,12 +7,15 @@ import zipfile
 
 from ..cli import UserError
 from ..lorr.check import check_output
-from ..lorr.problem import LorrError, load_problem
+from ..lorr.problem import LorrError, load_problem, makespan_problem
 
 
 def add_arguments(parser) -> None:
     parser.add_argument("problem", help="LoRR problem JSON (its map, agents and tasks files beside it)")
     parser.add_argument("output", help="Start-Kit output JSON, or a .zip holding one (read in place, not extracted)")
+    parser.add_argument("--tasks", type=int, default=None, metavar="N",
+                        help="the output is a makespan-mode run (tsotan lorr --tasks N): only the first N tasks")
+    parser.add_argument("--reveal", action="store_true", help="with --tasks: that run revealed them LoRR's way")
     parser.add_argument("--json", action="store_true", help="print the report as one JSON object")
 
 
@@ -37,6 +40,10 @@ def read_output(path: str) -> dict:
 def run(args) -> int:
     try:
         problem = load_problem(args.problem)
+        if args.reveal and args.tasks is None:
+            raise UserError("--reveal needs --tasks N (the makespan mode)")
+        if args.tasks is not None:
+            problem = makespan_problem(problem, args.tasks, args.reveal)
         report = check_output(problem, read_output(args.output))
     except LorrError as error:
         raise UserError(str(error)) from None

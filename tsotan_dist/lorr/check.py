@@ -120,7 +120,7 @@ class _TaskReplay:
         self.reveal(0)
 
     def reveal(self, t: int) -> None:
-        while len(self.ongoing) < self.problem.pool_size:
+        while len(self.ongoing) < self.problem.pool_size and self.problem.may_reveal(self.next_id):
             cells = self.problem.task_line(self.next_id)
             self.ongoing[self.next_id] = [cells, 0]
             cols = self.problem.map.cols

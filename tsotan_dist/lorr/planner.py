@@ -16,7 +16,10 @@ Cells of equal cost and turns are tried in a random order (a fixed order by cell
 682 tasks against 736). Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
 end (the Start-Kit's default planner adds 10; a bonus that elapsed time can outgrow let a robot wanting into
 a dead end block the one leaving it for good, measured on RANDOM-01 at 50 robots); robots with no task lowest; ties broken by a per-robot
-random fraction drawn once from the seeded generator. Like every PIBT it is not complete: two robots meeting
+random fraction drawn once from the seeded generator. A robot with no task standing in a dead end is given
+the nearest junction (a cell with three free neighbours or more) as its goal: pushed, it could only leave
+through its pusher's cell, so a robot whose errand is that dead end would wait for it for ever (seen in
+makespan mode on RANDOM-01, where most robots end idle: 4 of 600 tasks never done). Like every PIBT it is not complete: two robots meeting
 head-on in a long corridor can wait for each other.
 """
 
@@ -32,6 +35,25 @@ DEAD_END_BONUS = 1e6    # a busy robot in a dead end goes first: only it can let
 _FREE_COST = 0          # a robot with no task: staying costs nothing, a move costs its turns + 1
 
 
+def _nearest_junction(grid: HeadingGrid, degree: np.ndarray) -> list[int]:
+    """For every cell, the nearest cell with three or more free neighbours (-1 if none is reachable):
+    where a robot with no task in a dead end goes, so that it cannot wall in an errand there."""
+    way_out = [-1] * grid.size
+    frontier = [c for c in range(grid.size) if grid.free[c] and degree[c] >= 3]
+    for c in frontier:
+        way_out[c] = c
+    neighbours = grid.forward_cell.reshape(-1, 4).tolist()
+    while frontier:
+        nxt = []
+        for c in frontier:
+            for v in neighbours[c]:
+                if v >= 0 and way_out[v] == -1:
+                    way_out[v] = way_out[c]
+                    nxt.append(v)
+        frontier = nxt
+    return way_out
+
+
 class HeadingPIBT:
     """Per-timestep planner; keeps priorities between calls."""
 
@@ -43,7 +65,9 @@ class HeadingPIBT:
         self.elapsed = np.zeros(team_size)
         self.last_goal = [-2] * team_size
         self._front = grid.forward_cell.tolist()
-        self._dead_end = ((grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1) == 1).astype(float)
+        degree = (grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1)
+        self._dead_end = (degree == 1).astype(float)
+        self._way_out = _nearest_junction(grid, degree)
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * team_size + 1000))
 
     def _costs(self, cell: int, heading: int, goal: int) -> list[tuple[int, int, int]]:
@@ -64,6 +88,7 @@ class HeadingPIBT:
 
     def plan(self, cells: list[int], headings: list[int], goals: list[int]) -> list[str]:
         n = len(cells)
+        goals = [self._way_out[cells[r]] if g < 0 and self._dead_end[cells[r]] else g for r, g in enumerate(goals)]
         for r in range(n):
             if goals[r] != self.last_goal[r]:
                 self.elapsed[r] = 0

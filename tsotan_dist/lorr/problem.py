@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -56,6 +56,8 @@ class LorrProblem:
     num_tasks_reveal: float
     version: str
     horizon: int | None
+    task_limit: int | None = None     # makespan mode: only tasks 0 .. task_limit - 1 are ever revealed
+    pool: int | None = None           # makespan mode: the revealed pool's size, instead of LoRR's
 
     @property
     def team_size(self) -> int:
@@ -64,7 +66,11 @@ class LorrProblem:
     @property
     def pool_size(self) -> int:
         """Tasks kept revealed: the Start-Kit stores ``numTasksReveal * teamSize`` in an int (truncated)."""
-        return int(self.num_tasks_reveal * self.team_size)
+        return self.pool if self.pool is not None else int(self.num_tasks_reveal * self.team_size)
+
+    def may_reveal(self, task_id: int) -> bool:
+        """Whether task ``task_id`` exists (every id in LoRR's lifelong setting; the first N in makespan mode)."""
+        return self.task_limit is None or task_id < self.task_limit
 
     def task_line(self, task_id: int) -> tuple[int, ...]:
         """Task k is line k mod m of the task file."""
@@ -230,3 +236,11 @@ def load_problem(path: str | Path) -> LorrProblem:
         raise LorrError(f"{path}: numTasksReveal x teamSize reveals no task")
     return LorrProblem(path.stem, grid, starts, tasks, float(reveal), str(data.get("version", "")),
                        find_horizon(path))
+
+
+def makespan_problem(problem: LorrProblem, tasks: int, reveal: bool) -> LorrProblem:
+    """The first ``tasks`` task lines (taken cyclically, as LoRR numbers them): all revealed at t = 0, or
+    with ``reveal`` LoRR's way (the pool kept at its size while tasks remain). TSOTAN's makespan setting."""
+    if tasks < 1:
+        raise LorrError(f"--tasks must be a positive number, got {tasks}")
+    return replace(problem, task_limit=tasks, pool=None if reveal else tasks)

@@ -165,7 +165,7 @@ class LorrWorld:
             self.log.events.append((self.t, robot, task_id, task.done))
 
     def _reveal(self) -> None:
-        while len(self.pool) < self.problem.pool_size:
+        while len(self.pool) < self.problem.pool_size and self.problem.may_reveal(self.next_id):
             task = Task(self.next_id, self.problem.task_line(self.next_id), self.t)
             self.pool[task.task_id] = task
             self.log.tasks.append((task.task_id, task.revealed, task.cells))

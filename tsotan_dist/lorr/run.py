@@ -5,6 +5,7 @@ computed on the current state and timed on the wall clock. Before timestep 0 the
 pool's errands are built untimed, as the Start-Kit gives an entry its preprocessing time. A decision that took k whole budgets makes k
 timesteps time out before its actions are applied, exactly as the Start-Kit's ``plan`` loop counts them (it
 waits one budget at a time while the entry keeps computing, and every robot waits ``T`` meanwhile).
+In makespan mode (a problem with a ``task_limit``) the run ends at the timestep its last task is finished.
 """
 
 from __future__ import annotations
@@ -80,7 +81,8 @@ def run_lorr(problem: LorrProblem, settings: LorrSettings,
     run.preprocess_s = time.perf_counter() - warm
     began = last_report = time.perf_counter()
     budget_s = settings.step_budget_ms / 1000.0
-    while world.t < settings.steps:
+    limit = problem.task_limit            # makespan mode: the run ends when its last task is done
+    while world.t < settings.steps and (limit is None or world.log.finished < limit):
         start = time.perf_counter()
         new_free, new_tasks = world.take_news()
         proposed = scheduler.schedule(world, new_free, new_tasks)

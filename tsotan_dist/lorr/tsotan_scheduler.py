@@ -20,14 +20,57 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..assignment.bounds import load_bound, omega_bound, reach_bound
 from ..assignment.problem import AssignmentProblem, read_only
 from ..assignment.solve import solve
 from .problem import LorrProblem
-from .rules import LorrWorld
+from .rules import LorrWorld, Task
 from .schedulers import TaskCosts
 
 SOLVE_SHARE = 0.3           # of the step budget, for the assignment solve
 SOLVE_CAP_S = 0.3
+
+
+def errand_problem(costs: TaskCosts, cells: list[int], headings: list[int], tasks: list[Task],
+                   opened: list[Task | None]) -> AssignmentProblem:
+    """The paper's assignment problem over ``tasks`` (unopened) for robots at (cells, headings), a robot
+    with an opened task (``opened[r]``) through its modified matrix (see the module's docstring)."""
+    inside = np.array([costs.inside(task) for task in tasks], dtype=float)
+    firsts = [task.cells[0] for task in tasks]
+    lasts = np.array([task.cells[-1] for task in tasks])
+    tables = [costs.distances.table(c) for c in firsts]
+    to_first = np.stack([table.reshape(-1, 4).min(axis=1) for table in tables])    # (M, cells)
+    m = len(tasks)
+    between = np.zeros((m + 1, m + 1))
+    between[1:, 1:] = to_first[:, lasts].T + inside[None, :]
+    between[between >= 1e9] = 1e9
+    matrices, idle = [], []
+    for robot, (cell, heading) in enumerate(zip(cells, headings)):
+        matrix = between.copy()
+        current = opened[robot]
+        if current is not None:
+            remaining = costs.remaining(current, cell, heading)
+            matrix[0, 1:] = remaining + to_first[:, current.cells[-1]] + inside
+            idle.append(float(remaining))
+        else:
+            state = cell * 4 + heading
+            matrix[0, 1:] = np.array([table[state] for table in tables], dtype=float) + inside
+            idle.append(0.0)
+        matrix[matrix >= 1e9] = 1e9
+        matrices.append(read_only(matrix))
+    return AssignmentProblem(tuple(matrices), tuple(idle))
+
+
+def omega_zero(costs: TaskCosts, problem: LorrProblem) -> float:
+    """TSOTAN's proven lower bound Omega_0 on the makespan of ``problem``'s tasks (makespan mode), from the
+    robots' starts at t = 0 as if every task were known: max of the reach, omega and load bounds
+    (`assignment.bounds`). Valid for MAPF_T: every matrix entry is a fewest-actions count that ignores
+    the other robots, so no collision-free plan does any route faster."""
+    count = problem.task_limit if problem.task_limit is not None else problem.pool_size
+    tasks = [Task(k, problem.task_line(k), 0) for k in range(count)]
+    start = errand_problem(costs, list(problem.starts), [0] * problem.team_size, tasks,
+                           [None] * problem.team_size)
+    return max(reach_bound(start), omega_bound(start), load_bound(start))
 
 
 class TsotanScheduler:
@@ -48,32 +91,9 @@ class TsotanScheduler:
         tasks = [t for t, task in pool.items() if task.done == 0]
         if not tasks:
             return proposed
-        inside = np.array([self.costs.inside(pool[t]) for t in tasks], dtype=float)
-        firsts = [pool[t].cells[0] for t in tasks]
-        lasts = np.array([pool[t].cells[-1] for t in tasks])
-        tables = [self.costs.distances.table(c) for c in firsts]
-        to_first = np.stack([table.reshape(-1, 4).min(axis=1) for table in tables])    # (M, cells)
+        opened = [pool[t] if t != -1 and pool[t].done > 0 else None for t in world.schedule]
+        problem = errand_problem(self.costs, world.cells, world.headings, [pool[t] for t in tasks], opened)
         m = len(tasks)
-        between = np.zeros((m + 1, m + 1))
-        between[1:, 1:] = to_first[:, lasts].T + inside[None, :]
-        between[np.isinf(between)] = 1e9
-        matrices, idle = [], []
-        for robot in range(world.problem.team_size):
-            cell, heading = world.cells[robot], world.headings[robot]
-            matrix = between.copy()
-            current = world.schedule[robot]
-            if current != -1 and pool[current].done > 0:
-                remaining = self.costs.remaining(pool[current], cell, heading)
-                end = pool[current].cells[-1]
-                matrix[0, 1:] = remaining + to_first[:, end] + inside
-                idle.append(float(remaining))
-            else:
-                state = cell * 4 + heading
-                matrix[0, 1:] = np.array([table[state] for table in tables], dtype=float) + inside
-                idle.append(0.0)
-            matrix[matrix >= 1e9] = 1e9
-            matrices.append(read_only(matrix))
-        problem = AssignmentProblem(tuple(matrices), tuple(idle))
         index = {t: j + 1 for j, t in enumerate(tasks)}
         hint = None
         if self.hint_tasks is not None:
