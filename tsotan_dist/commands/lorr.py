@@ -9,7 +9,7 @@ from ..cli import UserError
 from ..lorr.best_known import BEST_KNOWN
 from ..lorr.output import to_json
 from ..lorr.problem import LorrError, load_problem, makespan_problem
-from ..lorr.run import METHODS, LorrRun, LorrSettings, run_lorr
+from ..lorr.run import GUIDANCES, METHODS, LorrRun, LorrSettings, run_lorr
 
 MAKESPAN_CAP = 100_000          # makespan mode without --steps: the most timesteps run
 
@@ -27,6 +27,9 @@ def add_arguments(parser) -> None:
                              "robots without an opened task matched to the unopened tasks at least total cost, "
                              "each timestep) or tsotan (the project's min-makespan assignment solve on an errand "
                              "cost matrix); default minsum")
+    parser.add_argument("--guidance", choices=GUIDANCES, default="highway",
+                        help="what the planner steers by: highway (every row and column a one-way lane, moves "
+                             "against it dearer; default) or none (fewest actions)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's tie-breaking (default 0)")
     parser.add_argument("--out", default=None, metavar="OUTPUT.json", help="write the Start-Kit output file here")
     parser.add_argument("--tasks", type=int, default=None, metavar="N",
@@ -61,7 +64,8 @@ def run(args) -> int:
     if steps is None:
         raise UserError(f"{args.problem}: no simulation_time.json entry for {problem.name}; give --steps")
     try:
-        settings = LorrSettings(steps=steps, step_budget_ms=args.step_budget_ms, method=args.method, seed=args.seed)
+        settings = LorrSettings(steps=steps, step_budget_ms=args.step_budget_ms, method=args.method, seed=args.seed,
+                               guidance=args.guidance)
     except ValueError as error:
         raise UserError(str(error)) from None
     best = BEST_KNOWN.get(problem.name) if args.tasks is None else None     # makespan mode: no such table
@@ -77,7 +81,7 @@ def run(args) -> int:
         except OSError as error:
             raise UserError(f"cannot write {args.out}: {error.strerror}") from None
     summary = {
-        "problem": problem.name, "method": settings.method, "steps": world.t, "robots": problem.team_size,
+        "problem": problem.name, "method": settings.method, "guidance": settings.guidance, "steps": world.t, "robots": problem.team_size,
         "tasks_finished": world.log.finished, "best_known": best,
         "percent_of_best_known": round(100 * world.log.finished / best, 2) if best else None,
         "step_ms_p50": round(result.percentile_ms(50), 2), "step_ms_p99": round(result.percentile_ms(99), 2),

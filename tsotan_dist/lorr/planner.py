@@ -58,8 +58,13 @@ class HeadingPIBT:
     """Per-timestep planner; keeps priorities between calls."""
 
     def __init__(self, grid: HeadingGrid, distances: HeadingDistances, team_size: int,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, guide=None) -> None:
         self.grid, self.distances = grid, distances
+        # what the robots steer by: the distances themselves, or a guidance (`guidance.HighwayDistances`)
+        self.guide = guide if guide is not None else distances
+        self._unit = getattr(self.guide, "along", 1)
+        forward_cost = getattr(self.guide, "forward_cost", None)
+        self._fcost = forward_cost.tolist() if forward_cost is not None else [1] * (grid.size * 4)
         self.tie = rng.random(team_size)
         self.rng = rng
         self.elapsed = np.zeros(team_size)
@@ -73,7 +78,8 @@ class HeadingPIBT:
     def _costs(self, cell: int, heading: int, goal: int) -> list[tuple[int, int, int]]:
         """(cost, turns, cell) of every next cell, the robot's own cell included."""
         front = self._front
-        table = self.distances.table(goal) if goal >= 0 else None
+        table = self.guide.table(goal) if goal >= 0 else None
+        unit, fcost = self._unit, self._fcost
         out = []
         for d in range(4):
             nxt = front[cell * 4 + d]
@@ -81,8 +87,8 @@ class HeadingPIBT:
                 continue
             turns = (1, 0, 1, 2)[(d - heading + 1) % 4]      # 0 ahead, 1 either side, 2 behind
             rest = int(table[nxt * 4 + d]) if table is not None else _FREE_COST
-            out.append((turns + 1 + rest, turns, nxt))
-        stay = 1 + int(table[cell * 4 + heading]) if table is not None else _FREE_COST
+            out.append((turns * unit + fcost[cell * 4 + d] + rest, turns, nxt))
+        stay = unit + int(table[cell * 4 + heading]) if table is not None else _FREE_COST
         out.append((stay, 3, cell))
         return out
 
@@ -135,7 +141,7 @@ class HeadingPIBT:
         if target == cell:
             if goal < 0:
                 return "W"
-            table = self.distances.table(goal)
+            table = self.guide.table(goal)
             now = int(table[cell * 4 + heading])
             right, left = int(table[cell * 4 + (heading + 1) % 4]), int(table[cell * 4 + (heading + 3) % 4])
             best = min(right, left)

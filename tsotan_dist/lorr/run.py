@@ -5,6 +5,7 @@ computed on the current state and timed on the wall clock. Before timestep 0 the
 pool's errands are built untimed, as the Start-Kit gives an entry its preprocessing time. A decision that took k whole budgets makes k
 timesteps time out before its actions are applied, exactly as the Start-Kit's ``plan`` loop counts them (it
 waits one budget at a time while the entry keeps computing, and every robot waits ``T`` meanwhile).
+The planner steers by the one-way highway costs of `guidance.py` unless ``guidance`` is "none".
 In makespan mode (a problem with a ``task_limit``) the run ends at the timestep its last task is finished.
 """
 
@@ -18,12 +19,14 @@ from typing import Callable
 import numpy as np
 
 from ..paths.heading import HeadingDistances
+from .guidance import HighwayDistances
 from .planner import HeadingPIBT
 from .problem import LorrProblem
 from .rules import LorrWorld
 from .schedulers import GreedyScheduler, MinSumScheduler, TaskCosts
 
 METHODS = ("greedy", "minsum", "tsotan")
+GUIDANCES = ("highway", "none")
 TABLE_BYTES = 512 * 2**20        # distance tables kept (least recently used dropped beyond)
 
 
@@ -33,6 +36,7 @@ class LorrSettings:
     step_budget_ms: float = 1000.0
     method: str = "greedy"
     seed: int = 0
+    guidance: str = "highway"
 
     def __post_init__(self) -> None:
         if not isinstance(self.steps, int) or self.steps < 1:
@@ -41,6 +45,8 @@ class LorrSettings:
             raise ValueError(f"the step budget must be positive, got {self.step_budget_ms!r} ms")
         if self.method not in METHODS:
             raise ValueError(f"unknown method {self.method!r}: choose {' or '.join(METHODS)}")
+        if self.guidance not in GUIDANCES:
+            raise ValueError(f"unknown guidance {self.guidance!r}: choose {' or '.join(GUIDANCES)}")
 
 
 @dataclass
@@ -72,12 +78,15 @@ def run_lorr(problem: LorrProblem, settings: LorrSettings,
     distances = HeadingDistances(world.grid, capacity=capacity)
     costs = TaskCosts(distances)
     scheduler = make_scheduler(settings.method, costs, problem, settings.step_budget_ms)
-    planner = HeadingPIBT(world.grid, distances, problem.team_size, np.random.default_rng(settings.seed))
+    guide = HighwayDistances(world.grid, capacity=capacity) if settings.guidance == "highway" else None
+    planner = HeadingPIBT(world.grid, distances, problem.team_size, np.random.default_rng(settings.seed), guide=guide)
     run = LorrRun(world)
     warm = time.perf_counter()
     for task in world.pool.values():       # the Start-Kit's untimed preprocessing before timestep 0
         for cell in task.cells:
             distances.table(cell)
+            if guide is not None:
+                guide.table(cell)
     run.preprocess_s = time.perf_counter() - warm
     began = last_report = time.perf_counter()
     budget_s = settings.step_budget_ms / 1000.0
