@@ -32,6 +32,8 @@ def add_arguments(parser) -> None:
                              "against it dearer; default) or none (fewest actions)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner's tie-breaking (default 0)")
     parser.add_argument("--out", default=None, metavar="OUTPUT.json", help="write the Start-Kit output file here")
+    parser.add_argument("--result", default=None, metavar="RESULT.json",
+                        help="also write the project's own result (tsotan.result/1), viewable in tsotan view")
     parser.add_argument("--tasks", type=int, default=None, metavar="N",
                         help="makespan mode: only the first N tasks, all known at t = 0 (or revealed LoRR's way "
                              "with --reveal); runs until the last is done (--steps caps it, default 100000) and "
@@ -80,6 +82,13 @@ def run(args) -> int:
                 json.dump(to_json(problem, world.log), handle)
         except OSError as error:
             raise UserError(f"cannot write {args.out}: {error.strerror}") from None
+    if args.result:
+        from ..lorr.result import to_result
+        try:
+            with open(args.result, "w", encoding="utf-8") as handle:
+                json.dump(to_result(problem, result, settings.method, settings.seed, settings.step_budget_ms), handle)
+        except OSError as error:
+            raise UserError(f"cannot write {args.result}: {error.strerror}") from None
     summary = {
         "problem": problem.name, "method": settings.method, "guidance": settings.guidance, "steps": world.t, "robots": problem.team_size,
         "tasks_finished": world.log.finished, "best_known": best,
