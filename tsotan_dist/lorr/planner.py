@@ -2,7 +2,9 @@
 
 Each robot picks the cell it will stand on next among its four neighbours and its own cell, cheapest first,
 a neighbour in direction d costing ``turns to face d + 1 + dist((neighbour, d), goal)`` and staying
-``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`). In priority order a
+``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`; with a ``guide``, e.g. the one-way lanes of
+`guidance.HighwayDistances`, a turn or a wait costs its ``along`` units, the forward move its lane cost, dist the
+guide's table). In priority order a
 robot takes the first free cell; if another robot stands there and has not chosen yet, that robot must move
 out first (priority inheritance) and may not take its pusher's cell (no swap); if it cannot, it stays and
 the pusher tries its next cell. A chosen neighbour the robot does not face is turned towards (R or C), and chosen
