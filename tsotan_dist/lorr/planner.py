@@ -2,7 +2,9 @@
 
 Each robot picks the cell it will stand on next among its four neighbours and its own cell, cheapest first,
 a neighbour in direction d costing ``turns to face d + 1 + dist((neighbour, d), goal)`` and staying
-``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`). In priority order a
+``1 + dist((cell, heading), goal)`` (distances over (cell, heading), `HeadingDistances`; with a ``guide``, e.g. the one-way lanes of
+`guidance.HighwayDistances`, a turn or a wait costs its ``along`` units, the forward move its lane cost, dist the
+guide's table). In priority order a
 robot takes the first free cell; if another robot stands there and has not chosen yet, that robot must move
 out first (priority inheritance) and may not take its pusher's cell (no swap); if it cannot, it stays and
 the pusher tries its next cell. A chosen neighbour the robot does not face is turned towards (R or C), and chosen
@@ -16,7 +18,10 @@ Cells of equal cost and turns are tried in a random order (a fixed order by cell
 682 tasks against 736). Priority: timesteps since the robot's goal last changed, plus ``DEAD_END_BONUS`` for a busy robot in a dead
 end (the Start-Kit's default planner adds 10; a bonus that elapsed time can outgrow let a robot wanting into
 a dead end block the one leaving it for good, measured on RANDOM-01 at 50 robots); robots with no task lowest; ties broken by a per-robot
-random fraction drawn once from the seeded generator. Like every PIBT it is not complete: two robots meeting
+random fraction drawn once from the seeded generator. A robot with no task standing in a dead end is given
+the nearest junction (a cell with three free neighbours or more) as its goal: pushed, it could only leave
+through its pusher's cell, so a robot whose errand is that dead end would wait for it for ever (seen in
+makespan mode on RANDOM-01, where most robots end idle: 4 of 600 tasks never done). Like every PIBT it is not complete: two robots meeting
 head-on in a long corridor can wait for each other.
 """
 
@@ -32,24 +37,51 @@ DEAD_END_BONUS = 1e6    # a busy robot in a dead end goes first: only it can let
 _FREE_COST = 0          # a robot with no task: staying costs nothing, a move costs its turns + 1
 
 
+def _nearest_junction(grid: HeadingGrid, degree: np.ndarray) -> list[int]:
+    """For every cell, the nearest cell with three or more free neighbours (-1 if none is reachable):
+    where a robot with no task in a dead end goes, so that it cannot wall in an errand there."""
+    way_out = [-1] * grid.size
+    frontier = [c for c in range(grid.size) if grid.free[c] and degree[c] >= 3]
+    for c in frontier:
+        way_out[c] = c
+    neighbours = grid.forward_cell.reshape(-1, 4).tolist()
+    while frontier:
+        nxt = []
+        for c in frontier:
+            for v in neighbours[c]:
+                if v >= 0 and way_out[v] == -1:
+                    way_out[v] = way_out[c]
+                    nxt.append(v)
+        frontier = nxt
+    return way_out
+
+
 class HeadingPIBT:
     """Per-timestep planner; keeps priorities between calls."""
 
     def __init__(self, grid: HeadingGrid, distances: HeadingDistances, team_size: int,
-                 rng: np.random.Generator) -> None:
+                 rng: np.random.Generator, guide=None) -> None:
         self.grid, self.distances = grid, distances
+        # what the robots steer by: the distances themselves, or a guidance (`guidance.HighwayDistances`)
+        self.guide = guide if guide is not None else distances
+        self._unit = getattr(self.guide, "along", 1)
+        forward_cost = getattr(self.guide, "forward_cost", None)
+        self._fcost = forward_cost.tolist() if forward_cost is not None else [1] * (grid.size * 4)
         self.tie = rng.random(team_size)
         self.rng = rng
         self.elapsed = np.zeros(team_size)
         self.last_goal = [-2] * team_size
         self._front = grid.forward_cell.tolist()
-        self._dead_end = ((grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1) == 1).astype(float)
+        degree = (grid.forward_cell.reshape(-1, 4) >= 0).sum(axis=1)
+        self._dead_end = (degree == 1).astype(float)
+        self._way_out = _nearest_junction(grid, degree)
         sys.setrecursionlimit(max(sys.getrecursionlimit(), 4 * team_size + 1000))
 
     def _costs(self, cell: int, heading: int, goal: int) -> list[tuple[int, int, int]]:
         """(cost, turns, cell) of every next cell, the robot's own cell included."""
         front = self._front
-        table = self.distances.table(goal) if goal >= 0 else None
+        table = self.guide.table(goal) if goal >= 0 else None
+        unit, fcost = self._unit, self._fcost
         out = []
         for d in range(4):
             nxt = front[cell * 4 + d]
@@ -57,13 +89,14 @@ class HeadingPIBT:
                 continue
             turns = (1, 0, 1, 2)[(d - heading + 1) % 4]      # 0 ahead, 1 either side, 2 behind
             rest = int(table[nxt * 4 + d]) if table is not None else _FREE_COST
-            out.append((turns + 1 + rest, turns, nxt))
-        stay = 1 + int(table[cell * 4 + heading]) if table is not None else _FREE_COST
+            out.append((turns * unit + fcost[cell * 4 + d] + rest, turns, nxt))
+        stay = unit + int(table[cell * 4 + heading]) if table is not None else _FREE_COST
         out.append((stay, 3, cell))
         return out
 
     def plan(self, cells: list[int], headings: list[int], goals: list[int]) -> list[str]:
         n = len(cells)
+        goals = [self._way_out[cells[r]] if g < 0 and self._dead_end[cells[r]] else g for r, g in enumerate(goals)]
         for r in range(n):
             if goals[r] != self.last_goal[r]:
                 self.elapsed[r] = 0
@@ -110,7 +143,7 @@ class HeadingPIBT:
         if target == cell:
             if goal < 0:
                 return "W"
-            table = self.distances.table(goal)
+            table = self.guide.table(goal)
             now = int(table[cell * 4 + heading])
             right, left = int(table[cell * 4 + (heading + 1) % 4]), int(table[cell * 4 + (heading + 3) % 4])
             best = min(right, left)
