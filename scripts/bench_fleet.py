@@ -134,16 +134,10 @@ def _pss_mib(pids: list[int]) -> float:
     return total / 1024
 
 
-def launch(code: Path, config: Path, out: Path) -> dict:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    env = dict(os.environ, PYTHONPATH=str(code))
-    began = time.perf_counter()
-    process = subprocess.Popen([sys.executable, "-m", "tsotan_dist", "launch", str(config), "--out", str(out),
-                                "--mission", f"fleet-{uuid.uuid4().hex[:8]}", "--listen", f"tcp/127.0.0.1:{port}",
-                                "--agent-wait", "300"], cwd=code, env=env, stdout=subprocess.PIPE,
-                               stderr=subprocess.DEVNULL, text=True)
+def follow_launch(process: subprocess.Popen, began: float) -> dict:
+    """Wait for a `tsotan launch` ``process`` (stdout piped, text) to end: ``up_s``, seconds from
+    ``began`` until its robots were up (None if never), and ``peak_pss_mib``, its process tree's
+    largest summed PSS, sampled every 0.5 s."""
     seen = {"up_s": None, "peak_pss_mib": 0.0}
 
     def sample() -> None:
@@ -158,6 +152,20 @@ def launch(code: Path, config: Path, out: Path) -> dict:
             seen["up_s"] = round(time.perf_counter() - began, 1)
     process.wait()
     sampler.join()
+    return seen
+
+
+def launch(code: Path, config: Path, out: Path) -> dict:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    env = dict(os.environ, PYTHONPATH=str(code))
+    began = time.perf_counter()
+    process = subprocess.Popen([sys.executable, "-m", "tsotan_dist", "launch", str(config), "--out", str(out),
+                                "--mission", f"fleet-{uuid.uuid4().hex[:8]}", "--listen", f"tcp/127.0.0.1:{port}",
+                                "--agent-wait", "300"], cwd=code, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.DEVNULL, text=True)
+    seen = follow_launch(process, began)
     row = {"wall_s": round(time.perf_counter() - began, 1), "agents_up_s": seen["up_s"],
            "peak_pss_mib": round(seen["peak_pss_mib"])}
     if out.exists():

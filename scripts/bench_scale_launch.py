@@ -24,7 +24,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 import uuid
 from pathlib import Path
@@ -33,7 +32,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "scripts"))
 
-from bench_fleet import _descendants, _pss_mib  # noqa: E402
+from bench_fleet import follow_launch  # noqa: E402
 from bench_scale import mission_config  # noqa: E402
 
 
@@ -71,20 +70,7 @@ def launch_row(robots: int, tick_s: float, per_process: int, folder: Path, agent
                                     "--listen", f"tcp/127.0.0.1:{_free_port()}", "--agent-wait", str(agent_wait_s),
                                     "--robots-per-process", str(per_process)],
                                    cwd=REPO, env=env, stdout=subprocess.PIPE, stderr=stderr, text=True)
-    seen = {"up_s": None, "peak_pss_mib": 0.0}
-
-    def sample() -> None:
-        while process.poll() is None:
-            seen["peak_pss_mib"] = max(seen["peak_pss_mib"], _pss_mib(_descendants(process.pid)))
-            time.sleep(0.5)
-
-    sampler = threading.Thread(target=sample, daemon=True)
-    sampler.start()
-    for line in process.stdout:
-        if seen["up_s"] is None and "robots are up" in line:
-            seen["up_s"] = round(time.perf_counter() - began, 1)
-    process.wait()
-    sampler.join()
+    seen = follow_launch(process, began)
     text = log.read_text(errors="replace")
     row = {"robots": robots, "tick_s": tick_s, "per_process": per_process, "exit": process.returncode,
            "up_s": seen["up_s"], "wall_s": round(time.perf_counter() - began, 1),
