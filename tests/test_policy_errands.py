@@ -135,9 +135,23 @@ def test_the_check_refuses_errands_out_of_order(tmp_path):
     result, _ = _run(_corridor_setup(tmp_path))
     task = result["tasks"][0]
     task["errands"][1]["reached_at"], task["errands"][0]["reached_at"] = 2, 9
-    (violation,) = executed_path_violations(result)
-    assert violation.kind == "goal_order" and "not in order" in violation.detail
+    # Twice: the errand times are out of order, and the path does not pass the errands in the order
+    # of those times.
+    violations = executed_path_violations(result)
+    assert len(violations) == 2 and all(v.kind == "goal_order" for v in violations)
+    assert any("not in order" in v.detail for v in violations)
     result, _ = _run(_corridor_setup(tmp_path))
     result["tasks"][0]["errands"][1]["reached_at"] = 8
     (violation,) = executed_path_violations(result)
     assert "was at [8, 0]" in violation.detail
+
+
+def test_the_check_orders_a_robots_goals_by_when_it_reached_them(tmp_path):
+    # A one-errand task done in the step and on the cell where another task's last errand is reached
+    # (seed 447 of the property above) is listed first: the robot's goals still follow its path.
+    result, _ = _run(_corridor_setup(tmp_path))
+    (task,) = result["tasks"]
+    same_step = {"id": "t9", "cell": [5, 0], "status": "completed", "completed_by": "r0",
+                 "completed_at": task["completed_at"]}
+    result["tasks"].insert(0, same_step)
+    assert executed_path_violations(result) == []

@@ -25,21 +25,28 @@ def executed_path_violations(result: dict) -> list[Violation]:
     horizon = max(len(r["path"]) for r in result["robots"])
     agents, paths = [], []
     for robot in result["robots"]:
-        done = sorted((t for t in result["tasks"] if t.get("completed_by") == robot["id"]),
-                      key=lambda t: t["completed_at"])
+        # The robot's goals are its completed tasks' errands in the order it reached them: by
+        # task completion alone, a one-errand task done at the cell where another task's last
+        # errand was reached in the same step could sort before that task's earlier errands.
+        # Ties (a fast robot reaching two errands in one step) go by task completion, then errand order.
+        reached = sorted((time, t["completed_at"], k, cell) for t in result["tasks"]
+                         if t.get("completed_by") == robot["id"] for k, (time, cell) in enumerate(_reached_errands(t)))
         graph = RobotGraph(grid, robot["connectivity"], robot["speed"])
         agents.append(PlanningAgent(robot["id"], graph, tuple(robot["path"][0]),
-                                    tuple(cell for t in done for cell in _errands(t)), robot["radius"]))
+                                    tuple(entry[-1] for entry in reached), robot["radius"]))
         path = [tuple(c) for c in robot["path"]]
         paths.append(path if robot["failed_at"] is not None else path + [path[-1]] * (horizon - len(path)))
     paths_by_id = {robot["id"]: [tuple(c) for c in robot["path"]] for robot in result["robots"]}
     return validate_paths(agents, paths) + _errand_violations(result["tasks"], paths_by_id)
 
 
-def _errands(task: dict) -> list[tuple[int, int]]:
+def _reached_errands(task: dict) -> list[tuple[int, tuple[int, int]]]:
+    """(time reached, cell) of a completed task's errands; an errand with no time counts at the task's
+    completion (`_errand_violations` reports it)."""
     if "errands" in task:
-        return [tuple(errand["cell"]) for errand in task["errands"]]
-    return [tuple(task["cell"])]
+        return [(task["completed_at"] if errand["reached_at"] is None else errand["reached_at"], tuple(errand["cell"]))
+                for errand in task["errands"]]
+    return [(task["completed_at"], tuple(task["cell"]))]
 
 
 def _errand_violations(tasks: list[dict], paths: dict[str, list[tuple[int, int]]]) -> list[Violation]:
