@@ -5,29 +5,26 @@ them wait or detour. `HighwayDistances` makes every row and column of the grid a
 alternating (even rows east, odd rows west, even columns south, odd columns north), and costs a forward
 move against its lane ``against`` units, along it ``along``; a turn costs ``along`` units. Its tables
 answer the cheapest such cost from every (cell, heading) to a goal cell (any arrival heading): Dijkstra
-over the reversed state graph (scipy), cached per goal like `HeadingDistances`, whose interface it has.
+over the reversed state graph (scipy), cached per goal (`GoalTables`) like `HeadingDistances`.
 The planner steers by these costs; the schedulers and Omega keep the true action counts.
 """
 
 from __future__ import annotations
 
-from collections import OrderedDict
-
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..paths.heading import UNREACHABLE, HeadingGrid
+from ..paths.heading import UNREACHABLE, GoalTables, HeadingGrid
 
 
 ALONG, AGAINST = 1, 3      # measured on RANDOM-01..03 against 2,3 / 1,2 / 1,4 / 1,5 (docs/lorr.md)
 
 
-class HighwayDistances:
+class HighwayDistances(GoalTables):
     def __init__(self, grid: HeadingGrid, along: int = ALONG, against: int = AGAINST, capacity: int = 4096) -> None:
-        self.grid, self.along, self.against, self.capacity = grid, along, against, capacity
-        self._tables: OrderedDict[int, np.ndarray] = OrderedDict()
-        self.searches = 0
+        super().__init__(grid, capacity)
+        self.along, self.against = along, against
         n = grid.size * 4
         states = np.arange(n)
         cell, heading = states // 4, states % 4
@@ -42,22 +39,10 @@ class HighwayDistances:
         # reversed graph: an edge dst -> src, so that a search from the goal's states gives costs to the goal
         self._reverse = csr_matrix((weight, (dst, src)), shape=(n, n))
 
-    def table(self, goal: int) -> np.ndarray:
-        found = self._tables.get(goal)
-        if found is not None:
-            self._tables.move_to_end(goal)
-            return found
+    def _search(self, goal: int) -> np.ndarray:
+        """Dijkstra from the goal's four states over the reversed, lane-weighted state graph."""
         dist = np.full(self.grid.size * 4, UNREACHABLE, dtype=np.int32)
-        if 0 <= goal < self.grid.size and self.grid.free[goal]:
-            costs = dijkstra(self._reverse, directed=True, indices=list(range(goal * 4, goal * 4 + 4)), min_only=True)
-            reached = np.isfinite(costs)
-            dist[reached] = costs[reached].astype(np.int32)
-        dist.setflags(write=False)
-        self.searches += 1
-        self._tables[goal] = dist
-        if len(self._tables) > self.capacity:
-            self._tables.popitem(last=False)
+        costs = dijkstra(self._reverse, directed=True, indices=list(range(goal * 4, goal * 4 + 4)), min_only=True)
+        reached = np.isfinite(costs)
+        dist[reached] = costs[reached].astype(np.int32)
         return dist
-
-    def distance(self, cell: int, heading: int, goal: int) -> int:
-        return int(self.table(goal)[cell * 4 + heading])

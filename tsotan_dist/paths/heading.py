@@ -69,23 +69,19 @@ class HeadingGrid:
         return out
 
 
-class HeadingDistances:
-    """Fewest actions from (cell, heading) to a goal cell, best over arrival headings; cached per goal."""
+class GoalTables:
+    """Distance tables over (cell, heading) states to goal cells, one per goal, the last ``capacity``
+    kept; a subclass says how one is searched (`_search`)."""
 
     def __init__(self, grid: HeadingGrid, capacity: int = 4096) -> None:
         self.grid = grid
         self.capacity = capacity
         self._tables: OrderedDict[int, np.ndarray] = OrderedDict()
-        n = grid.size * 4
-        states = np.arange(n)
-        # Backward edges: who reaches state s in one action. F: the unique state whose forward is s;
-        # R: (cell, heading - 1); C: (cell, heading + 1).
-        self._back_forward = np.full(n, -1, dtype=np.int64)
-        ok = grid.forward >= 0
-        self._back_forward[grid.forward[ok]] = states[ok]
-        cell, heading = states // 4, states % 4
-        self._back_turns = np.stack([cell * 4 + (heading + 3) % 4, cell * 4 + (heading + 1) % 4])
         self.searches = 0
+
+    def _search(self, goal: int) -> np.ndarray:
+        """dist[cell * 4 + heading] to the free cell ``goal`` (int32, UNREACHABLE where no path)."""
+        raise NotImplementedError
 
     def table(self, goal: int) -> np.ndarray:
         """dist[cell * 4 + heading] to ``goal`` (int32, UNREACHABLE where no path); read-only."""
@@ -93,19 +89,10 @@ class HeadingDistances:
         if found is not None:
             self._tables.move_to_end(goal)
             return found
-        dist = np.full(self.grid.size * 4, UNREACHABLE, dtype=np.int32)
         if 0 <= goal < self.grid.size and self.grid.free[goal]:
-            frontier = np.arange(goal * 4, goal * 4 + 4)
-            dist[frontier] = 0
-            level = 0
-            while frontier.size:
-                level += 1
-                back = np.concatenate([self._back_forward[frontier], self._back_turns[0][frontier],
-                                       self._back_turns[1][frontier]])
-                back = back[back >= 0]
-                back = np.unique(back[dist[back] == UNREACHABLE])
-                dist[back] = level
-                frontier = back
+            dist = self._search(goal)
+        else:
+            dist = np.full(self.grid.size * 4, UNREACHABLE, dtype=np.int32)
         dist.setflags(write=False)
         self.searches += 1
         self._tables[goal] = dist
@@ -115,6 +102,38 @@ class HeadingDistances:
 
     def distance(self, cell: int, heading: int, goal: int) -> int:
         return int(self.table(goal)[cell * 4 + heading])
+
+
+class HeadingDistances(GoalTables):
+    """Fewest actions from (cell, heading) to a goal cell, best over arrival headings; cached per goal."""
+
+    def __init__(self, grid: HeadingGrid, capacity: int = 4096) -> None:
+        super().__init__(grid, capacity)
+        n = grid.size * 4
+        states = np.arange(n)
+        # Backward edges: who reaches state s in one action. F: the unique state whose forward is s;
+        # R: (cell, heading - 1); C: (cell, heading + 1).
+        self._back_forward = np.full(n, -1, dtype=np.int64)
+        ok = grid.forward >= 0
+        self._back_forward[grid.forward[ok]] = states[ok]
+        cell, heading = states // 4, states % 4
+        self._back_turns = np.stack([cell * 4 + (heading + 3) % 4, cell * 4 + (heading + 1) % 4])
+
+    def _search(self, goal: int) -> np.ndarray:
+        """Breadth-first over the backward edges from the goal's four states."""
+        dist = np.full(self.grid.size * 4, UNREACHABLE, dtype=np.int32)
+        frontier = np.arange(goal * 4, goal * 4 + 4)
+        dist[frontier] = 0
+        level = 0
+        while frontier.size:
+            level += 1
+            back = np.concatenate([self._back_forward[frontier], self._back_turns[0][frontier],
+                                   self._back_turns[1][frontier]])
+            back = back[back >= 0]
+            back = np.unique(back[dist[back] == UNREACHABLE])
+            dist[back] = level
+            frontier = back
+        return dist
 
     def cell_distance(self, start: int, goal: int) -> int:
         """Fewest actions from ``start`` facing its best heading (a lower bound for any arrival heading)."""
