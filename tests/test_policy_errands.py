@@ -2,7 +2,7 @@
 at its first errand, and Ω stays below the brute-force optimum after every decision."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 
 from errand_brute import Walker, errand_optimum
 from policy_support import assert_sound
@@ -46,6 +46,11 @@ def _optimum_now(policy, t):
 @settings(max_examples=14, deadline=None)
 @given(seed=st.integers(0, 10_000), method=st.sampled_from(["tsotan", "complete", "greedy"]),
        fail=st.booleans())
+# Found by this test: r0 fails where it blocks the only way to its handed-back task, which is then
+# rejected as unreachable, and Ω kept the bound that task had raised (12 against an optimum of 3).
+@example(seed=1622, method="tsotan", fail=True)
+# And a one-errand task done in the step and cell of another task's last errand (the check's goal order).
+@example(seed=447, method="tsotan", fail=False)
 def test_omega_never_exceeds_the_brute_force_optimum_with_errands(seed, method, fail):
     setup = build_mission(_spec(seed % 7, method, faults=[("r0", 4 + seed % 9)] if fail else ()), seed)
     graphs = {r.id: RobotGraph.for_robot(setup.grid, r) for r in setup.robots}

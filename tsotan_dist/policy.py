@@ -351,10 +351,7 @@ class TsotanPolicy:
             self._resequence.add(robot_id)
         task.status, task.robot, task.cancelled_at = "cancelled", None, t
         self._log(t, "task_cancelled", task=task_id, robot=robot_id)
-        if self.omega > 0:
-            self._log(t, "omega_reset", reason=f"task {task_id} cancelled: Omega restarts from the reach bound",
-                      robots=[])
-        self.omega = 0.0
+        self._restart_omega(t, f"task {task_id} cancelled", [], quiet=True)
         return "cancelled"
 
     # -- decisions ------------------------------------------------------------------
@@ -553,9 +550,7 @@ class TsotanPolicy:
             robot_id = task.robot
             task.reached, task.restarts = (), task.restarts + (t,)
             self._log(t, "task_reopened", task=task_id, robot=robot_id)
-            self.omega = 0.0
-            self._log(t, "omega_reset", reason=f"opened task {task_id} handed back by {robot_id}: Omega restarts "
-                                               f"from the reach bound", robots=[robot_id])
+            self._restart_omega(t, f"opened task {task_id} handed back by {robot_id}", [robot_id])
         task.status, task.robot = "pending", None
         self.unassigned.append(task_id)
         self._log(t, "assigned", task=task_id, robot=None)
@@ -804,14 +799,20 @@ class TsotanPolicy:
         log.error("t=%d: %s", t, reason)
         self._log(t, "invariant_violated", reason=reason)
 
+    def _restart_omega(self, t: int, why: str, robots: list[str], quiet: bool = False) -> None:
+        """Ω restarts from 0 (a bound of any state; the next round raises it to its reach bound): something
+        (``why``) may have lowered the optimum, so no bound carried over stays a proof. ``quiet``: no
+        `omega_reset` event when Ω was 0 already."""
+        if not (quiet and self.omega <= 0):
+            self._log(t, "omega_reset", reason=f"{why}: Omega restarts from the reach bound", robots=robots)
+        self.omega = 0.0
+
     def _track_team(self, t: int, robots: list[Robot]) -> None:
         """Ω bounds the optimum of the robots that can take tasks; a robot more (one back from a
         failure or a deadlock) can lower that optimum, so Ω restarts from the reach bound."""
         team = frozenset(r.id for r in robots)
         if self._team is not None and not team <= self._team:
-            self.omega = 0.0
-            self._log(t, "omega_reset", reason="robots joined the team: Omega restarts from the reach bound",
-                      robots=sorted(team - self._team))
+            self._restart_omega(t, "robots joined the team", sorted(team - self._team))
         self._team = team
 
     def _route_starts(self, t: int, robots: list[Robot]) -> dict[str, RouteStart]:
@@ -849,6 +850,8 @@ class TsotanPolicy:
                 continue
             if permanent:
                 self._reject(self.tasks[task_id], t, "unreachable: no robot can get to this cell")
+                # An accepted task leaving the mission can lower the optimum, as a cancellation does.
+                self._restart_omega(t, f"task {task_id} rejected as unreachable", [], quiet=True)
             else:
                 self._log(t, "task_held", task=task_id, reason="unreachable this round")
             held.add(task_id)
@@ -961,6 +964,8 @@ class TsotanPolicy:
                 return f"{event.kind.replace('_', ' ')}: {event.detail.get('robot')} at t={event.t}"
             if event.t > job.t and event.kind == "task_cancelled":   # the optimum may have dropped
                 return f"task {event.detail['task']} cancelled at t={event.t}"
+            if event.t > job.t and event.kind == "task_rejected" and event.detail["task"] in job.tasks:
+                return f"task {event.detail['task']} rejected at t={event.t}"
         team, then = {robot.id for robot in answered}, set(job.robots)
         if team != then:
             return f"the team changed (joined: {sorted(team - then)}, gone: {sorted(then - team)})"
