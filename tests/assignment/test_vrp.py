@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 
@@ -40,7 +42,8 @@ def test_probe_respects_its_cap():
     model = VrpModel(problem, scale=1)
     start = greedy_assign(problem).routes
     cap = int(evaluate(problem, start)[0]) - 1
-    found = model.probe(cap, start, seconds=0.5)
+    # Counted in PyVRP's iterations, not seconds, so that a busy machine cannot change the verdict.
+    found = model.probe(cap, start, seconds=math.inf, iterations=2_000)
     assert found is not None
     assert sorted(t for r in found for t in r) == list(range(1, problem.n_tasks + 1))
     assert all(route_cost(m, r) <= cap for m, r in zip(problem.costs, found))

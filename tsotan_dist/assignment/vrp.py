@@ -103,21 +103,24 @@ class VrpModel:
             out[route.vehicle_type()] = tuple(a.idx + 1 for a in route if a.is_client())
         return tuple(out)
 
-    def probe(self, cap: int, start: Routes, seconds: float) -> Routes | None:
-        """Routes with every route <= cap (scaled) found within ``seconds``, least sum first; None if none."""
+    def probe(self, cap: int, start: Routes, seconds: float, iterations: int | None = None) -> Routes | None:
+        """Routes with every route <= cap (scaled) found within ``seconds`` (and ``iterations`` of
+        PyVRP's search, if given: a budget no machine's load changes), least sum first; None if none."""
         data = self.at(cap)
         with warnings.catch_warnings():
             # Probes below J* have no feasible routes by design; PyVRP warns when its penalties max out.
             warnings.simplefilter("ignore", pyvrp.exceptions.PenaltyBoundWarning)
-            result = pyvrp.solve(data, stop=_Stall(seconds), seed=SEED, collect_stats=False,
+            result = pyvrp.solve(data, stop=_Stall(seconds, iterations), seed=SEED, collect_stats=False,
                                  initial_solution=self.solution(data, start))
         return self.routes(result.best) if result.best.is_feasible() else None
 
 
 class _Stall:
-    """PyVRP stopping criterion: ``seconds`` in all, or early once a feasible best has stalled a while."""
+    """PyVRP stopping criterion: ``seconds`` in all (or ``iterations``, PyVRP calling it once an
+    iteration), or early once a feasible best has stalled a while."""
 
-    def __init__(self, seconds: float) -> None:
+    def __init__(self, seconds: float, iterations: int | None = None) -> None:
+        self.iterations_left = math.inf if iterations is None else iterations
         self.began = time.perf_counter()
         self.deadline = self.began + seconds
         self.patience = _STALL_SHARE * seconds
@@ -126,11 +129,12 @@ class _Stall:
 
     def __call__(self, best_cost: float) -> bool:
         now = time.perf_counter()
+        self.iterations_left -= 1
         if best_cost < self.best:
             self.best, self.since = best_cost, now
         # PyVRP reports an infeasible best as the largest int64: only a feasible best can stall.
         stalled = self.best < _INFEASIBLE and now - self.since > self.patience
-        return now >= self.deadline or stalled
+        return now >= self.deadline or stalled or self.iterations_left <= 0
 
 
 def vrp_bisection(problem: AssignmentProblem, scale: int, proven: float, incumbent: Routes, mu: float,
