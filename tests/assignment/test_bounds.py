@@ -4,7 +4,8 @@ import numpy as np
 from hypothesis import given, settings
 
 from tsotan_dist.assignment import AssignmentProblem, lp_bound, omega_bound, reach_bound
-from tsotan_dist.assignment.bounds import ArcFlowLP, reach_costs
+from tsotan_dist.assignment.bounds import ArcFlowLP
+from tsotan_dist.assignment.problem import reach_costs
 
 from .brute import optimum
 from .strategies import arbitrary_problem, metric_problem

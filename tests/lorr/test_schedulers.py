@@ -1,6 +1,5 @@
 """The schedulers follow LoRR's schedule rules and their own: nearest task (greedy), least total (minsum)."""
 
-import numpy as np
 import pytest
 
 from tsotan_dist.lorr.rules import LorrWorld

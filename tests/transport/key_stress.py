@@ -22,7 +22,7 @@ import sys
 import time
 
 from tsotan_dist.keys import MissionKeys
-from tsotan_dist.protocol import ClockTick, OccupiedCells, Plan, TaskEvent
+from tsotan_dist.protocol import Plan, TaskEvent
 from tsotan_dist.transport.aio import AioBridge
 from tsotan_dist.transport.mission_bus import CoordinatorBus
 from tsotan_dist.transport.sessions import SessionOptions, client_config, hub_config, open_session

@@ -7,7 +7,7 @@ import aiohttp
 import pytest
 import zenoh
 
-from tsotan_dist.protocol import MissionInfo, MissionStatus, OccupiedCells, Plan, RobotHello, RobotState, TaskEvent
+from tsotan_dist.protocol import MissionInfo, MissionStatus, Plan, RobotHello, RobotState, TaskEvent
 from tsotan_dist.transport.mission_bus import CoordinatorBus
 from tsotan_view.doors import Doors
 from tsotan_view.follow import BusFollower

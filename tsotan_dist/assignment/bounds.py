@@ -27,7 +27,7 @@ from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
 from ..shared_block import SharedBlockMatrix
-from .problem import AssignmentProblem, is_integral, reach_costs, round_up_bound
+from .problem import AssignmentProblem, is_integral, round_up_bound
 
 _TOL = 1e-7
 

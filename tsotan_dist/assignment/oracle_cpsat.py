@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 from ortools.sat.python import cp_model
 
-from .bounds import reach_costs
+from .problem import reach_costs
 from ..shared_block import distinct_parts
 from .problem import AssignmentProblem
 
