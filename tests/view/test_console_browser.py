@@ -204,7 +204,8 @@ def test_a_page_opened_late_with_a_failed_robot_shows_the_coordinators_counts(la
             page.goto(url)
             seen = _until(page, lambda: page.evaluate("""() => {
                 const rows = [...document.querySelectorAll('#robot-table tbody tr')];
-                return rows.length === 4 ? {t: Number(document.getElementById('timestep').textContent),
+                // The tables' own timestep: they are redrawn at most 4 times a second, behind the map.
+                return rows.length === 4 ? {t: Number(document.getElementById('task-table').dataset.t),
                     failed: rows.filter(r => r.dataset.state === 'failed').map(r => r.dataset.id),
                     done: document.querySelectorAll('#task-table tr[data-state=done]').length} : null; }"""),
                 20, "the robot table")

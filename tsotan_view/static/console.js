@@ -217,6 +217,8 @@
     }
     const robots = sorted(frame.robots, consoleState.sort.robot);
     fill($("robot-table"), robots, (r) => robotRow(r, tasksOf));
+    // The timestep the tables show: up to TABLE_EVERY_MS behind the map's (read by the browser tests).
+    $("task-table").dataset.t = $("robot-table").dataset.t = frame.t;
     const spent = performance.now() - began;
     consoleState.renderMs.push(spent);
     document.body.dataset.renderMs = spent.toFixed(2);   // read by the browser test (render time per update)
