@@ -34,8 +34,9 @@ import time
 import uuid
 from pathlib import Path
 
-from attacks import ADMITTED_ATTACKS
+# netbed first: it puts this checkout's package on the path, which attacks imports.
 from netbed import REPO, NetBed, NetBedError, checks, mission_text, tsotan_command, wait_for_line
+from attacks import ADMITTED_ATTACKS  # noqa: E402,I001
 
 ROBOTS = ("r0", "r1", "r2")
 ATTACKERS = ("submitter", "viewer", "robot-r1")
